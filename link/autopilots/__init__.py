@@ -1,0 +1,1 @@
+"""One strategy per autopilot family (ArduPlane first)."""

@@ -1,0 +1,202 @@
+"""Vehicle motion models shared by the offline simulator and `sitl_mock`.
+
+Two models fly the same interface, `model.step(state, command, dt_s) -> state`:
+
+- `IdealDubins`: the paper's vehicle (eqs 9-13). Constant speed, turn rate
+  bounded by V / R_min, and it turns at the bound until the commanded course is
+  reached, with no roll-in and no overshoot.
+- `ArduPlaneLike`: what a real ArduPlane does with a course command. A course
+  controller asks for a bank angle (proportional to the course error, limited
+  by the bank limit); the bank follows with a first-order response and a
+  roll-rate limit; the turn rate is g tan(bank) / V. Real ArduPlane SITL needs
+  1.6-5x the ideal time for a 90 degree course change; this model is tuned to
+  those measured times (see tests/unit/test_kinematics.py).
+
+Both are batched: `step_arrays` advances many vehicles at once with numpy, and
+the dataclass `step` is a scalar convenience around it. Angles are radians in
+the maths convention (planner.units).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.units import G_MPS2, wrap_pi
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class AirState:
+    """The horizontal state of one fixed-wing vehicle."""
+
+    x_m: float
+    """East position, metres."""
+    y_m: float
+    """North position, metres."""
+    theta_rad: float
+    """Course over ground, radians CCW from east (maths convention)."""
+    speed_mps: float
+    """Ground speed, m/s (no wind: equal to airspeed)."""
+    bank_rad: float = 0.0
+    """Bank angle, radians, positive = turning left (CCW)."""
+
+
+@dataclass(frozen=True)
+class Command:
+    """What guidance asks of a vehicle for the next step."""
+
+    course_rad: float
+    """Commanded course, radians CCW from east."""
+    speed_mps: float | None = None
+    """Commanded speed, m/s; None keeps the current speed."""
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Many vehicles' states as parallel float64 arrays (all the same shape)."""
+
+    x_m: F64
+    y_m: F64
+    theta_rad: F64
+    speed_mps: F64
+    bank_rad: F64
+
+    @staticmethod
+    def of(states: list[AirState]) -> Batch:
+        def col(name: str) -> F64:
+            return np.array([getattr(s, name) for s in states], dtype=np.float64)
+
+        return Batch(col("x_m"), col("y_m"), col("theta_rad"), col("speed_mps"), col("bank_rad"))
+
+    def states(self) -> list[AirState]:
+        return [
+            AirState(float(x), float(y), float(t), float(v), float(b))
+            for x, y, t, v, b in zip(
+                self.x_m, self.y_m, self.theta_rad, self.speed_mps, self.bank_rad, strict=True
+            )
+        ]
+
+
+class VehicleModel(Protocol):
+    """Anything that can advance a batch of vehicles by dt seconds."""
+
+    @property
+    def max_bank_rad(self) -> float: ...
+
+    def step_arrays(
+        self, batch: Batch, course_cmd_rad: F64, speed_cmd_mps: F64, dt_s: float
+    ) -> Batch: ...
+
+
+def _advance_arc(
+    x: F64, y: F64, theta: F64, speed: F64, omega: F64, dt_s: float
+) -> tuple[F64, F64, F64]:
+    """Exact integration of eqs 9-11 over dt for a constant turn rate omega (rad/s)."""
+    theta1 = theta + omega * dt_s
+    small = np.abs(omega) < 1e-9
+    safe = np.where(small, 1.0, omega)
+    dx_arc = speed / safe * (np.sin(theta1) - np.sin(theta))
+    dy_arc = -speed / safe * (np.cos(theta1) - np.cos(theta))
+    dx = np.where(small, speed * np.cos(theta) * dt_s, dx_arc)
+    dy = np.where(small, speed * np.sin(theta) * dt_s, dy_arc)
+    return x + dx, y + dy, wrap_pi(theta1)
+
+
+def _approach_speed(speed: F64, speed_cmd: F64, accel_mps2: float, dt_s: float) -> F64:
+    return np.asarray(speed + np.clip(speed_cmd - speed, -accel_mps2 * dt_s, accel_mps2 * dt_s))
+
+
+@dataclass(frozen=True)
+class IdealDubins:
+    """The paper's Dubins vehicle: |omega| <= V / R_min = g tan(max_bank) / V (eqs 12-13)."""
+
+    max_bank_rad: float
+    """Bank limit, radians; sets R_min."""
+    accel_mps2: float = 1.0
+    """Speed change rate when the commanded speed differs, m/s^2."""
+
+    def step_arrays(
+        self, batch: Batch, course_cmd_rad: F64, speed_cmd_mps: F64, dt_s: float
+    ) -> Batch:
+        speed = _approach_speed(batch.speed_mps, speed_cmd_mps, self.accel_mps2, dt_s)
+        omega_max = G_MPS2 * np.tan(self.max_bank_rad) / np.maximum(speed, 1e-6)
+        err = wrap_pi(course_cmd_rad - batch.theta_rad)
+        # Turn at the bound, but never past the commanded course within this step.
+        omega = np.clip(err / dt_s, -omega_max, omega_max)
+        x, y, theta = _advance_arc(batch.x_m, batch.y_m, batch.theta_rad, speed, omega, dt_s)
+        bank = np.arctan(omega * speed / G_MPS2)
+        return Batch(x, y, theta, speed, bank)
+
+    def step(self, state: AirState, command: Command, dt_s: float) -> AirState:
+        return _step_one(self, state, command, dt_s)
+
+
+@dataclass(frozen=True)
+class ArduPlaneLike:
+    """Course controller + bank dynamics, tuned to ArduPlane SITL's measured turn times."""
+
+    max_bank_rad: float
+    """Bank limit (ArduPlane ROLL_LIMIT_DEG), radians."""
+    course_time_constant_s: float = 4.0
+    """Course loop: demanded turn rate = course error / this, before the bank limit."""
+    roll_tau_s: float = 1.0
+    """First-order time constant of the bank response, seconds."""
+    roll_rate_max_rad_s: float = float(np.radians(20.0))
+    """Roll-rate limit, rad/s."""
+    accel_mps2: float = 1.0
+    """Speed change rate, m/s^2."""
+    substep_s: float = 0.02
+    """Internal integration step, seconds (the bank dynamics need it finer than 0.1 s)."""
+
+    def step_arrays(
+        self, batch: Batch, course_cmd_rad: F64, speed_cmd_mps: F64, dt_s: float
+    ) -> Batch:
+        n_sub = max(1, int(np.ceil(dt_s / self.substep_s - 1e-9)))
+        h = dt_s / n_sub
+        x, y, theta, bank = batch.x_m, batch.y_m, batch.theta_rad, batch.bank_rad
+        speed = batch.speed_mps
+        for _ in range(n_sub):
+            speed = _approach_speed(speed, speed_cmd_mps, self.accel_mps2, h)
+            v = np.maximum(speed, 1e-6)
+            err = wrap_pi(course_cmd_rad - theta)
+            omega_demand = err / self.course_time_constant_s
+            bank_cmd = np.clip(
+                np.arctan(omega_demand * v / G_MPS2), -self.max_bank_rad, self.max_bank_rad
+            )
+            rate = np.clip(
+                (bank_cmd - bank) / self.roll_tau_s,
+                -self.roll_rate_max_rad_s,
+                self.roll_rate_max_rad_s,
+            )
+            bank = np.clip(bank + rate * h, -self.max_bank_rad, self.max_bank_rad)
+            omega = G_MPS2 * np.tan(bank) / v
+            x, y, theta = _advance_arc(x, y, theta, speed, omega, h)
+        return Batch(x, y, theta, speed, bank)
+
+    def step(self, state: AirState, command: Command, dt_s: float) -> AirState:
+        return _step_one(self, state, command, dt_s)
+
+
+def _step_one(model: VehicleModel, state: AirState, command: Command, dt_s: float) -> AirState:
+    speed_cmd = state.speed_mps if command.speed_mps is None else command.speed_mps
+    out = model.step_arrays(
+        Batch.of([state]),
+        np.array([command.course_rad]),
+        np.array([speed_cmd]),
+        dt_s,
+    ).states()[0]
+    return out
+
+
+def make_model(name: str, max_bank_rad: float) -> IdealDubins | ArduPlaneLike:
+    """Build a model by its CLI name: 'ideal' or 'arduplane'."""
+    if name == "ideal":
+        return IdealDubins(max_bank_rad=max_bank_rad)
+    if name == "arduplane":
+        return ArduPlaneLike(max_bank_rad=max_bank_rad)
+    raise ValueError(f"unknown vehicle model {name!r}: use 'ideal' or 'arduplane'")
