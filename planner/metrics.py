@@ -1,0 +1,277 @@
+"""Mission accounting: information (eq 7), visits, forbidden-zone violations (DESIGN §3, §5).
+
+`MissionMetrics` is an incremental accumulator fed with samples (time, UAV
+positions, target disks). The offline simulator feeds it every physics step;
+the GCS feeds it from telemetry; `summary_from_trace` feeds it from a DESIGN §5
+trace, so the summary of a run can always be recomputed from its trace.
+
+Conventions:
+- A target is visited while an alive UAV is inside its disk (distance <= radius);
+  while visited its last-visit time is the sample time, so CI_j = I_j.
+  Before its first visit CI_j = 0; an inactive (not yet popped-up) target adds 0.
+- Between two samples t0 < t1 the information of each target decays from its
+  state at t0: the integral of I exp(-(t - t_last)/tau) over [t0, t1] is exact.
+  A visit that starts inside the interval counts from t1.
+- `visits` counts entries per target id (a UAV crossing into the disk);
+  `visit_sequence` lists, per UAV id, the targets it entered in order.
+- `fr_violation_s` is UAV-seconds inside any zone: each alive UAV found inside a
+  zone at a sample is charged the interval that ends there.
+- `min_fr_clearance_m` is min over samples and alive UAVs of (distance to a
+  zone centre - its radius); None when the mission has no zones.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from planner.world import ForbiddenZone
+
+if TYPE_CHECKING:
+    from planner.scenario import Scenario
+
+DEFAULT_INFO = 1.0
+DEFAULT_TAU_S = 100.0
+
+
+@dataclass(frozen=True)
+class UavSample:
+    """One UAV at one sample time."""
+
+    id: int
+    x_m: float
+    y_m: float
+    alive: bool = True
+
+
+@dataclass(frozen=True)
+class TargetSample:
+    """One target disk at one sample time; info/tau None = take them from the registry."""
+
+    id: int
+    x_m: float
+    y_m: float
+    radius_m: float
+    active: bool = True
+    info: float | None = None
+    tau_s: float | None = None
+
+
+@dataclass(frozen=True)
+class Visit:
+    """UAV `uav_id` entered target `target_id` at `t_s`."""
+
+    t_s: float
+    uav_id: int
+    target_id: int
+
+
+class MissionMetrics:
+    """Accumulates eq 7 information, visits and zone clearance over a mission."""
+
+    def __init__(
+        self,
+        zones: Sequence[ForbiddenZone],
+        target_params: Mapping[int, tuple[float, float]] | None = None,
+    ) -> None:
+        """`target_params` maps target id -> (I_j, tau_j s); unknown ids use the samples' own."""
+        self._zones = np.array([(z.x_m, z.y_m, z.radius_m) for z in zones], dtype=np.float64)
+        self._zones = self._zones.reshape(-1, 3)
+        self._params = dict(target_params or {})
+        self._t_first: float | None = None
+        self._t_last: float | None = None
+        self._integral = 0.0
+        self._last_info = 0.0
+        self._last_visit: dict[int, float] = {}
+        self._active: dict[int, bool] = {}
+        self._inside: set[tuple[int, int]] = set()
+        self._visits: dict[int, int] = {}
+        self._sequence: dict[int, list[int]] = {}
+        self._violation_s = 0.0
+        self._min_clearance = math.inf
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario) -> MissionMetrics:
+        return cls(scenario.forbidden, {t.id: (t.info, t.tau_s) for t in scenario.targets})
+
+    def _param(self, t: TargetSample) -> tuple[float, float]:
+        info, tau = self._params.get(t.id, (DEFAULT_INFO, DEFAULT_TAU_S))
+        return (info if t.info is None else t.info, tau if t.tau_s is None else t.tau_s)
+
+    def _information_at(self, t_s: float) -> float:
+        total = 0.0
+        for tid, t_visit in self._last_visit.items():
+            if self._active.get(tid, False):
+                info, tau = self._params.get(tid, (DEFAULT_INFO, DEFAULT_TAU_S))
+                total += info * math.exp(-(t_s - t_visit) / tau)
+        return total
+
+    def _integrate(self, t0: float, t1: float) -> float:
+        total = 0.0
+        for tid, t_visit in self._last_visit.items():
+            if self._active.get(tid, False):
+                info, tau = self._params.get(tid, (DEFAULT_INFO, DEFAULT_TAU_S))
+                total += (
+                    info * tau * (math.exp(-(t0 - t_visit) / tau) - math.exp(-(t1 - t_visit) / tau))
+                )
+        return total
+
+    def update(
+        self, t_s: float, uavs: Sequence[UavSample], targets: Sequence[TargetSample]
+    ) -> list[Visit]:
+        """Account the interval since the previous sample; return the visits that began now."""
+        if self._t_last is not None and t_s < self._t_last:
+            raise ValueError(f"samples must be in time order: {t_s} after {self._t_last}")
+        dt = 0.0 if self._t_last is None else t_s - self._t_last
+        if self._t_last is not None:
+            self._integral += self._integrate(self._t_last, t_s)
+        else:
+            self._t_first = t_s
+        self._t_last = t_s
+        for t in targets:
+            self._params.setdefault(t.id, self._param(t))
+            if t.info is not None or t.tau_s is not None:
+                self._params[t.id] = self._param(t)
+            self._active[t.id] = t.active
+
+        alive = [u for u in uavs if u.alive]
+        xy = np.array([(u.x_m, u.y_m) for u in alive], dtype=np.float64).reshape(-1, 2)
+        if len(self._zones) and len(alive):
+            d = np.hypot(xy[:, 0:1] - self._zones[None, :, 0], xy[:, 1:2] - self._zones[None, :, 1])
+            clearance = d - self._zones[None, :, 2]
+            self._min_clearance = min(self._min_clearance, float(clearance.min()))
+            self._violation_s += dt * int(np.count_nonzero((clearance < 0.0).any(axis=1)))
+
+        visits: list[Visit] = []
+        active = [t for t in targets if t.active]
+        inside_now: set[tuple[int, int]] = set()
+        if active and alive:
+            txy = np.array([(t.x_m, t.y_m, t.radius_m) for t in active], dtype=np.float64)
+            d = np.hypot(xy[:, 0:1] - txy[None, :, 0], xy[:, 1:2] - txy[None, :, 1])
+            for i, j in zip(*np.nonzero(d <= txy[None, :, 2]), strict=True):
+                inside_now.add((alive[int(i)].id, active[int(j)].id))
+        for uav_id, target_id in sorted(inside_now - self._inside):
+            visits.append(Visit(t_s, uav_id, target_id))
+            self._visits[target_id] = self._visits.get(target_id, 0) + 1
+            self._sequence.setdefault(uav_id, []).append(target_id)
+        for _uav_id, target_id in inside_now:
+            self._last_visit[target_id] = t_s
+        self._inside = inside_now
+        self._last_info = self._information_at(t_s)
+        return visits
+
+    @property
+    def last_visit_s(self) -> Mapping[int, float]:
+        """Target id -> time it was last visited (absent = never)."""
+        return dict(self._last_visit)
+
+    @property
+    def information(self) -> float:
+        """Total instantaneous information at the latest sample (eq 7)."""
+        return self._last_info
+
+    @property
+    def duration_s(self) -> float:
+        if self._t_first is None or self._t_last is None:
+            return 0.0
+        return self._t_last - self._t_first
+
+    @property
+    def mean_information(self) -> float:
+        """Time average of the total information over the samples' span."""
+        return self._integral / self.duration_s if self.duration_s > 0 else self._last_info
+
+    @property
+    def fr_violation_s(self) -> float:
+        return self._violation_s
+
+    @property
+    def min_fr_clearance_m(self) -> float | None:
+        return None if math.isinf(self._min_clearance) else self._min_clearance
+
+    def summary(
+        self,
+        scenario: str,
+        objective: str,
+        plan_times_ms: Sequence[float] = (),
+        replans: int = 0,
+    ) -> dict[str, Any]:
+        """The DESIGN §5 summary JSON object (plan_time_ms values None without timings)."""
+        times = np.asarray(plan_times_ms, dtype=np.float64)
+        plan: dict[str, float | None]
+        if times.size:
+            plan = {
+                "median": round(float(np.median(times)), 4),
+                "p95": round(float(np.percentile(times, 95)), 4),
+                "max": round(float(times.max()), 4),
+            }
+        else:
+            plan = {"median": None, "p95": None, "max": None}
+        clearance = self.min_fr_clearance_m
+        return {
+            "scenario": scenario,
+            "duration_s": round(self.duration_s, 6),
+            "objective": objective,
+            "mean_information": round(self.mean_information, 6),
+            "final_information": round(self._last_info, 6),
+            "fr_violation_s": round(self._violation_s, 6),
+            "min_fr_clearance_m": None if clearance is None else round(clearance, 3),
+            "visits": {str(k): v for k, v in sorted(self._visits.items())},
+            "visit_sequence": {str(k): list(v) for k, v in sorted(self._sequence.items())},
+            "plan_time_ms": plan,
+            "replans": int(replans),
+        }
+
+
+def samples_from_row(row: Mapping[str, Any]) -> tuple[float, list[UavSample], list[TargetSample]]:
+    """Decode one DESIGN §5 trace row."""
+    uavs = [
+        UavSample(int(u["id"]), float(u["x"]), float(u["y"]), bool(u.get("alive", True)))
+        for u in row.get("uavs", ())
+    ]
+    targets = [
+        TargetSample(
+            int(t["id"]),
+            float(t["x"]),
+            float(t["y"]),
+            float(t["radius_m"]),
+            bool(t.get("active", True)),
+        )
+        for t in row.get("targets", ())
+    ]
+    return float(row["t"]), uavs, targets
+
+
+def read_trace(path: str | Path) -> Iterable[dict[str, Any]]:
+    """Yield the rows of a JSON Lines trace file."""
+    with Path(path).open(encoding="utf-8") as f:
+        for line in f:
+            if line.strip():
+                yield json.loads(line)
+
+
+def summary_from_trace(
+    trace_path: str | Path, scenario: Scenario, objective: str = ""
+) -> dict[str, Any]:
+    """Recompute the summary JSON from a DESIGN §5 trace (plan timings are not in a trace).
+
+    Rows whose `targets` list is empty (the mock's ground truth) take the
+    scenario's stationary targets, active from their appearance time.
+    """
+    metrics = MissionMetrics.for_scenario(scenario)
+    fallback = [t for t in scenario.targets if t.speed_mps == 0.0]
+    objective = objective or str(scenario.planner.get("objective", ""))
+    for row in read_trace(trace_path):
+        t_s, uavs, targets = samples_from_row(row)
+        if not row.get("targets"):
+            targets = [
+                TargetSample(t.id, t.x_m, t.y_m, t.radius_m, t_s >= t.appears_s) for t in fallback
+            ]
+        metrics.update(t_s, uavs, targets)
+    return metrics.summary(scenario.name, objective)
