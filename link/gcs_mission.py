@@ -1,0 +1,273 @@
+"""The GCS's mission bookkeeping, free of MAVLink and asyncio.
+
+`MissionState` turns telemetry samples (local metres, mission time) into the
+`planner.world.World` the planner steps on: it moves the targets with the
+mission file's motion model (`planner.motion`), lets pop-up targets appear at
+`appears_s`, tracks each target's last-visit time from the vehicles' positions
+(DESIGN §3: visited while a UAV is inside its disk) and reports the visits that
+start, so the service can record them. It also writes the telemetry trace (DESIGN
+§5 shape) from which the end-of-mission summary is recomputed.
+
+`MissionClock` maps each vehicle's own clock (time_boot_ms) to mission time.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import IO, Any
+
+from link.missionlog import ClockRecord, TargetRecord
+from planner.motion import advance_targets
+from planner.scenario import Scenario
+from planner.units import theta_to_compass_deg
+from planner.world import Target, Vehicle, World
+
+
+@dataclass(frozen=True)
+class VehicleSample:
+    """One vehicle as the GCS last heard it, in the mission frame."""
+
+    id: int
+    x_m: float
+    """East, metres."""
+    y_m: float
+    """North, metres."""
+    course_rad: float
+    """Course over ground, radians CCW from east."""
+    speed_mps: float
+    """Ground speed, m/s."""
+    t_s: float
+    """Mission time of the sample (the vehicle's clock mapped to mission time)."""
+    alive: bool = True
+    """False while the vehicle is lost (heartbeat silence)."""
+
+    def extrapolated(self, t_s: float, max_dt_s: float = 2.0) -> VehicleSample:
+        """Dead-reckoned along its course to mission time t_s (at most max_dt_s ahead).
+
+        Compensates the age of the last telemetry sample, so the planner and the
+        path follower see where the vehicle is now, not where it was.
+        """
+        dt = min(max(t_s - self.t_s, 0.0), max_dt_s)
+        if dt == 0.0:
+            return self
+        return replace(
+            self,
+            x_m=self.x_m + self.speed_mps * math.cos(self.course_rad) * dt,
+            y_m=self.y_m + self.speed_mps * math.sin(self.course_rad) * dt,
+            t_s=self.t_s + dt,
+        )
+
+
+class MissionClock:
+    """Mission time from the vehicles' own clocks: t_s = boot_s - offset_s, per vehicle.
+
+    With `anchor_at_zero` (the mock, whose sim clock starts at mission t 0) a new
+    vehicle's offset is 0; otherwise (a real SITL or aircraft) the offset is chosen
+    when the vehicle is first heard so that it joins at the current mission time.
+    A vehicle whose clock goes backwards (it rebooted) is re-anchored to the
+    mission time it had reached. Offsets come from and go to the mission record.
+    """
+
+    def __init__(
+        self,
+        anchor_at_zero: bool,
+        start_s: float = 0.0,
+        records: Mapping[int, ClockRecord] | None = None,
+    ) -> None:
+        self.anchor_at_zero = anchor_at_zero
+        self._now_s = start_s
+        self._offset: dict[int, float] = {}
+        self._last_boot: dict[int, float] = {}
+        for vid, rec in (records or {}).items():
+            self._offset[vid] = rec.offset_s
+            self._last_boot[vid] = rec.last_boot_s
+
+    @property
+    def now_s(self) -> float:
+        """The latest mission time any vehicle has reported (never decreases)."""
+        return self._now_s
+
+    def mission_time(self, vehicle_id: int, boot_s: float) -> float:
+        """Map a vehicle clock reading to mission time, anchoring the vehicle if new."""
+        if vehicle_id not in self._offset:
+            self._offset[vehicle_id] = 0.0 if self.anchor_at_zero else boot_s - self._now_s
+        elif boot_s + 1e-9 < self._last_boot.get(vehicle_id, -math.inf) - 1.0:
+            # The vehicle rebooted: continue from the mission time we had reached.
+            self._offset[vehicle_id] = boot_s - self._now_s
+        self._last_boot[vehicle_id] = boot_s
+        t = boot_s - self._offset[vehicle_id]
+        self._now_s = max(self._now_s, t)
+        return t
+
+    def records(self) -> dict[int, ClockRecord]:
+        return {
+            vid: ClockRecord(off, self._last_boot.get(vid, 0.0))
+            for vid, off in self._offset.items()
+        }
+
+
+class MissionState:
+    """Targets, visits and the planner's World for one mission."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        turn_radius_m: Mapping[int, float],
+        max_bank_deg: Mapping[int, float],
+        start_s: float = 0.0,
+        targets: Mapping[int, TargetRecord] | None = None,
+    ) -> None:
+        self.scenario = scenario
+        self._turn_radius_m = dict(turn_radius_m)
+        self._max_bank_deg = dict(max_bank_deg)
+        self._t_s = start_s
+        base = [t.to_target() for t in scenario.targets]
+        if targets:
+            base = [_restore(t, targets.get(t.id)) for t in base]
+        self._targets: tuple[Target, ...] = tuple(base)
+        self._inside: set[tuple[int, int]] = set()
+        """(vehicle id, target id) pairs inside a target disk at the last observation."""
+        self._appeared = {t.id for t in self._targets if t.active(start_s)}
+
+    @property
+    def t_s(self) -> float:
+        return self._t_s
+
+    @property
+    def targets(self) -> tuple[Target, ...]:
+        return self._targets
+
+    def advance_to(self, t_s: float) -> list[int]:
+        """Move targets to mission time t_s; returns ids of targets that popped up."""
+        if t_s <= self._t_s:
+            return []
+        self._targets = advance_targets(
+            self._targets, self.scenario.region, t_s - self._t_s, t_s=self._t_s
+        )
+        self._t_s = t_s
+        popped = [t.id for t in self._targets if t.active(t_s) and t.id not in self._appeared]
+        self._appeared.update(popped)
+        return popped
+
+    def observe(self, samples: Iterable[VehicleSample]) -> list[tuple[int, int]]:
+        """Update last-visit times from vehicle positions at the current time.
+
+        Returns the (target id, vehicle id) visits that start now (a vehicle entered
+        a disk it was not inside at the previous observation).
+        """
+        t = self._t_s
+        inside: set[tuple[int, int]] = set()
+        visited: dict[int, float] = {}
+        for s in samples:
+            if not s.alive:
+                continue
+            for tgt in self._targets:
+                if not tgt.active(t):
+                    continue
+                if math.hypot(s.x_m - tgt.x_m, s.y_m - tgt.y_m) <= tgt.radius_m:
+                    inside.add((s.id, tgt.id))
+                    visited[tgt.id] = t
+        started = sorted((tid, vid) for vid, tid in inside - self._inside)
+        self._inside = inside
+        if visited:
+            self._targets = tuple(
+                replace(tg, last_visit_s=visited[tg.id]) if tg.id in visited else tg
+                for tg in self._targets
+            )
+        return started
+
+    def world(self, samples: Sequence[VehicleSample]) -> World:
+        """The planner's World at the current time from the vehicles' samples."""
+        vehicles = tuple(
+            Vehicle(
+                id=s.id,
+                x_m=s.x_m,
+                y_m=s.y_m,
+                theta_rad=s.course_rad,
+                speed_mps=s.speed_mps,
+                max_bank_deg=self._max_bank_deg[s.id],
+                alive=s.alive,
+                turn_radius_m=self._turn_radius_m.get(s.id),
+            )
+            for s in samples
+        )
+        return World(
+            t_s=self._t_s,
+            region=self.scenario.region,
+            vehicles=vehicles,
+            targets=self._targets,
+            zones=self.scenario.forbidden,
+        )
+
+    def total_information(self) -> float:
+        return float(sum(t.collected_info(self._t_s) for t in self._targets))
+
+    def target_records(self) -> list[TargetRecord]:
+        return [
+            TargetRecord(t.id, t.x_m, t.y_m, t.theta_rad, t.last_visit_s) for t in self._targets
+        ]
+
+
+def _restore(target: Target, rec: TargetRecord | None) -> Target:
+    if rec is None:
+        return target
+    return replace(
+        target, x_m=rec.x_m, y_m=rec.y_m, theta_rad=rec.theta_rad, last_visit_s=rec.last_visit_s
+    )
+
+
+class TraceWriter:
+    """Appends DESIGN §5 trace rows (the GCS's telemetry view) to a JSON Lines file."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self._fh: IO[str] | None = path.open("a", encoding="utf-8")
+
+    def write(
+        self,
+        t_s: float,
+        samples: Sequence[VehicleSample],
+        assigned: Mapping[int, int | None],
+        targets: Sequence[Target],
+    ) -> None:
+        if self._fh is None:
+            return
+        row: dict[str, Any] = {
+            "t": round(t_s, 3),
+            "uavs": [
+                {
+                    "id": s.id,
+                    "x": round(s.x_m, 2),
+                    "y": round(s.y_m, 2),
+                    "heading_deg": round(float(theta_to_compass_deg(s.course_rad)), 2),
+                    "alive": s.alive,
+                    "target": assigned.get(s.id),
+                }
+                for s in samples
+            ],
+            "targets": [
+                {
+                    "id": t.id,
+                    "x": round(t.x_m, 2),
+                    "y": round(t.y_m, 2),
+                    "radius_m": t.radius_m,
+                    "active": t.active(t_s),
+                }
+                for t in targets
+            ],
+        }
+        self._fh.write(json.dumps(row) + "\n")
+
+    def flush(self) -> None:
+        if self._fh is not None:
+            self._fh.flush()
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None

@@ -1,0 +1,104 @@
+"""The GCS's mission bookkeeping: mission clock, visits, pop-ups, moving targets, resume."""
+
+from __future__ import annotations
+
+import math
+
+from link.gcs_mission import MissionClock, MissionState, VehicleSample
+from link.missionlog import ClockRecord, TargetRecord
+from planner.scenario import parse_scenario
+
+SCENARIO = """
+name: t
+duration_s: 100
+region: {x_min: 0, y_min: 0, x_max: 1000, y_max: 1000}
+uavs:
+  - {id: 1, x: 100, y: 100, heading_deg: 0, speed_mps: 25, max_bank_deg: 30}
+  - {id: 2, x: 900, y: 100, heading_deg: 0, speed_mps: 25, max_bank_deg: 30}
+targets:
+  - {id: 1, x: 500, y: 500, radius_m: 50}
+  - {id: 2, x: 100, y: 900, radius_m: 50, appears_s: 10}
+  - {id: 3, x: 900, y: 500, radius_m: 50, speed_mps: 10, heading_deg: 90}
+forbidden:
+  - {id: 1, x: 500, y: 200, radius_m: 50}
+"""
+
+
+def _state(**kw: object) -> MissionState:
+    sc = parse_scenario(SCENARIO)
+    return MissionState(sc, {1: 150.0, 2: 150.0}, {1: 30.0, 2: 30.0}, **kw)  # type: ignore[arg-type]
+
+
+def test_mock_clock_is_mission_time_and_a_sitl_clock_joins_at_now() -> None:
+    mock = MissionClock(anchor_at_zero=True)
+    assert mock.mission_time(1, 12.5) == 12.5
+    sitl = MissionClock(anchor_at_zero=False, start_s=0.0)
+    assert sitl.mission_time(1, 500.0) == 0.0
+    assert sitl.mission_time(1, 510.0) == 10.0
+    assert sitl.mission_time(2, 70.0) == 10.0  # second SITL instance booted later
+    assert sitl.mission_time(2, 71.0) == 11.0
+
+
+def test_restored_clock_continues_and_survives_a_vehicle_reboot() -> None:
+    clock = MissionClock(anchor_at_zero=False, start_s=40.0, records={1: ClockRecord(460.0, 500.0)})
+    assert clock.mission_time(1, 505.0) == 45.0
+    assert clock.mission_time(1, 3.0) == 45.0  # rebooted: mission time does not jump back
+    assert clock.mission_time(1, 4.0) == 46.0
+
+
+def test_visit_starts_once_and_refreshes_last_visit_while_inside() -> None:
+    st = _state()
+    st.advance_to(1.0)
+    assert st.observe([VehicleSample(1, 500.0, 490.0, 0.0, 25.0, 1.0)]) == [(1, 1)]
+    st.advance_to(2.0)
+    assert st.observe([VehicleSample(1, 510.0, 490.0, 0.0, 25.0, 2.0)]) == []
+    tgt = {t.id: t for t in st.targets}
+    assert tgt[1].last_visit_s == 2.0
+    assert st.total_information() == 1.0
+
+
+def test_lost_vehicle_visits_nothing() -> None:
+    st = _state()
+    st.advance_to(1.0)
+    assert st.observe([VehicleSample(1, 500.0, 500.0, 0.0, 25.0, 1.0, alive=False)]) == []
+
+
+def test_popup_target_appears_at_its_time_and_only_then_counts() -> None:
+    st = _state()
+    st.advance_to(5.0)
+    assert st.observe([VehicleSample(1, 100.0, 900.0, 0.0, 25.0, 5.0)]) == []
+    assert st.advance_to(10.0) == [2]
+    assert st.advance_to(11.0) == []
+    assert st.observe([VehicleSample(1, 100.0, 900.0, 0.0, 25.0, 11.0)]) == [(2, 1)]
+
+
+def test_moving_target_follows_the_motion_model() -> None:
+    st = _state()
+    st.advance_to(20.0)
+    t3 = {t.id: t for t in st.targets}[3]
+    # heading 90 = east at 10 m/s from x=900: bounces off x=1000 after 10 s, back at 900.
+    assert math.isclose(t3.x_m, 900.0, abs_tol=1e-6)
+    assert math.isclose(t3.y_m, 500.0, abs_tol=1e-6)
+
+
+def test_resumed_state_keeps_last_visits_and_positions() -> None:
+    st = _state(start_s=50.0, targets={1: TargetRecord(1, 500.0, 500.0, 0.0, 42.0)})
+    tgt = {t.id: t for t in st.targets}
+    assert tgt[1].last_visit_s == 42.0
+    assert math.isclose(st.total_information(), math.exp(-8.0 / 100.0))
+    # a target that popped up before the restart is not reported again
+    assert st.advance_to(51.0) == []
+
+
+def test_world_plans_with_the_effective_turn_radius() -> None:
+    st = _state()
+    w = st.world([VehicleSample(1, 1.0, 2.0, 0.5, 25.0, 0.0)])
+    assert w.vehicles[0].r_min_m == 150.0
+    assert w.zone_array.shape == (1, 3)
+
+
+def test_extrapolation_compensates_telemetry_age() -> None:
+    s = VehicleSample(1, 0.0, 0.0, 0.0, 20.0, 10.0)
+    e = s.extrapolated(10.5)
+    assert math.isclose(e.x_m, 10.0) and e.y_m == 0.0
+    assert s.extrapolated(100.0).x_m == 40.0  # bounded look-ahead
