@@ -1,0 +1,376 @@
+"""The offline closed loop behind `uavplan-sim` (DESIGN §2, §5).
+
+scenario -> World -> every planning period (and at once on an event)
+`Planner.step` -> per-UAV decisions -> guidance course commands at every
+physics step -> `kinematics` -> moving targets (`motion`) -> `metrics`.
+
+Events that trigger an immediate replan: a target pops up (`appears_s`), a UAV
+is lost (`lose_uav`), a visit begins (a UAV enters a target's disk). The
+regular planning grid (multiples of `step_s`) is kept whatever the events.
+
+The loop has no random element: a run is a pure function of the scenario, the
+planner configuration and the vehicle model (`seed` is recorded for callers
+that add noise; the planning times in the summary are the only wall-clock
+measurements). Physics runs at `physics_dt_s` <= 0.1 s, a divisor of `step_s`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.kinematics import Batch, VehicleModel, make_model
+from planner.metrics import MissionMetrics, TargetSample, UavSample, Visit
+from planner.motion import advance_targets
+from planner.scenario import Scenario
+from planner.units import theta_to_compass_deg
+from planner.world import Target, Vehicle, World
+
+F64 = NDArray[np.float64]
+MAX_PHYSICS_DT_S = 0.1
+
+
+class DecisionLike(Protocol):
+    """What the loop reads from a planner decision (planner.planner.Decision)."""
+
+    @property
+    def vehicle_id(self) -> int: ...
+    @property
+    def target_id(self) -> int | None: ...
+    @property
+    def path(self) -> Any: ...
+    @property
+    def course_rad(self) -> float: ...
+
+
+class PlanLike(Protocol):
+    @property
+    def decisions(self) -> Sequence[DecisionLike]: ...
+
+
+class PlannerLike(Protocol):
+    def step(self, world: World) -> PlanLike: ...
+
+
+Follower = Callable[[Any, float, float, float, float, float], tuple[float, float]]
+"""(path, x, y, theta, speed, progress_m) -> (course_rad, progress_m)."""
+
+
+@dataclass(frozen=True)
+class SimHistory:
+    """Every physics step of a run, for figures and tests (index 0 is t = 0)."""
+
+    t_s: F64
+    """(T,) sample times."""
+    uav_ids: tuple[int, ...]
+    uav_xy: F64
+    """(T, N, 2) UAV positions, metres."""
+    uav_alive: NDArray[np.bool_]
+    """(T, N)."""
+    uav_target: NDArray[np.int64]
+    """(T, N) assigned target id, -1 for none."""
+    target_ids: tuple[int, ...]
+    target_xy: F64
+    """(T, K, 2) target centres."""
+    target_active: NDArray[np.bool_]
+    information: F64
+    """(T,) total instantaneous information (eq 7)."""
+    clearance_m: F64
+    """(T,) smallest zone clearance over alive UAVs (inf without zones)."""
+    visits: tuple[Visit, ...]
+    events: tuple[tuple[float, str], ...]
+    """(t_s, description) of pop-ups and losses."""
+
+
+@dataclass(frozen=True)
+class SimResult:
+    summary: dict[str, Any]
+    history: SimHistory
+
+
+def _default_planner(config: Any) -> PlannerLike:
+    # Imported by name at call time: the planner is heavy and tests inject their own.
+    planner_mod = importlib.import_module("planner.planner")
+    return planner_mod.Planner(config)
+
+
+def _default_follower() -> Follower:
+    course_command = importlib.import_module("planner.guidance").course_command
+
+    def follow(
+        path: Any, x: float, y: float, theta: float, speed: float, progress: float
+    ) -> tuple[float, float]:
+        course, prog = course_command(path, x, y, theta, speed, progress_hint_m=progress)
+        return float(course), float(prog)
+
+    return follow
+
+
+def physics_step_s(step_s: float, requested_s: float) -> float:
+    """The largest dt <= requested (and <= 0.1 s) that divides the planning period."""
+    dt = min(requested_s, MAX_PHYSICS_DT_S)
+    n = max(1, math.ceil(step_s / dt - 1e-9))
+    return step_s / n
+
+
+class _Fleet:
+    """The UAVs' air states, grouped by bank limit so each group shares one model."""
+
+    def __init__(self, scenario: Scenario, vehicle_model: str) -> None:
+        world = scenario.initial_world()
+        self.vehicles = list(world.vehicles)
+        self.ids = tuple(v.id for v in self.vehicles)
+        n = len(self.vehicles)
+        self.x = np.array([v.x_m for v in self.vehicles])
+        self.y = np.array([v.y_m for v in self.vehicles])
+        self.theta = np.array([v.theta_rad for v in self.vehicles])
+        self.speed = np.array([v.speed_mps for v in self.vehicles])
+        self.cruise = self.speed.copy()
+        self.bank = np.zeros(n)
+        self.alive = np.ones(n, dtype=bool)
+        self.groups: list[tuple[VehicleModel, NDArray[np.int64]]] = []
+        banks = np.array([v.max_bank_deg for v in self.vehicles])
+        for b in sorted(set(banks.tolist())):
+            idx = np.flatnonzero(banks == b)
+            self.groups.append((make_model(vehicle_model, math.radians(b)), idx))
+
+    def step(self, course_cmd: F64, dt_s: float) -> None:
+        for model, idx in self.groups:
+            live = idx[self.alive[idx]]
+            if live.size == 0:
+                continue
+            out = model.step_arrays(
+                Batch(
+                    self.x[live], self.y[live], self.theta[live], self.speed[live], self.bank[live]
+                ),
+                course_cmd[live],
+                self.cruise[live],
+                dt_s,
+            )
+            self.x[live], self.y[live], self.theta[live] = out.x_m, out.y_m, out.theta_rad
+            self.speed[live], self.bank[live] = out.speed_mps, out.bank_rad
+
+    def world_vehicles(self) -> tuple[Vehicle, ...]:
+        return tuple(
+            replace(
+                v,
+                x_m=float(self.x[i]),
+                y_m=float(self.y[i]),
+                theta_rad=float(self.theta[i]),
+                speed_mps=float(self.speed[i]),
+                alive=bool(self.alive[i]),
+            )
+            for i, v in enumerate(self.vehicles)
+        )
+
+
+def run(
+    scenario: Scenario,
+    planner_config: Any = None,
+    vehicle_model: str = "ideal",
+    physics_dt_s: float = MAX_PHYSICS_DT_S,
+    duration_s: float | None = None,
+    seed: int = 0,
+    progress: Callable[[float, float], None] | None = None,
+    trace: Callable[[dict[str, Any]], None] | None = None,
+    planner: PlannerLike | None = None,
+    follower: Follower | None = None,
+    objective: str | None = None,
+    clock: Callable[[], float] = time.perf_counter,
+) -> SimResult:
+    """Fly `scenario` in closed loop and account the mission.
+
+    `planner_config` is a planner.planner.PlannerConfig (ignored when a ready
+    `planner` is given); `trace` receives one DESIGN §5 row per physics step;
+    `progress(t_s, duration_s)` is called once per simulated second. `seed` is
+    recorded only (the loop is deterministic).
+    """
+    del seed
+    duration = scenario.duration_s if duration_s is None else float(duration_s)
+    dt = physics_step_s(scenario.step_s, physics_dt_s)
+    per_plan = round(scenario.step_s / dt)
+    n_steps = round(duration / dt)
+    the_planner = planner if planner is not None else _default_planner(planner_config)
+    follow = follower
+    if objective is None:
+        objective = str(getattr(planner_config, "objective", scenario.planner.get("objective", "")))
+
+    fleet = _Fleet(scenario, vehicle_model)
+    world0 = scenario.initial_world()
+    targets: tuple[Target, ...] = world0.targets
+    lose_at: dict[int, float] = {
+        e.lose_uav: e.t_s for e in scenario.events if e.lose_uav is not None
+    }
+    metrics = MissionMetrics.for_scenario(scenario)
+    n, k = len(fleet.ids), len(targets)
+    hist_xy = np.empty((n_steps + 1, n, 2))
+    hist_alive = np.empty((n_steps + 1, n), dtype=bool)
+    hist_tgt = np.empty((n_steps + 1, n), dtype=np.int64)
+    hist_txy = np.empty((n_steps + 1, k, 2))
+    hist_tact = np.empty((n_steps + 1, k), dtype=bool)
+    hist_info = np.empty(n_steps + 1)
+    hist_clear = np.empty(n_steps + 1)
+    zones = world0.zone_array
+    visits: list[Visit] = []
+    events: list[tuple[float, str]] = []
+    plan_ms: list[float] = []
+    decisions: dict[int, DecisionLike] = {}
+    prog = np.zeros(n)
+    paths: list[Any] = [None] * n
+    index = {vid: i for i, vid in enumerate(fleet.ids)}
+
+    def record(step: int, t_s: float) -> list[Visit]:
+        got = metrics.update(
+            t_s,
+            [
+                UavSample(vid, float(fleet.x[i]), float(fleet.y[i]), bool(fleet.alive[i]))
+                for i, vid in enumerate(fleet.ids)
+            ],
+            [TargetSample(t.id, t.x_m, t.y_m, t.radius_m, t.active(t_s)) for t in targets],
+        )
+        hist_xy[step, :, 0], hist_xy[step, :, 1] = fleet.x, fleet.y
+        hist_alive[step] = fleet.alive
+        for i, vid in enumerate(fleet.ids):
+            dec = decisions.get(vid)
+            hist_tgt[step, i] = -1 if dec is None or dec.target_id is None else dec.target_id
+        for j, t in enumerate(targets):
+            hist_txy[step, j] = (t.x_m, t.y_m)
+            hist_tact[step, j] = t.active(t_s)
+        hist_info[step] = metrics.information
+        if len(zones) and fleet.alive.any():
+            live = np.flatnonzero(fleet.alive)
+            dist = np.hypot(
+                fleet.x[live, None] - zones[None, :, 0], fleet.y[live, None] - zones[None, :, 1]
+            )
+            hist_clear[step] = float((dist - zones[None, :, 2]).min())
+        else:
+            hist_clear[step] = math.inf
+        if trace is not None:
+            trace(_trace_row(t_s, fleet, decisions, targets))
+        return got
+
+    def apply_losses(t_s: float) -> bool:
+        lost = False
+        for vid, t_lose in lose_at.items():
+            i = index[vid]
+            if fleet.alive[i] and t_s >= t_lose:
+                fleet.alive[i] = False
+                decisions.pop(vid, None)
+                events.append((t_s, f"lost UAV {vid}"))
+                lost = True
+        return lost
+
+    pending_event = apply_losses(0.0)
+    visits.extend(record(0, 0.0))
+    pending_event = pending_event or bool(visits)
+    for step in range(n_steps):
+        t = round(step * dt, 9)
+        for tg in targets:
+            if tg.appears_s > 0.0 and t - dt < tg.appears_s <= t:
+                events.append((t, f"pop-up target {tg.id}"))
+                pending_event = True
+        if step % per_plan == 0 or pending_event:
+            last = metrics.last_visit_s
+            world = World(
+                t_s=t,
+                region=scenario.region,
+                vehicles=fleet.world_vehicles(),
+                targets=tuple(replace(tg, last_visit_s=last.get(tg.id)) for tg in targets),
+                zones=scenario.forbidden,
+            )
+            t0 = clock()
+            result = the_planner.step(world)
+            plan_ms.append((clock() - t0) * 1000.0)
+            pending_event = False
+            for new in result.decisions:
+                i = index[new.vehicle_id]
+                if new.path is not paths[i]:
+                    prog[i] = 0.0
+                    paths[i] = new.path
+                decisions[new.vehicle_id] = new
+        course = fleet.theta.copy()
+        for i, vid in enumerate(fleet.ids):
+            d = decisions.get(vid)
+            if d is None or not fleet.alive[i]:
+                continue
+            if d.path is None:
+                course[i] = d.course_rad
+                continue
+            if follow is None:
+                follow = _default_follower()
+            course[i], prog[i] = follow(
+                d.path,
+                float(fleet.x[i]),
+                float(fleet.y[i]),
+                float(fleet.theta[i]),
+                float(fleet.speed[i]),
+                float(prog[i]),
+            )
+        fleet.step(course, dt)
+        targets = advance_targets(targets, scenario.region, dt, t_s=t)
+        t_next = round((step + 1) * dt, 9)
+        if apply_losses(t_next):
+            pending_event = True
+        got = record(step + 1, t_next)
+        if got:
+            visits.extend(got)
+            pending_event = True
+        if progress is not None and (step + 1) % max(1, round(1.0 / dt)) == 0:
+            progress(t_next, duration)
+
+    summary = metrics.summary(scenario.name, objective, plan_ms, len(plan_ms))
+    history = SimHistory(
+        t_s=np.round(np.arange(n_steps + 1) * dt, 9),
+        uav_ids=fleet.ids,
+        uav_xy=hist_xy,
+        uav_alive=hist_alive,
+        uav_target=hist_tgt,
+        target_ids=tuple(t.id for t in targets),
+        target_xy=hist_txy,
+        target_active=hist_tact,
+        information=hist_info,
+        clearance_m=hist_clear,
+        visits=tuple(visits),
+        events=tuple(events),
+    )
+    return SimResult(summary=summary, history=history)
+
+
+def _trace_row(
+    t_s: float, fleet: _Fleet, decisions: Mapping[int, DecisionLike], targets: Sequence[Target]
+) -> dict[str, Any]:
+    headings = theta_to_compass_deg(fleet.theta)
+    uavs = []
+    for i, vid in enumerate(fleet.ids):
+        d = decisions.get(vid)
+        uavs.append(
+            {
+                "id": vid,
+                "x": float(fleet.x[i]),
+                "y": float(fleet.y[i]),
+                "heading_deg": round(float(headings[i]), 2),
+                "alive": bool(fleet.alive[i]),
+                "target": None if d is None else d.target_id,
+            }
+        )
+    return {
+        "t": t_s,
+        "uavs": uavs,
+        "targets": [
+            {
+                "id": t.id,
+                "x": t.x_m,
+                "y": t.y_m,
+                "radius_m": t.radius_m,
+                "active": t.active(t_s),
+            }
+            for t in targets
+        ],
+    }
