@@ -1,0 +1,253 @@
+"""ETA matrix -> reward matrix (paper eqs 8, 14, 15) and the greedy baseline's scores.
+
+Direction: every matrix returned here is to be MAXIMISED (a larger reward is a
+better vehicle/target pair). An infeasible pair (no safe path, ETA = inf) gets
+`NEVER` (-inf) and must never be assigned.
+
+Shapes: N vehicles (rows), K targets (columns). Times in seconds.
+
+Objectives
+----------
+- ``paper``: eq 8 exactly as printed,
+  RI = max(I_j exp(-(t - t_jlv - ETA_ij) / tau_j) - alpha ETA_ij, 0).
+  As printed the exponent grows with ETA and with freshness, so a stale target
+  scores *lower* and a far one *higher*; we keep the print and let the
+  measurements speak. For a never-visited target t_jlv is the time the target
+  became active (`appears_s`, 0 for the initial targets): the reward treats
+  the mission start (or the pop-up) as the last capture, the only reading that
+  gives eq 8 a finite value without inventing information.
+- ``gain``: the information a visit would add on arrival,
+  RI = max(I_j (1 - exp(-(t + ETA_ij - t_last_j) / tau_j)) - alpha ETA_ij, 0),
+  = I_j - alpha ETA_ij for a never-visited target.
+- ``greedy`` (baseline, not an assignment): `greedy_scores`, gain per second
+  of ETA, each vehicle on its own.
+
+Both assignment objectives share alpha = I_j / ETA_max with ETA_max = the time
+to fly from one corner of the region to the opposite one along its boundary,
+(width + height) / V (paper, after eq 8); the normalisation of eq 14 to
+[-1, 1] over the feasible entries; and the penalty terms of eq 15:
+
+- ``switch_penalty`` (default 0.1, in eq-14 units, i.e. 5 % of the [-1, 1]
+  range) is subtracted from every target other than the vehicle's current
+  assignment. Large enough that two near-equal options do not flip the
+  assignment back and forth every period, small enough that a clearly better
+  target (a pop-up, a lost partner's target) wins at once.
+- Revisit penalty: for a target the same vehicle visited less than tau_j ago,
+  ETA_ij is replaced by the matrix's largest finite ETA (paper, "Objective
+  function construction", first item). For ``paper`` the substitution is made
+  in the whole of eq 8, as printed. For ``gain`` it is made in the alpha ETA
+  cost term only: substituting into the gain term would *raise* the reward
+  (later arrival = more decayed information = more to gain), the opposite of
+  the paper's stated intent that "the reward of visiting the same target is
+  decreased".
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.errors import MatrixError
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+B = NDArray[np.bool_]
+
+Objective = Literal["paper", "gain", "greedy"]
+OBJECTIVES: tuple[str, ...] = ("paper", "gain", "greedy")
+
+NEVER = float("-inf")
+"""Reward of an infeasible pair: the assignment must never choose it."""
+
+_EXP_CAP = 700.0
+"""Largest exponent passed to exp (eq 8 as printed can grow without bound)."""
+
+
+def validate_matrix(
+    name: str, m: object, shape: tuple[int, int] | None = None, *, allow_inf: bool = True
+) -> F64:
+    """Check a 2-D float matrix at an API entry; raise MatrixError naming what is wrong."""
+    if not isinstance(m, np.ndarray):
+        raise MatrixError(f"{name}: expected a numpy array, got {type(m).__name__}")
+    if m.ndim != 2:
+        raise MatrixError(f"{name}: expected a 2-D matrix, got shape {m.shape}")
+    if shape is not None and m.shape != shape:
+        raise MatrixError(f"{name}: expected shape {shape}, got {m.shape}")
+    if not np.issubdtype(m.dtype, np.floating):
+        raise MatrixError(f"{name}: expected a float dtype, got {m.dtype}")
+    if np.isnan(m).any():
+        raise MatrixError(f"{name}: contains NaN")
+    if not allow_inf and np.isinf(m).any():
+        raise MatrixError(f"{name}: contains inf")
+    return np.asarray(m, dtype=np.float64)
+
+
+def _vector(name: str, v: object, k: int) -> F64:
+    a = np.asarray(v, dtype=np.float64)
+    if a.shape != (k,):
+        raise MatrixError(f"{name}: expected shape ({k},), got {a.shape}")
+    return a
+
+
+def validate_eta(eta: object) -> F64:
+    """ETA matrix (N, K) seconds: float, no NaN, entries >= 0 or +inf (infeasible)."""
+    m = validate_matrix("eta", eta)
+    if (m < 0).any():
+        raise MatrixError("eta: contains negative times")
+    return m
+
+
+def eta_max_s(width_m: float, height_m: float, speed_mps: F64) -> F64:
+    """ETA_max per vehicle: corner to opposite corner along the boundary, (w + h) / V."""
+    v = np.asarray(speed_mps, dtype=np.float64)
+    return np.asarray((width_m + height_m) / np.maximum(v, 1e-9), dtype=np.float64)
+
+
+def alpha(info: F64, eta_max: F64) -> F64:
+    """(N, K) alpha_ij = I_j / ETA_max_i (paper, after eq 8), 1/s."""
+    return np.asarray(
+        np.asarray(info, dtype=np.float64)[None, :] / np.asarray(eta_max)[:, None],
+        dtype=np.float64,
+    )
+
+
+def revisit_eta(eta: F64, recent: B) -> F64:
+    """Eq 15's revisit term: ETA_ij := max finite ETA where `recent` (N, K) is True."""
+    finite = np.isfinite(eta)
+    if not finite.any():
+        return eta
+    big = float(eta[finite].max())
+    return np.asarray(np.where(recent & finite, big, eta), dtype=np.float64)
+
+
+def paper_ri(eta: F64, info: F64, tau_s: F64, t_lv_s: F64, t_s: float, alpha_: F64) -> F64:
+    """Eq 8 exactly as printed; `t_lv_s` (K,) must be finite (see module doc)."""
+    finite = np.isfinite(eta)
+    e = np.where(finite, eta, 0.0)
+    expo = np.minimum(-(t_s - t_lv_s[None, :] - e) / tau_s[None, :], _EXP_CAP)
+    ri = np.maximum(info[None, :] * np.exp(expo) - alpha_ * e, 0.0)
+    return np.asarray(np.where(finite, ri, NEVER), dtype=np.float64)
+
+
+def info_gain(eta: F64, info: F64, tau_s: F64, t_last_s: F64, t_s: float) -> F64:
+    """I_j (1 - exp(-(t + ETA_ij - t_last_j) / tau_j)); I_j when t_last is NaN (never)."""
+    never = np.isnan(t_last_s)
+    age = t_s + eta - np.where(never, 0.0, t_last_s)[None, :]
+    g = -info[None, :] * np.expm1(-np.maximum(age, 0.0) / tau_s[None, :])
+    return np.asarray(np.where(never[None, :], info[None, :], g), dtype=np.float64)
+
+
+def gain_ri(
+    eta: F64, info: F64, tau_s: F64, t_last_s: F64, t_s: float, alpha_: F64, cost_eta: F64
+) -> F64:
+    """max(gain(ETA) - alpha * cost_eta, 0); `cost_eta` is ETA after the revisit term."""
+    finite = np.isfinite(eta)
+    e = np.where(finite, eta, 0.0)
+    c = np.where(finite, cost_eta, 0.0)
+    ri = np.maximum(info_gain(e, info, tau_s, t_last_s, t_s) - alpha_ * c, 0.0)
+    return np.asarray(np.where(finite, ri, NEVER), dtype=np.float64)
+
+
+def normalize(ri: F64) -> F64:
+    """Eq 14: 2 (RI - min) / (max - min) - 1 over the feasible entries; NEVER stays NEVER.
+
+    When every feasible entry is equal the result is 0 for all of them.
+    """
+    finite = np.isfinite(ri)
+    if not finite.any():
+        return ri.copy()
+    lo = float(ri[finite].min())
+    hi = float(ri[finite].max())
+    span = hi - lo
+    scale = 2.0 / span if span > 0.0 else 0.0
+    out = scale * (np.where(finite, ri, lo) - lo) - (1.0 if span > 0.0 else 0.0)
+    return np.asarray(np.where(finite, out, NEVER), dtype=np.float64)
+
+
+def switch_penalty(prev_col: I64, k: int, weight: float) -> F64:
+    """Eq 15's assignment-change term: `weight` on every column but the current one.
+
+    `prev_col` (N,) holds each vehicle's current target column, -1 for none
+    (no penalty for a vehicle with nothing to keep).
+    """
+    prev = np.asarray(prev_col, dtype=np.int64)
+    cols = np.arange(k)[None, :]
+    change = (prev[:, None] >= 0) & (cols != prev[:, None])
+    return np.asarray(np.where(change, weight, 0.0), dtype=np.float64)
+
+
+def reward_matrix(
+    objective: str,
+    eta: F64,
+    *,
+    info: F64,
+    tau_s: F64,
+    t_last_s: F64,
+    appears_s: F64,
+    t_s: float,
+    eta_max: F64,
+    prev_col: I64,
+    recent: B,
+    switch_weight: float,
+    revisit: bool = True,
+) -> F64:
+    """The assignment matrix R of eq 15 (maximise): normalised RI minus penalties.
+
+    `t_last_s` (K,) is NaN for a never-visited target; `recent` (N, K) marks
+    targets the same vehicle visited less than tau_j ago; `prev_col` (N,) the
+    current assignment column (-1 none). Infeasible pairs come out as NEVER.
+    """
+    e = validate_eta(eta)
+    n, k = e.shape
+    info_ = _vector("info", info, k)
+    tau = _vector("tau_s", tau_s, k)
+    if (tau <= 0).any():
+        raise MatrixError("tau_s: time constants must be positive")
+    t_last = _vector("t_last_s", t_last_s, k)
+    appears = _vector("appears_s", appears_s, k)
+    emax = _vector("eta_max", eta_max, n)
+    rec = np.asarray(recent, dtype=bool)
+    if rec.shape != (n, k):
+        raise MatrixError(f"recent: expected shape {(n, k)}, got {rec.shape}")
+    a = alpha(info_, emax)
+    e_rev = revisit_eta(e, rec) if revisit else e
+    if objective == "paper":
+        t_lv = np.where(np.isnan(t_last), appears, t_last)
+        ri = paper_ri(e_rev, info_, tau, t_lv, t_s, a)
+    elif objective == "gain":
+        ri = gain_ri(e, info_, tau, t_last, t_s, a, e_rev)
+    else:
+        raise MatrixError(f"objective {objective!r} has no reward matrix (use paper or gain)")
+    r = normalize(ri) - switch_penalty(prev_col, k, switch_weight)
+    return np.asarray(r, dtype=np.float64)
+
+
+def greedy_scores(
+    eta: F64, *, info: F64, tau_s: F64, t_last_s: F64, t_s: float, eta_floor_s: float = 1.0
+) -> F64:
+    """The greedy baseline (maximise per row): information gain per second of ETA.
+
+    No coordination: each vehicle takes its own row's argmax. ETA is floored at
+    `eta_floor_s` so a vehicle already at a target does not divide by zero.
+    """
+    e = validate_eta(eta)
+    _, k = e.shape
+    info_ = _vector("info", info, k)
+    tau = _vector("tau_s", tau_s, k)
+    t_last = _vector("t_last_s", t_last_s, k)
+    finite = np.isfinite(e)
+    ef = np.where(finite, e, 0.0)
+    score = info_gain(ef, info_, tau, t_last, t_s) / np.maximum(ef, eta_floor_s)
+    return np.asarray(np.where(finite, score, NEVER), dtype=np.float64)
+
+
+def greedy_choice(scores: F64) -> I64:
+    """(N,) each row's best feasible column, -1 when the row has none."""
+    s = validate_matrix("scores", scores)
+    if s.shape[1] == 0:
+        return np.full(s.shape[0], -1, dtype=np.int64)
+    best = np.argmax(s, axis=1)
+    ok = np.isfinite(s[np.arange(s.shape[0]), best])
+    return np.asarray(np.where(ok, best, -1), dtype=np.int64)
