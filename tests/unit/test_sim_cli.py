@@ -179,3 +179,16 @@ def test_cli_bad_option_exits_2_with_one_line(capsys: pytest.CaptureFixture[str]
     assert code == 2 and "--duration" in err
     code, _, err = run_main(["x.yaml", "--vehicle-model", "px4"], capsys)
     assert code == 2 and "--vehicle-model" in err
+
+
+def test_figures_are_written_as_pngs(tmp_path: Path) -> None:
+    from planner import plot
+
+    result, _ = run_standin()
+    written = plot.write_figures(parse_scenario(SCEN), result, tmp_path / "figs")
+    names = sorted(p.name for p in written)
+    # The scenario has events, so the before/after split is drawn too.
+    assert names == ["information.png", "paths-after.png", "paths-before.png", "paths.png"]
+    for p in written:
+        data = p.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
