@@ -314,7 +314,7 @@ def run(
                 float(prog[i]),
             )
         fleet.step(course, dt)
-        targets = advance_targets(targets, scenario.region, dt, t_s=t)
+        targets = advance_targets(targets, scenario.region, dt, t_s=t, zones=scenario.forbidden)
         t_next = round((step + 1) * dt, 9)
         if apply_losses(t_next):
             pending_event = True

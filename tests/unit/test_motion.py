@@ -60,3 +60,20 @@ def test_targets_never_leave_region_and_keep_speed(
     # Reflection only mirrors the velocity components.
     assert math.isclose(abs(math.cos(moved.theta_rad)), abs(math.cos(theta)), abs_tol=1e-9)
     assert math.isclose(abs(math.sin(moved.theta_rad)), abs(math.sin(theta)), abs_tol=1e-9)
+
+
+def test_targets_bounce_off_forbidden_zones() -> None:
+    from planner.world import ForbiddenZone
+
+    zone = ForbiddenZone(1, 500.0, 250.0, 100.0)
+    t = Target(1, 200.0, 250.0, 50.0, speed_mps=10.0, theta_rad=0.0)
+    closest = math.inf
+    for _ in range(300):  # 30 s at 0.1 s: would reach x = 500 (the zone centre)
+        (t,) = advance_targets((t,), REGION, 0.1, zones=(zone,))
+        closest = min(closest, math.hypot(t.x_m - zone.x_m, t.y_m - zone.y_m))
+    assert closest >= zone.radius_m + 50.0 - 1.0  # the disk never runs over the zone
+    assert t.x_m < 300.0 and math.isclose(abs(t.theta_rad), math.pi)  # came back west
+    # Without zones it flies straight through.
+    moving = Target(1, 200.0, 250.0, 50.0, speed_mps=10.0, theta_rad=0.0)
+    (free,) = advance_targets((moving,), REGION, 30.0)
+    assert free.x_m == 500.0
