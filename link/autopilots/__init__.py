@@ -1,1 +1,38 @@
-"""One strategy per autopilot family (ArduPlane first)."""
+"""One strategy per autopilot family (ArduPlane first).
+
+`make_strategy(config, vehicle)` picks the strategy named by
+`vehicles[].autopilot`; add a family by adding a subclass of
+`link.autopilots.base.AutopilotStrategy` to `STRATEGIES`.
+"""
+
+from __future__ import annotations
+
+from link.autopilots.ardupilot_plane import ArduPlaneStrategy
+from link.autopilots.base import AutopilotStrategy, Guidance, StartupReport, StartupStep
+from link.config import VehicleConfig
+from link.errors import LinkError
+from link.vehicle import Vehicle
+
+Strategy = AutopilotStrategy
+"""Alias of `AutopilotStrategy`."""
+
+STRATEGIES: dict[str, type[AutopilotStrategy]] = {ArduPlaneStrategy.name: ArduPlaneStrategy}
+
+__all__ = [
+    "STRATEGIES",
+    "ArduPlaneStrategy",
+    "AutopilotStrategy",
+    "Guidance",
+    "StartupReport",
+    "StartupStep",
+    "Strategy",
+    "make_strategy",
+]
+
+
+def make_strategy(config: VehicleConfig, vehicle: Vehicle) -> AutopilotStrategy:
+    """The strategy for `config.autopilot`, bound to `vehicle`."""
+    cls = STRATEGIES.get(config.autopilot)
+    if cls is None:
+        raise LinkError(f"no strategy for autopilot {config.autopilot!r}")
+    return cls(config, vehicle)

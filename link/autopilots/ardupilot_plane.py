@@ -1,0 +1,397 @@
+"""ArduPlane in GUIDED mode: start-up from any state, course steering, supervision, exit.
+
+Facts taken from ArduPlane's GCS_Mavlink.cpp (`handle_command_int_guided_slew_commands`,
+`handle_command_int_do_reposition`) and the MAVLink definitions:
+
+- MAV_CMD_GUIDED_CHANGE_SPEED (43000): param1 = speed type, only AIRSPEED (0)
+  is accepted (else DENIED); param2 = m/s; param3 = acceleration, 0 = at once.
+- MAV_CMD_GUIDED_CHANGE_ALTITUDE (43001), COMMAND_INT: z = altitude in `frame`
+  (0 and -1 are DENIED), param3 = climb rate, 0 = as fast as it can. Measured
+  on real ArduPlane: only param3 = 0 makes it climb; a non-zero rate leaves it
+  where it is. We always send 0.
+- MAV_CMD_GUIDED_CHANGE_HEADING (43002), COMMAND_INT: param1 = 0 course over
+  ground, param2 = degrees in [0, 360) (else DENIED), param3 = lateral
+  acceleration limit in m/s^2 (ArduPlane floors it at 0.05); we send
+  g * tan(max_bank).
+- All three answer FAILED outside GUIDED, and their overrides last until the
+  next mode change — so after any re-entry into GUIDED they are sent again.
+- MAV_CMD_DO_REPOSITION (192), COMMAND_INT: x, y = lat, lon * 1e7, z = altitude;
+  param2 bit 0 = switch to GUIDED (we leave it clear, so a yielded vehicle is
+  never grabbed back by a stray reposition), param3 > 0 = loiter radius. It
+  clears a guided heading.
+- ArduPlane ignores the position in SET_POSITION_TARGET_GLOBAL_INT, so it is not used.
+
+Start-up (`start()`), each step recorded in the `StartupReport` transcript:
+heartbeat -> message intervals (GLOBAL_POSITION_INT, ATTITUDE, SYS_STATUS,
+VFR_HUD, EXTENDED_SYS_STATE) -> first position -> if on the ground: TAKEOFF
+mode (13), arm, climb to TKOFF_ALT -> GUIDED (15) -> speed (43000) and altitude
+(43001) -> wait until both are reached -> optional 90 degree calibration turn
+that measures the effective turn radius (`link.turning`).
+
+Waits are bounded on the vehicle clock (so they scale with a simulator's
+speedup) with a host-time backstop.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from enum import IntEnum
+
+from link.autopilots.base import AutopilotStrategy, StartupReport, StartupStep
+from link.codec import dialect
+from link.commands import MavCmd
+from link.config import OnExit
+from link.errors import LinkError, ParamError, StartupError
+from link.turning import TrackPoint, turn_radius_from_track
+from link.vehicle import VehicleState
+from planner.units import G_MPS2
+
+log = logging.getLogger(__name__)
+
+
+class PlaneMode(IntEnum):
+    """ArduPlane custom_mode numbers (HEARTBEAT.custom_mode)."""
+
+    MANUAL = 0
+    CIRCLE = 1
+    STABILIZE = 2
+    TRAINING = 3
+    ACRO = 4
+    FLY_BY_WIRE_A = 5
+    FLY_BY_WIRE_B = 6
+    CRUISE = 7
+    AUTOTUNE = 8
+    AUTO = 10
+    RTL = 11
+    LOITER = 12
+    TAKEOFF = 13
+    AVOID_ADSB = 14
+    GUIDED = 15
+    INITIALISING = 16
+
+
+def mode_name(mode: int | None) -> str:
+    if mode is None:
+        return "?"
+    try:
+        return PlaneMode(mode).name
+    except ValueError:
+        return f"MODE{mode}"
+
+
+_FRAME_GLOBAL = 0
+_FRAME_GLOBAL_RELATIVE_ALT = 3
+_HEADING_TYPE_COG = 0.0
+_SPEED_TYPE_AIRSPEED = 0.0
+_LANDED_ON_GROUND = 1
+
+TELEMETRY_RATES_HZ: dict[int, float] = {
+    dialect.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    dialect.MAVLINK_MSG_ID_ATTITUDE: 4.0,
+    dialect.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    dialect.MAVLINK_MSG_ID_VFR_HUD: 2.0,
+    dialect.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+}
+"""Message intervals requested at start-up, Hz on the vehicle clock."""
+
+
+class ArduPlaneStrategy(AutopilotStrategy):
+    """ArduPlane (and uavplan-mock) in GUIDED mode, steered by course commands."""
+
+    name = "ardupilot-plane"
+
+    heartbeat_wait_s = 30.0
+    """Host seconds to wait for the first heartbeat."""
+    climb_budget_s = 300.0
+    """Vehicle seconds allowed for takeoff and for reaching the commanded altitude."""
+    mode_budget_s = 10.0
+    """Vehicle seconds for a commanded mode or arming to show in the heartbeat."""
+    alt_tolerance_m = 5.0
+    speed_tolerance_mps = 1.5
+    calibration_turn_deg = 90.0
+    calibration_budget_s = 90.0
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self._want_guided = False
+        self._left_guided = asyncio.Event()
+        self._steps: list[StartupStep] = []
+        self._t0 = time.monotonic()
+        self.reentries = 0
+        """How many times supervision put the vehicle back into GUIDED."""
+        self.vehicle.add_listener("HEARTBEAT", self._on_heartbeat)
+
+    # ---- helpers ------------------------------------------------------------------
+
+    @property
+    def lateral_accel_mps2(self) -> float:
+        """g * tan(max_bank): the lateral-acceleration limit sent with course commands."""
+        return G_MPS2 * math.tan(math.radians(self.config.max_bank_deg))
+
+    def _on_heartbeat(self, msg: object) -> None:
+        mode = int(getattr(msg, "custom_mode", -1))
+        if (
+            self._want_guided
+            and getattr(msg, "get_srcComponent", lambda: 1)() == self.vehicle.component_id
+            and mode != PlaneMode.GUIDED
+        ):
+            self._left_guided.set()
+
+    def _record(self, step: str, detail: str = "") -> None:
+        s = self.vehicle.state
+        entry = StartupStep(
+            step=step,
+            vehicle_time_s=self.vehicle.vehicle_time_s(),
+            host_elapsed_s=time.monotonic() - self._t0,
+            mode=s.mode,
+            mode_name=mode_name(s.mode),
+            armed=s.armed,
+            alt_m=s.alt_m,
+            airspeed_mps=s.airspeed_mps,
+            detail=detail,
+        )
+        self._steps.append(entry)
+        log.info(
+            "vehicle %d startup: %s (t=%.1f s, mode %s, armed %s, alt %.1f m) %s",
+            self.vehicle.system_id,
+            step,
+            entry.vehicle_time_s,
+            entry.mode_name,
+            entry.armed,
+            entry.alt_m,
+            detail,
+        )
+
+    async def _wait(self, step: str, pred: object, vehicle_budget_s: float) -> VehicleState:
+        """Wait for `pred(state)`, at most `vehicle_budget_s` on the vehicle clock."""
+        v = self.vehicle
+        start_vt = v.vehicle_time_s()
+
+        def check(s: VehicleState) -> bool:
+            if pred(s):  # type: ignore[operator]
+                return True
+            vt = v.vehicle_time_s()
+            if not math.isnan(start_vt) and vt - start_vt > vehicle_budget_s:
+                raise StartupError(v.system_id, step, f"not reached within {vehicle_budget_s:g} s")
+            return False
+
+        host_budget = vehicle_budget_s / max(min(v.clock_rate, 1000.0), 1e-3) * 2.0 + 10.0
+        try:
+            return await v.wait_until(check, host_budget)
+        except TimeoutError as exc:
+            raise StartupError(v.system_id, step, "timed out (vehicle silent?)") from exc
+
+    async def _set_mode(self, mode: PlaneMode, step: str) -> None:
+        try:
+            await self.vehicle.commands.set_mode(int(mode))
+        except LinkError as exc:
+            raise StartupError(self.vehicle.system_id, step, str(exc)) from exc
+        await self._wait(step, lambda s: s.mode == mode, self.mode_budget_s)
+
+    async def _apply_guided_targets(self) -> None:
+        """Speed and altitude overrides (they last until the next mode change)."""
+        c = self.config
+        cmds = self.vehicle.commands
+        await cmds.command_int(
+            MavCmd.GUIDED_CHANGE_SPEED, (_SPEED_TYPE_AIRSPEED, c.speed_mps, 0.0, 0.0)
+        )
+        # param3 = 0: climb at the best rate; a non-zero rate leaves ArduPlane where it is.
+        await cmds.command_int(
+            MavCmd.GUIDED_CHANGE_ALTITUDE,
+            (0.0, 0.0, 0.0, 0.0),
+            frame=_FRAME_GLOBAL_RELATIVE_ALT,
+            z=c.altitude_m,
+        )
+
+    def _on_ground(self, s: VehicleState) -> bool:
+        if s.landed_state is not None:
+            return s.landed_state == _LANDED_ON_GROUND
+        return not s.armed and (math.isnan(s.alt_m) or s.alt_m < 5.0)
+
+    # ---- the interface ------------------------------------------------------------
+
+    async def start(self) -> StartupReport:
+        v, c = self.vehicle, self.config
+        self._t0 = time.monotonic()
+        self._steps = []
+        try:
+            await v.wait_heartbeat(self.heartbeat_wait_s)
+        except TimeoutError as exc:
+            raise StartupError(v.system_id, "heartbeat", "no heartbeat") from exc
+        self._record("heartbeat")
+        for msg_id, hz in TELEMETRY_RATES_HZ.items():
+            try:
+                await v.commands.set_message_interval(msg_id, hz)
+            except LinkError as exc:
+                log.warning("vehicle %d: message interval %d: %s", v.system_id, msg_id, exc)
+        self._record(
+            "intervals", ", ".join(f"{m}@{hz:g}Hz" for m, hz in TELEMETRY_RATES_HZ.items())
+        )
+        await self._wait("position", lambda s: s.has_position, 30.0)
+        self._record("position", f"x={v.state.x_m:.0f} y={v.state.y_m:.0f}")
+
+        if self._on_ground(v.state):
+            await self._takeoff()
+        else:
+            self._record("airborne", f"found in {mode_name(v.state.mode)}")
+
+        self._want_guided = False
+        await self._set_mode(PlaneMode.GUIDED, "guided")
+        self._record("guided")
+        self._want_guided = True
+        self._left_guided.clear()
+        try:
+            await self._apply_guided_targets()
+        except LinkError as exc:
+            raise StartupError(v.system_id, "guided-targets", str(exc)) from exc
+        self._record("targets-sent", f"speed {c.speed_mps:g} m/s, alt {c.altitude_m:g} m")
+        await self._wait(
+            "settle",
+            lambda s: (
+                abs(s.alt_m - c.altitude_m) <= self.alt_tolerance_m
+                and abs(self._speed(s) - c.speed_mps) <= self.speed_tolerance_mps
+            ),
+            self.climb_budget_s,
+        )
+        self._record("at-speed-altitude")
+        if c.calibrate_turn:
+            await self._calibrate()
+        return StartupReport(
+            system_id=v.system_id,
+            steps=tuple(self._steps),
+            turn=self.measured_turn,
+            planner_turn_radius_m=self.planner_turn_radius_m,
+            ideal_turn_radius_m=c.ideal_turn_radius_m(),
+        )
+
+    @staticmethod
+    def _speed(s: VehicleState) -> float:
+        return s.groundspeed_mps if math.isnan(s.airspeed_mps) else s.airspeed_mps
+
+    async def _takeoff(self) -> None:
+        v = self.vehicle
+        self._record("on-ground")
+        await self._set_mode(PlaneMode.TAKEOFF, "takeoff-mode")
+        self._record("takeoff-mode")
+        try:
+            await v.commands.arm()
+        except LinkError as exc:
+            raise StartupError(v.system_id, "arm", str(exc)) from exc
+        await self._wait("arm", lambda s: s.armed, self.mode_budget_s)
+        self._record("armed")
+        try:
+            takeoff_alt = await v.commands.param_read("TKOFF_ALT")
+        except ParamError as exc:
+            log.warning("vehicle %d: %s; climbing to 90%% of altitude_m", v.system_id, exc)
+            takeoff_alt = self.config.altitude_m
+        goal = 0.9 * min(takeoff_alt, self.config.altitude_m)
+        await self._wait("takeoff-climb", lambda s: s.alt_m >= goal, self.climb_budget_s)
+        self._record("takeoff-climb", f"TKOFF_ALT {takeoff_alt:g} m")
+
+    async def _calibrate(self) -> None:
+        """Fly a 90 degree right turn and measure its effective radius from telemetry."""
+        v = self.vehicle
+        s0 = v.state
+        start_course = s0.course_deg
+        target = (start_course + self.calibration_turn_deg) % 360.0
+        track = [TrackPoint(v.vehicle_time_s(), s0.x_m, s0.y_m, start_course)]
+        try:
+            await self.command_course(target)
+        except LinkError as exc:
+            log.warning("vehicle %d: calibration turn not started: %s", v.system_id, exc)
+            return
+        last_tb = s0.time_boot_ms
+
+        def sample(s: VehicleState) -> bool:
+            nonlocal last_tb
+            if s.time_boot_ms is not None and s.time_boot_ms != last_tb:
+                last_tb = s.time_boot_ms
+                track.append(TrackPoint(s.time_boot_ms / 1000.0, s.x_m, s.y_m, s.course_deg))
+            return turn_radius_from_track(track, start_course, target) is not None
+
+        try:
+            await self._wait("calibration-turn", sample, self.calibration_budget_s)
+        except StartupError as exc:
+            log.warning("vehicle %d: calibration turn incomplete: %s", v.system_id, exc)
+            return
+        self.measured_turn = turn_radius_from_track(track, start_course, target)
+        m = self.measured_turn
+        assert m is not None
+        self._record(
+            "calibration-turn",
+            f"90 deg in {m.duration_s:.1f} s, advance {m.advance_m:.0f} m, "
+            f"transfer {m.transfer_m:.0f} m -> R_eff {m.effective_radius_m:.0f} m",
+        )
+
+    async def command_course(self, course_deg: float) -> None:
+        course = course_deg % 360.0
+        if course >= 360.0:
+            course = 0.0
+        await self.vehicle.commands.command_int(
+            MavCmd.GUIDED_CHANGE_HEADING,
+            (_HEADING_TYPE_COG, course, self.lateral_accel_mps2, 0.0),
+            frame=_FRAME_GLOBAL,
+        )
+
+    async def command_point(self, x_m: float, y_m: float) -> None:
+        lat_e7, lon_e7 = self.vehicle.frame.to_int_e7(x_m, y_m)
+        await self.vehicle.commands.command_int(
+            MavCmd.DO_REPOSITION,
+            (-1.0, 0.0, 0.0, 0.0),
+            frame=_FRAME_GLOBAL_RELATIVE_ALT,
+            x=lat_e7,
+            y=lon_e7,
+            z=self.config.altitude_m,
+        )
+
+    async def supervise(self) -> None:
+        v = self.vehicle
+        while True:
+            await self._left_guided.wait()
+            self._left_guided.clear()
+            if not self._want_guided:
+                continue
+            mode = v.state.mode
+            if self.config.yield_on_mode_change:
+                self._want_guided = False
+                self.in_control = False
+                log.warning(
+                    "vehicle %d left GUIDED for %s: yielding control (yield_on_mode_change)",
+                    v.system_id,
+                    mode_name(mode),
+                )
+                continue
+            log.warning(
+                "vehicle %d left GUIDED for %s: re-entering GUIDED", v.system_id, mode_name(mode)
+            )
+            try:
+                await v.commands.set_mode(int(PlaneMode.GUIDED))
+                await v.wait_until(lambda s: s.mode == PlaneMode.GUIDED, 10.0)
+                await self._apply_guided_targets()
+                if self.last_guidance is not None:
+                    await self.guide(self.last_guidance)
+                self.reentries += 1
+                log.info("vehicle %d back in GUIDED (re-entry %d)", v.system_id, self.reentries)
+            except (LinkError, TimeoutError) as exc:
+                log.warning(
+                    "vehicle %d: re-entering GUIDED failed: %s; will retry", v.system_id, exc
+                )
+                await asyncio.sleep(1.0)
+                if v.state.mode != PlaneMode.GUIDED:
+                    self._left_guided.set()
+
+    async def shutdown(self) -> None:
+        self._want_guided = False
+        mode = PlaneMode.RTL if self.config.on_exit is OnExit.RTL else PlaneMode.LOITER
+        if not self.in_control:
+            log.info(
+                "vehicle %d: not in our control; leaving it in %s",
+                self.vehicle.system_id,
+                mode_name(self.vehicle.state.mode),
+            )
+            return
+        await self.vehicle.commands.set_mode(int(mode))
+        log.info("vehicle %d: mission over, %s", self.vehicle.system_id, mode.name)

@@ -1,0 +1,202 @@
+"""The autopilot-strategy interface: what the GCS service asks of any autopilot family.
+
+The service never sends MAVLink itself; it holds one `AutopilotStrategy` per
+vehicle and calls:
+
+    async with make_strategy(vehicle_config, vehicle) as ap:   # link.autopilots
+        report = await ap.start()          # any state -> guided flight; StartupReport
+        radius = ap.planner_turn_radius_m  # R_min to plan this vehicle with
+        ap.request(Guidance(course_deg=87.0, lookahead_xy_m=(1200.0, 900.0)))
+        ...                                # (non-blocking, latest request wins)
+        await ap.shutdown()                # LOITER or RTL per config
+
+`request()` is what a planning loop should use: it never blocks, and a
+background task sends only the newest guidance (a slow or lossy link coalesces
+requests instead of queueing stale ones). `guide()` is the awaitable form.
+
+Entering the strategy's context starts its supervision task: if the vehicle
+leaves the guided mode after `start()` (an operator's mode change, a
+failsafe), the strategy re-enters it and re-applies speed, altitude and the
+last course, or, when configured to yield (`yield_on_mode_change`), stops
+commanding that vehicle (`in_control` becomes False). Both are logged.
+
+A second family (PX4 offboard or guided course via MAVSDK or raw MAVLink) is a
+new subclass registered in `link.autopilots.STRATEGIES`; the service does not
+change.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from types import TracebackType
+from typing import ClassVar, Self
+
+from link.config import Guidance as GuidanceMode
+from link.config import VehicleConfig
+from link.errors import LinkError
+from link.tasks import TaskScope
+from link.turning import TurnMeasurement
+from link.vehicle import Vehicle
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Guidance:
+    """One guidance request from the planner for one vehicle."""
+
+    course_deg: float
+    """Commanded course over ground, compass degrees."""
+    lookahead_xy_m: tuple[float, float] | None = None
+    """A point on the planned path `lookahead_s` ahead (local metres), for reposition guidance."""
+
+
+@dataclass(frozen=True)
+class StartupStep:
+    """One line of a startup transcript."""
+
+    step: str
+    """What was done or reached, e.g. `arm`, `takeoff-climb`, `guided`."""
+    vehicle_time_s: float
+    """The vehicle's clock when the step completed, seconds since its boot."""
+    host_elapsed_s: float
+    """Host seconds since start() began."""
+    mode: int | None
+    mode_name: str
+    armed: bool
+    alt_m: float
+    """Altitude above home, metres."""
+    airspeed_mps: float
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class StartupReport:
+    """What start() did, step by step, and the turn radius it settled on."""
+
+    system_id: int
+    steps: tuple[StartupStep, ...]
+    turn: TurnMeasurement | None
+    """The calibration turn, if one was flown and completed."""
+    planner_turn_radius_m: float
+    ideal_turn_radius_m: float
+
+    def transcript(self) -> str:
+        """The steps as aligned text lines (for notes and logs)."""
+        lines = [
+            f"vehicle {self.system_id} startup:",
+            f"{'step':<18} {'t_vehicle_s':>11} {'t_host_s':>8} {'mode':<9} {'armed':<5} "
+            f"{'alt_m':>7} {'airspeed':>8}  detail",
+        ]
+        for s in self.steps:
+            lines.append(
+                f"{s.step:<18} {s.vehicle_time_s:>11.1f} {s.host_elapsed_s:>8.2f} "
+                f"{s.mode_name:<9} {s.armed!s:<5} {s.alt_m:>7.1f} "
+                f"{s.airspeed_mps:>8.1f}  {s.detail}"
+            )
+        lines.append(
+            f"planner turn radius {self.planner_turn_radius_m:.0f} m "
+            f"(ideal V^2/(g tan bank) {self.ideal_turn_radius_m:.0f} m)"
+        )
+        return "\n".join(lines)
+
+
+class AutopilotStrategy(ABC):
+    """Brings one vehicle into guided flight, steers it, supervises it, lets it go."""
+
+    name: ClassVar[str]
+    """The `vehicles[].autopilot` value this strategy serves."""
+
+    def __init__(self, config: VehicleConfig, vehicle: Vehicle) -> None:
+        self.config = config
+        self.vehicle = vehicle
+        self.measured_turn: TurnMeasurement | None = None
+        self.in_control = True
+        """False once the strategy has yielded the vehicle to someone else."""
+        self.last_guidance: Guidance | None = None
+        self._scope = TaskScope()
+        self._pending: Guidance | None = None
+        self._wake = asyncio.Event()
+
+    @property
+    def measured_turn_radius_m(self) -> float | None:
+        """Effective radius measured by the calibration turn (None if not flown)."""
+        return None if self.measured_turn is None else self.measured_turn.effective_radius_m
+
+    @property
+    def planner_turn_radius_m(self) -> float:
+        """The R_min the planner should use for this vehicle (see link.config)."""
+        return self.config.planner_turn_radius_m(self.measured_turn_radius_m)
+
+    async def __aenter__(self) -> Self:
+        await self._scope.__aenter__()
+        self._scope.start(self._steer_loop(), name=f"steer-{self.vehicle.system_id}")
+        self._scope.start(self.supervise(), name=f"supervise-{self.vehicle.system_id}")
+        return self
+
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        await self._scope.__aexit__(exc_type, exc, tb)
+
+    def request(self, guidance: Guidance) -> None:
+        """Queue guidance without waiting; only the newest pending request is sent."""
+        self._pending = guidance
+        self._wake.set()
+
+    async def guide(self, guidance: Guidance) -> None:
+        """Send one guidance request now, by the configured method."""
+        if not self.in_control:
+            return
+        self.last_guidance = guidance
+        if self.config.guidance is GuidanceMode.REPOSITION:
+            point = guidance.lookahead_xy_m or self._project(guidance.course_deg)
+            await self.command_point(*point)
+        else:
+            await self.command_course(guidance.course_deg)
+
+    def _project(self, course_deg: float) -> tuple[float, float]:
+        """A point `lookahead_s` ahead of the vehicle along `course_deg` (no path given)."""
+        s = self.vehicle.state
+        d = self.config.speed_mps * self.config.lookahead_s
+        c = math.radians(course_deg)
+        return s.x_m + d * math.sin(c), s.y_m + d * math.cos(c)
+
+    async def _steer_loop(self) -> None:
+        while True:
+            await self._wake.wait()
+            self._wake.clear()
+            g, self._pending = self._pending, None
+            if g is None:
+                continue
+            try:
+                await self.guide(g)
+            except LinkError as exc:
+                log.warning("vehicle %d: guidance not applied: %s", self.vehicle.system_id, exc)
+
+    @abstractmethod
+    async def start(self) -> StartupReport:
+        """From any state to guided flight at the configured speed and altitude."""
+
+    @abstractmethod
+    async def command_course(self, course_deg: float) -> None:
+        """Fly this course over ground (compass degrees) until told otherwise."""
+
+    @abstractmethod
+    async def command_point(self, x_m: float, y_m: float) -> None:
+        """Fly toward this local point (the look-ahead fallback)."""
+
+    @abstractmethod
+    async def supervise(self) -> None:
+        """Runs for the strategy's lifetime: keep (or yield) control after start()."""
+
+    @abstractmethod
+    async def shutdown(self) -> None:
+        """End of mission: hand the vehicle to its configured exit mode."""
