@@ -8,12 +8,12 @@ services:
     entrypoint: ["uavplan-mock"]
     command:
       - --scenario
-      - /app/configs/scenarios/scenario-1.yaml
+      - /app/configs/scenarios/scenario-2.yaml
       - --speedup
       - "20"
       - --base-port
       - "5760"
-      - --host
+      - --bind
       - 0.0.0.0
     expose:
       - "5760"

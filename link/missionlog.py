@@ -34,6 +34,9 @@ DB_NAME = "mission.sqlite"
 
 SCHEMA_VERSION = 1
 
+RESUMABLE = ("running", "stopped")
+"""Statuses of a mission that a GCS started on the same log directory continues."""
+
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (
     key TEXT PRIMARY KEY,
@@ -190,8 +193,9 @@ class MissionLog:
     ) -> MissionLog:
         """Open (creating if needed) `log_dir/mission.sqlite`.
 
-        Resumes the newest mission if it is still 'running' and has the same name;
-        otherwise starts a new mission row.
+        Resumes the newest mission if it has the same name and did not reach its end
+        (status 'running' after a crash, 'stopped' after a signal); otherwise starts
+        a new mission row.
         """
         log_dir.mkdir(parents=True, exist_ok=True)
         conn = sqlite3.connect(log_dir / DB_NAME, isolation_level=None)
@@ -207,10 +211,11 @@ class MissionLog:
         ).fetchone()
         now = wall()
         conn.execute("BEGIN")
-        if row is not None and row[2] == "running" and row[1] == name:
+        if row is not None and row[2] in RESUMABLE and row[1] == name:
             mission_id = int(row[0])
             conn.execute(
-                "UPDATE missions SET starts = starts + 1, updated_wall_s = ? WHERE id = ?",
+                "UPDATE missions SET starts = starts + 1, status = 'running', updated_wall_s = ?"
+                " WHERE id = ?",
                 (now, mission_id),
             )
             resumed = True

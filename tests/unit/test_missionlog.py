@@ -70,6 +70,16 @@ def test_a_finished_mission_is_not_resumed(tmp_path: Path) -> None:
     assert missions[0].summary == {"mean_information": 1.5}
 
 
+def test_a_stopped_mission_is_resumed(tmp_path: Path) -> None:
+    with _open(tmp_path) as log:
+        log.checkpoint(100.0)
+        log.finish("stopped", {"mean_information": 1.5})
+    with _open(tmp_path) as log:
+        assert log.resumed
+        assert log.elapsed_s == 100.0
+        assert log.mission().status == "running"
+
+
 def test_a_different_mission_in_the_same_directory_starts_afresh(tmp_path: Path) -> None:
     with _open(tmp_path, "scenario-1") as log:
         log.checkpoint(10.0)

@@ -1,0 +1,128 @@
+"""`uavplan-gcs --fleet FLEET.yaml [--duration S] [--log-dir DIR]`: fly a mission.
+
+Exit status (DESIGN §5): 0 the mission ended (its duration reached, or stopped
+cleanly by SIGINT/SIGTERM); 2 bad input, with one line on stderr naming what to
+fix; 1 anything else (a vehicle that cannot be brought up, a lost link at start).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NoReturn
+
+from link.config import load_fleet
+from link.errors import ConfigError, ConnectionStringError, LinkError
+from planner.errors import PlannerError, ScenarioError
+from planner.scenario import load_scenario
+
+PROG = "uavplan-gcs"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        print(f"{PROG}: error: {message} (see {PROG} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog=PROG,
+        description="Ground-control service: plans the fleet's mission and flies it over MAVLink.",
+    )
+    p.add_argument("--fleet", type=Path, required=True, metavar="FLEET.yaml", help="DESIGN §6")
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="end the mission at mission time S seconds (default: the scenario's duration_s)",
+    )
+    p.add_argument(
+        "--log-dir",
+        type=Path,
+        default=Path("logs"),
+        metavar="DIR",
+        help="mission record, .tlogs, trace, summary and figures (default ./logs); "
+        "an unfinished mission found there is resumed",
+    )
+    p.add_argument(
+        "--progress",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="mission seconds between progress lines (default 60)",
+    )
+    p.add_argument("--no-figures", action="store_true", help="do not draw figures at the end")
+    p.add_argument("-v", "--verbose", action="count", default=0)
+    return p
+
+
+def _bad(reason: str) -> int:
+    print(f"{PROG}: error: {reason}", file=sys.stderr)
+    return 2
+
+
+async def _fly(args: argparse.Namespace) -> int:
+    from link.service import GcsOptions, GcsService  # heavy imports after argument checks
+
+    fleet = load_fleet(args.fleet)
+    scenario = load_scenario(fleet.mission)
+    if args.duration is not None and args.duration <= 0:
+        return _bad(f"--duration must be positive, got {args.duration:g}")
+    options = GcsOptions(
+        log_dir=args.log_dir,
+        duration_s=args.duration,
+        progress_every_s=args.progress,
+        figures=not args.no_figures,
+    )
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        async with GcsService(
+            fleet, scenario, options, fleet_path=args.fleet, out=sys.stdout
+        ) as gcs:
+            await gcs.run(stop)
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.WARNING - 10 * min(args.verbose, 2),
+        format=f"{PROG}: %(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return asyncio.run(_fly(args))
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:  # translated at the boundary: one line, never a traceback
+        err = _leaf(exc)
+        if isinstance(err, (ConfigError, ConnectionStringError, ScenarioError)):
+            return _bad(str(err))
+        if isinstance(err, PlannerError):
+            return _bad(f"{args.fleet}: planner settings: {err}")
+        if isinstance(err, (LinkError, OSError, TimeoutError)):
+            print(f"{PROG}: {err or type(err).__name__}", file=sys.stderr)
+            return 1
+        raise
+
+
+def _leaf(exc: BaseException) -> BaseException:
+    """The first non-group exception inside (nested) exception groups from TaskGroups."""
+    while isinstance(exc, BaseExceptionGroup) and exc.exceptions:
+        exc = exc.exceptions[0]
+    return exc
+
+
+if __name__ == "__main__":
+    sys.exit(main())
