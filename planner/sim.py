@@ -17,6 +17,7 @@ measurements). Physics runs at `physics_dt_s` <= 0.1 s, a divisor of `step_s`.
 from __future__ import annotations
 
 import importlib
+import inspect
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -103,11 +104,16 @@ def _default_planner(config: Any) -> PlannerLike:
 
 def _default_follower() -> Follower:
     course_command = importlib.import_module("planner.guidance").course_command
+    params = inspect.signature(course_command).parameters
+    hint = next((p for p in ("progress_hint_m", "progress_m", "s_hint_m") if p in params), None)
 
     def follow(
         path: Any, x: float, y: float, theta: float, speed: float, progress: float
     ) -> tuple[float, float]:
-        course, prog = course_command(path, x, y, theta, speed, progress_hint_m=progress)
+        if hint is None:
+            course, prog = course_command(path, x, y, theta, speed)
+        else:
+            course, prog = course_command(path, x, y, theta, speed, **{hint: progress})
         return float(course), float(prog)
 
     return follow
