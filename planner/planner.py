@@ -1,0 +1,743 @@
+"""The online planner (paper, Figure 4 and the appendix algorithm): one `Planner.step` per period.
+
+Each step, for the alive vehicles and active targets of a `World`:
+
+1. world: infer visits from positions (a vehicle inside a target's disk is
+   visiting it), vehicle losses and pop-ups (reported in `PlanResult.events`);
+2. etas: exit headings (planner.exits) and ETA_ij = safe path length / V
+   (planner.avoid, detours included; inf = no safe path);
+3. reward: eq 8 / gain + eq 14 + eq 15 (planner.reward), rule-3 locks;
+4. assign: rectangular assignment (planner.assign);
+5. rules: rule 2 (longer horizon), rule 3 (ping-pong), backup rounds for
+   N > K, rules 1 and 4 (holds, only where `rules.hold_is_safe`);
+6. headings: a `Decision` per vehicle with its safe path.
+
+Safety: a Decision's path always comes from planner.avoid (clear of the
+zones); a vehicle with no safe path to any target loiters on a safe circle
+(`avoid.safe_loiter`), else keeps its previous safe path, else escapes; a
+hold is a bare course only where the straight run and a turning circle at its
+end are clear. A new path is also checked with `min_clearance_m` before it is
+emitted.
+
+The planner is stateful across calls (assignments, visits, rule memory) but
+deterministic; timings use the injected clock (STYLE 5).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner import rules as R
+from planner.assign import assign, assign_rounds
+from planner.errors import PlannerError
+from planner.exits import distance_order, exit_headings
+from planner.reward import (
+    OBJECTIVES,
+    eta_max_s,
+    greedy_choice,
+    greedy_scores,
+    reward_matrix,
+)
+from planner.world import World
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+
+STAGES = ("world", "etas", "reward", "assign", "rules", "headings", "total")
+
+
+# --- configuration -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Planner settings; scenario files override them with `planner:` (from_overrides)."""
+
+    objective: str = "gain"
+    """Reward: 'paper' (eq 8 as printed), 'gain' (information added on arrival) or 'greedy'."""
+    switch_penalty: float = 0.1
+    """Eq 15 penalty for changing a vehicle's assignment, eq-14 units (range 2)."""
+    revisit_penalty: bool = True
+    """Eq 15: ETA := max ETA for a target the same vehicle visited less than tau_j ago."""
+    backup_rounds: bool = True
+    """N > K: place the extra vehicles in further re-priced rounds (else they loiter)."""
+    greedy_eta_floor_s: float = 1.0
+    """Greedy baseline: ETA floor when dividing gain by ETA, seconds."""
+    margin_m: float | None = None
+    """Extra clearance passed to planner.avoid (None = its default, the R_min inflation)."""
+    rules: R.RuleSet = field(default_factory=R.RuleSet)
+    """Rules 1-4 switches and parameters."""
+
+    def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise PlannerError(
+                f"planner objective {self.objective!r}: use one of {', '.join(OBJECTIVES)}"
+            )
+        for name in ("switch_penalty", "greedy_eta_floor_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise PlannerError(f"planner {name}: must be a number")
+            if v < 0:
+                raise PlannerError(f"planner {name}: must be >= 0")
+        if self.greedy_eta_floor_s <= 0:
+            raise PlannerError("planner greedy_eta_floor_s: must be > 0")
+        for name in ("revisit_penalty", "backup_rounds"):
+            if not isinstance(getattr(self, name), bool):
+                raise PlannerError(f"planner {name}: must be true or false")
+        if self.margin_m is not None and (
+            isinstance(self.margin_m, bool)
+            or not isinstance(self.margin_m, int | float)
+            or not math.isfinite(self.margin_m)
+            or self.margin_m < 0
+        ):
+            raise PlannerError("planner margin_m: must be a number >= 0 or null")
+        if not isinstance(self.rules, R.RuleSet):
+            raise PlannerError("planner rules: must be a RuleSet")
+
+    @staticmethod
+    def from_overrides(overrides: Mapping[str, Any] | None) -> PlannerConfig:
+        """Build from a scenario's `planner:` mapping; raise PlannerError on unknown keys/values.
+
+        Rule settings may be given flat (`rule3: false`, `horizon_s: 60`) or
+        nested under `rules:`.
+        """
+        if overrides is None:
+            return PlannerConfig()
+        if not isinstance(overrides, Mapping):
+            raise PlannerError("planner: overrides must be a mapping")
+        top = {f.name for f in fields(PlannerConfig)} - {"rules"}
+        rule_keys = {f.name for f in fields(R.RuleSet)}
+        kw: dict[str, Any] = {}
+        rule_kw: dict[str, Any] = {}
+        for key, value in overrides.items():
+            if key == "rules":
+                if not isinstance(value, Mapping):
+                    raise PlannerError("planner rules: must be a mapping")
+                for rk, rv in value.items():
+                    if rk not in rule_keys:
+                        known = ", ".join(sorted(rule_keys))
+                        raise PlannerError(f"planner rules: unknown key {rk!r} (known: {known})")
+                    rule_kw[rk] = rv
+            elif key in rule_keys:
+                rule_kw[key] = value
+            elif key in top:
+                kw[key] = value
+            else:
+                known = ", ".join(sorted(top | rule_keys | {"rules"}))
+                raise PlannerError(f"planner: unknown key {key!r} (known: {known})")
+        return PlannerConfig(rules=R.RuleSet(**rule_kw), **kw)
+
+
+# --- results ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What one vehicle should do until the next planning step."""
+
+    vehicle_id: int
+    target_id: int | None
+    """The target it is assigned to (also while holding a heading), None when loitering."""
+    path: Any
+    """A planner.avoid.SafePath to follow (clear of the zones), or None: hold course_rad."""
+    course_rad: float
+    """Course to fly now, radians CCW from east (the path's, or the held heading)."""
+    mode: str
+    """'target', 'hold' (rules 1/4), 'loiter', 'previous' (keep the last safe path), 'escape'."""
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The output of one planning step."""
+
+    t_s: float
+    decisions: tuple[Decision, ...]
+    timings_ms: dict[str, float]
+    """Per stage: world, etas, reward, assign, rules, headings, total (milliseconds)."""
+    events: tuple[str, ...]
+    """What changed since the last step: 'lost 2', 'popup 7', 'visit 1->3', 'pingpong 1,2'."""
+
+
+# --- the geometry the planner needs from planner.avoid / planner.guidance ---------------
+
+
+class PathOracle(Protocol):
+    """The safe-path services of planner.avoid (P1) and the course of planner.guidance."""
+
+    def lengths(self, starts: F64, r_min: F64, goals_xy: F64, goal_th: F64, zones: F64) -> F64: ...
+    def path(
+        self,
+        start: tuple[float, float, float],
+        r_min: float,
+        goal_xy: tuple[float, float],
+        goal_th: float,
+        zones: F64,
+    ) -> Any: ...
+    def loiter(self, pose: tuple[float, float, float], r_min: float, zones: F64) -> Any: ...
+    def course(self, path: Any, x: float, y: float, theta: float, speed: float) -> float: ...
+
+
+class AvoidOracle:
+    """PathOracle backed by planner.avoid and planner.guidance (imported on first use)."""
+
+    def __init__(self, margin_m: float | None = None) -> None:
+        self._avoid = importlib.import_module("planner.avoid")
+        self._guidance = importlib.import_module("planner.guidance")
+        self._margin = margin_m
+
+    def lengths(self, starts: F64, r_min: F64, goals_xy: F64, goal_th: F64, zones: F64) -> F64:
+        out = self._avoid.safe_path_lengths(
+            starts, r_min, goals_xy, goal_th, zones, margin_m=self._margin
+        )
+        return np.asarray(out, dtype=np.float64)
+
+    def path(
+        self,
+        start: tuple[float, float, float],
+        r_min: float,
+        goal_xy: tuple[float, float],
+        goal_th: float,
+        zones: F64,
+    ) -> Any:
+        return self._avoid.safe_path(start, r_min, goal_xy, goal_th, zones, margin_m=self._margin)
+
+    def loiter(self, pose: tuple[float, float, float], r_min: float, zones: F64) -> Any:
+        return self._avoid.safe_loiter(pose, r_min, zones)
+
+    def course(self, path: Any, x: float, y: float, theta: float, speed: float) -> float:
+        c, _ = self._guidance.course_command(path, x, y, theta, speed)
+        return float(c)
+
+
+# --- per-vehicle memory ----------------------------------------------------------------
+
+
+@dataclass
+class _Memory:
+    target: int = -1
+    """Current assignment (target id), -1 none."""
+    inside: int = -1
+    """Target the vehicle is inside now, -1 none."""
+    recent: int = -1
+    """Target it is inside or last left, -1 none."""
+    exit_s: float = math.nan
+    """When it left `recent` (NaN while inside / never)."""
+    hold_course: float | None = None
+    """Heading being held (rules 1/4), None when not holding."""
+    path: Any = None
+    """Last safe path issued."""
+    path_key: tuple[int, float, float, float] | None = None
+    """(target id, goal x, goal y, goal heading) the path was built for."""
+    path_t_s: float = 0.0
+    """When `path` was issued."""
+
+
+@dataclass(frozen=True)
+class _Snapshot:
+    """The arrays of one step (alive vehicles x active targets)."""
+
+    vid: I64
+    x: F64
+    y: F64
+    th: F64
+    v: F64
+    rmin: F64
+    tid: I64
+    txy: F64
+    trad: F64
+    info: F64
+    tau: F64
+    t_last: F64
+    appears: F64
+    zones: F64
+
+
+class Planner:
+    """Stateful online planner; `step(world)` every planning period and on events."""
+
+    def __init__(
+        self,
+        config: PlannerConfig | None = None,
+        *,
+        oracle: PathOracle | None = None,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        self.config = config if config is not None else PlannerConfig()
+        self._oracle_given = oracle
+        self._oracle: PathOracle | None = oracle
+        self._clock = clock
+        self._mem: dict[int, _Memory] = {}
+        self._known_targets: set[int] | None = None
+        self._visit_t: dict[int, dict[int, float]] = {}
+        self._vrow: dict[int, int] = {}
+        self._tcol: dict[int, int] = {}
+        self._visit_mat = np.full((0, 0), np.nan)
+        self._order_key: bytes | None = None
+        self._order: I64 = np.zeros((0, 0), dtype=np.int64)
+        self._pingpong = R.EMPTY_PINGPONG
+        self._locks: list[R.Lock] = []
+
+    @property
+    def oracle(self) -> PathOracle:
+        if self._oracle is None:
+            self._oracle = AvoidOracle(self.config.margin_m)
+        return self._oracle
+
+    # -- public -------------------------------------------------------------------------
+
+    def step(self, world: World) -> PlanResult:
+        clock = self._clock
+        marks = [clock()]
+        events: list[str] = []
+        snap = self._snapshot(world)
+        t = float(world.t_s)
+        self._track_fleet(snap, events)
+        inside = self._track_visits(snap, t, events)
+        marks.append(clock())
+
+        eta, goal_th = self._etas(snap)
+        marks.append(clock())
+
+        n, k = eta.shape
+        cfg = self.config
+        prev_col = self._prev_cols(snap)
+        recent = self._recent_matrix(snap, t)
+        emax = eta_max_s(world.region.width_m, world.region.height_m, snap.v)
+        rows = {int(v): i for i, v in enumerate(snap.vid)}
+        cols = {int(j): c for c, j in enumerate(snap.tid)}
+        self._locks = [lk for lk in self._locks if lk.until_s > t]
+
+        def rmat(t_eval: float, t_last: F64, sel: I64 | None = None) -> F64:
+            e = eta if sel is None else eta[sel]
+            return reward_matrix(
+                cfg.objective,
+                e,
+                info=snap.info,
+                tau_s=snap.tau,
+                t_last_s=t_last,
+                appears_s=snap.appears,
+                t_s=t_eval,
+                eta_max=emax if sel is None else emax[sel],
+                prev_col=prev_col if sel is None else prev_col[sel],
+                recent=recent if sel is None else recent[sel],
+                switch_weight=cfg.switch_penalty,
+                revisit=cfg.revisit_penalty,
+            )
+
+        greedy = cfg.objective == "greedy"
+        rew = np.zeros((n, k))
+        if k and n:
+            if greedy:
+                rew = greedy_scores(
+                    eta,
+                    info=snap.info,
+                    tau_s=snap.tau,
+                    t_last_s=snap.t_last,
+                    t_s=t,
+                    eta_floor_s=cfg.greedy_eta_floor_s,
+                )
+            else:
+                rew = R.apply_locks(rmat(t, snap.t_last), rows, cols, self._locks)
+        marks.append(clock())
+
+        if not (k and n):
+            choice = np.full(n, -1, dtype=np.int64)
+        elif greedy:
+            choice = greedy_choice(rew)
+        else:
+            choice = assign(rew)
+        marks.append(clock())
+
+        if k and n and not greedy:
+            choice = self._rule2(choice, prev_col, rew, rmat, t, rows, cols, snap.t_last)
+            choice = self._rule3(choice, prev_col, rew, snap, t, events)
+            if cfg.backup_rounds and (choice < 0).any():
+                choice = self._backups(choice, eta, snap, t, rmat)
+        hold = self._holds(choice, snap, t, inside)
+        marks.append(clock())
+
+        decisions = self._decide(choice, hold, goal_th, snap, t)
+        marks.append(clock())
+
+        timings = {name: (marks[i + 1] - marks[i]) * 1000.0 for i, name in enumerate(STAGES[:-1])}
+        timings["total"] = (marks[-1] - marks[0]) * 1000.0
+        return PlanResult(t_s=t, decisions=decisions, timings_ms=timings, events=tuple(events))
+
+    # -- world ---------------------------------------------------------------------------
+
+    @staticmethod
+    def _snapshot(world: World) -> _Snapshot:
+        vs = world.alive_vehicles()
+        ts = world.active_targets()
+        f = np.float64
+
+        def va(name: str) -> F64:
+            return np.fromiter((getattr(v, name) for v in vs), dtype=f, count=len(vs))
+
+        def ta(name: str) -> F64:
+            return np.fromiter((getattr(x, name) for x in ts), dtype=f, count=len(ts))
+
+        t_last = np.fromiter(
+            (math.nan if x.last_visit_s is None else x.last_visit_s for x in ts),
+            dtype=f,
+            count=len(ts),
+        )
+        return _Snapshot(
+            vid=np.fromiter((v.id for v in vs), dtype=np.int64, count=len(vs)),
+            x=va("x_m"),
+            y=va("y_m"),
+            th=va("theta_rad"),
+            v=va("speed_mps"),
+            rmin=np.fromiter((v.r_min_m for v in vs), dtype=f, count=len(vs)),
+            tid=np.fromiter((x.id for x in ts), dtype=np.int64, count=len(ts)),
+            txy=np.stack([ta("x_m"), ta("y_m")], axis=1).reshape(-1, 2),
+            trad=ta("radius_m"),
+            info=ta("info"),
+            tau=ta("tau_s"),
+            t_last=t_last,
+            appears=ta("appears_s"),
+            zones=world.zone_array,
+        )
+
+    def _track_fleet(self, snap: _Snapshot, events: list[str]) -> None:
+        alive = {int(v) for v in snap.vid}
+        for vid in sorted(set(self._mem) - alive):
+            events.append(f"lost {vid}")
+            del self._mem[vid]
+            self._locks = [lk for lk in self._locks if lk.vehicle_id != vid]
+        for vid in alive:
+            self._mem.setdefault(vid, _Memory())
+        active = {int(j) for j in snap.tid}
+        if self._known_targets is not None:
+            events.extend(f"popup {j}" for j in sorted(active - self._known_targets))
+        self._known_targets = (
+            active if self._known_targets is None else self._known_targets | active
+        )
+
+    def _track_visits(self, snap: _Snapshot, t: float, events: list[str]) -> NDArray[np.bool_]:
+        """Who is inside which target now; updates exits, per-vehicle visit times, t_last."""
+        n, k = snap.vid.size, snap.tid.size
+        if n == 0 or k == 0:
+            for vid in snap.vid:
+                m = self._mem[int(vid)]
+                if m.inside >= 0:
+                    m.inside, m.exit_s = -1, t
+            return np.zeros((n, k), dtype=bool)
+        d = np.hypot(snap.x[:, None] - snap.txy[None, :, 0], snap.y[:, None] - snap.txy[None, :, 1])
+        inside = d <= snap.trad[None, :]
+        # A visit refreshes the target now (the world's last_visit_s may lag a step).
+        seen = inside.any(axis=0)
+        snap.t_last[seen] = t
+        self._store_visits(snap, inside, t)
+        any_in = np.asarray(inside.any(axis=1), dtype=bool)
+        first = np.argmax(inside, axis=1)
+        for i, vid in enumerate(snap.vid.tolist()):
+            m = self._mem[vid]
+            now = -1
+            if any_in[i]:
+                col_assigned = self._tcol_of(snap, m.target)
+                now = (
+                    m.target
+                    if col_assigned is not None and inside[i, col_assigned]
+                    else int(snap.tid[first[i]])
+                )
+            if now != m.inside:
+                if m.inside >= 0:
+                    m.recent, m.exit_s = m.inside, t
+                if now >= 0:
+                    m.recent, m.exit_s = now, math.nan
+                    events.append(f"visit {vid}->{now}")
+                    self._locks = [
+                        lk
+                        for lk in self._locks
+                        if not (lk.vehicle_id == vid and lk.target_id == now)
+                    ]
+                m.inside = now
+        return inside
+
+    @staticmethod
+    def _tcol_of(snap: _Snapshot, target_id: int) -> int | None:
+        if target_id < 0:
+            return None
+        hit = np.flatnonzero(snap.tid == target_id)
+        return int(hit[0]) if hit.size else None
+
+    def _indices(self, snap: _Snapshot) -> tuple[I64, I64]:
+        """Rows/cols of the persistent per-vehicle visit matrix for this snapshot."""
+        for vid in snap.vid.tolist():
+            self._vrow.setdefault(vid, len(self._vrow))
+        for tid in snap.tid.tolist():
+            self._tcol.setdefault(tid, len(self._tcol))
+        r, c = len(self._vrow), len(self._tcol)
+        if self._visit_mat.shape != (r, c):
+            grown = np.full((r, c), np.nan)
+            a, b = self._visit_mat.shape
+            grown[:a, :b] = self._visit_mat
+            self._visit_mat = grown
+        rows = np.fromiter((self._vrow[v] for v in snap.vid.tolist()), np.int64, snap.vid.size)
+        cols = np.fromiter((self._tcol[j] for j in snap.tid.tolist()), np.int64, snap.tid.size)
+        return rows, cols
+
+    def _store_visits(self, snap: _Snapshot, inside: NDArray[np.bool_], t: float) -> None:
+        rows, cols = self._indices(snap)
+        ii, jj = np.nonzero(inside)
+        self._visit_mat[rows[ii], cols[jj]] = t
+
+    def _recent_matrix(self, snap: _Snapshot, t: float) -> NDArray[np.bool_]:
+        """(N, K) True where the same vehicle visited the target less than tau_j ago."""
+        rows, cols = self._indices(snap)
+        vt = self._visit_mat[np.ix_(rows, cols)]
+        with np.errstate(invalid="ignore"):
+            return np.asarray((t - vt) < snap.tau[None, :])
+
+    def _prev_cols(self, snap: _Snapshot) -> I64:
+        col = {int(j): c for c, j in enumerate(snap.tid)}
+        return np.fromiter(
+            (col.get(self._mem[v].target, -1) for v in snap.vid.tolist()), np.int64, snap.vid.size
+        )
+
+    # -- ETAs ----------------------------------------------------------------------------
+
+    def _etas(self, snap: _Snapshot) -> tuple[F64, F64]:
+        n, k = snap.vid.size, snap.tid.size
+        if n == 0 or k == 0:
+            return np.zeros((n, k)), np.zeros((n, k))
+        key = snap.txy.tobytes()
+        if key != self._order_key:
+            self._order = distance_order(snap.txy)
+            self._order_key = key
+        taken = np.zeros(k, dtype=bool)
+        prev = self._prev_cols(snap)
+        taken[prev[prev >= 0]] = True
+        goal_th = exit_headings(snap.txy, self._order, taken, np.stack([snap.x, snap.y], axis=1))
+        starts = np.stack([snap.x, snap.y, snap.th], axis=1)
+        lengths = self.oracle.lengths(starts, snap.rmin, snap.txy, goal_th, snap.zones)
+        eta = lengths / np.maximum(snap.v, 1e-9)[:, None]
+        return np.asarray(eta, dtype=np.float64), goal_th
+
+    # -- rules -----------------------------------------------------------------------------
+
+    def _rule2(
+        self,
+        choice: I64,
+        prev_col: I64,
+        rew: F64,
+        rmat: Callable[[float, F64], F64],
+        t: float,
+        rows: Mapping[int, int],
+        cols: Mapping[int, int],
+        t_last: F64,
+    ) -> I64:
+        rs = self.config.rules
+        if not rs.rule2:
+            return choice
+        n = choice.size
+        ok_prev = prev_col >= 0
+        keepable = np.zeros(n, dtype=bool)
+        keepable[ok_prev] = np.isfinite(rew[np.flatnonzero(ok_prev), prev_col[ok_prev]])
+        prev = np.where(keepable, prev_col, -1)
+        if not ((prev >= 0) & (choice != prev)).any():
+            return choice
+        long_r = R.apply_locks(rmat(t + rs.horizon_s, t_last), rows, cols, self._locks)
+        long = assign(long_r)
+        return R.rule2_confirm(prev, choice, long)
+
+    def _rule3(
+        self,
+        choice: I64,
+        prev_col: I64,
+        rew: F64,
+        snap: _Snapshot,
+        t: float,
+        events: list[str],
+    ) -> I64:
+        rs = self.config.rules
+        if not rs.rule3:
+            return choice
+        ids = snap.vid.tolist()
+        tids = snap.tid.tolist()
+        prev_map = {
+            v: (tids[c] if c >= 0 else -1) for v, c in zip(ids, prev_col.tolist(), strict=True)
+        }
+        new_map = {
+            v: (tids[c] if c >= 0 else -1) for v, c in zip(ids, choice.tolist(), strict=True)
+        }
+        self._pingpong, hits = R.rule3_update(self._pingpong, prev_map, new_map, rs.pingpong_swaps)
+        out = choice.copy()
+        for (a, b), tg in hits:
+            x, y = sorted(tg)
+            ia, ib = ids.index(a), ids.index(b)
+            cx, cy = tids.index(x), tids.index(y)
+            straight = R.pingpong_pairing(rew[np.ix_([ia, ib], [cx, cy])])
+            ta_, tb_ = (x, y) if straight else (y, x)
+            out[ia], out[ib] = tids.index(ta_), tids.index(tb_)
+            until = t + rs.pingpong_lock_s
+            self._locks = [lk for lk in self._locks if lk.vehicle_id not in (a, b)]
+            self._locks += [R.Lock(a, ta_, until), R.Lock(b, tb_, until)]
+            events.append(f"pingpong {a},{b}")
+        return out
+
+    def _backups(
+        self, choice: I64, eta: F64, snap: _Snapshot, t: float, rmat: Callable[..., F64]
+    ) -> I64:
+        """N > K: further rounds for unassigned vehicles, targets re-priced after their cover."""
+
+        def backup(free: I64, current: I64) -> F64:
+            k = snap.tid.size
+            cover = np.full(k, np.inf)
+            got = np.flatnonzero(current >= 0)
+            np.minimum.at(cover, current[got], eta[got, current[got]])
+            t_last = np.where(np.isfinite(cover), t + cover, snap.t_last)
+            return rmat(t, t_last, free)
+
+        return assign_rounds(_fixed(choice, snap.tid.size), backup)
+
+    def _holds(self, choice: I64, snap: _Snapshot, t: float, inside: NDArray[np.bool_]) -> F64:
+        rs = self.config.rules
+        n = choice.size
+        hold = np.zeros(n)
+        if n == 0 or not (rs.rule1 or rs.rule4):
+            return hold
+        tids = snap.tid
+        assigned = np.where(choice >= 0, tids[np.maximum(choice, 0)] if tids.size else -1, -1)
+        mems = [self._mem[v] for v in snap.vid.tolist()]
+        recent = np.fromiter((m.recent for m in mems), np.int64, n)
+        in_recent = np.fromiter((m.inside >= 0 and m.inside == m.recent for m in mems), bool, n)
+        since = np.fromiter((t - m.exit_s for m in mems), np.float64, n)
+        if rs.rule1:
+            hold = np.maximum(
+                hold,
+                R.rule1_hold_s(
+                    assigned, recent, in_recent, since, snap.v, snap.rmin, rs.hold_turn_radii
+                ),
+            )
+        if rs.rule4:
+            hold = np.maximum(
+                hold, R.rule4_hold_s(assigned, recent, in_recent, since, rs.reentry_s)
+            )
+        return hold
+
+    # -- decisions --------------------------------------------------------------------------
+
+    def _decide(
+        self, choice: I64, hold: F64, goal_th: F64, snap: _Snapshot, t: float
+    ) -> tuple[Decision, ...]:
+        n = choice.size
+        held = np.array([self._mem[v].hold_course for v in snap.vid.tolist()], dtype=object)
+        course_hold = np.fromiter(
+            (snap.th[i] if held[i] is None else float(held[i]) for i in range(n)), np.float64, n
+        )
+        safe = (
+            R.hold_is_safe(snap.x, snap.y, course_hold, snap.v, hold, snap.rmin, snap.zones)
+            if n
+            else np.zeros(0, dtype=bool)
+        )
+        out: list[Decision] = []
+        for i, vid in enumerate(snap.vid.tolist()):
+            m = self._mem[vid]
+            c = int(choice[i])
+            tid = int(snap.tid[c]) if c >= 0 else -1
+            if c >= 0 and hold[i] > 0.0 and safe[i]:
+                m.hold_course = float(course_hold[i])
+                m.target = tid
+                out.append(Decision(vid, tid, None, float(course_hold[i]), "hold"))
+                continue
+            m.hold_course = None
+            if c >= 0:
+                path = self._target_path(m, i, c, goal_th, snap, t)
+                if path is not None:
+                    m.target = tid
+                    pose = (float(snap.x[i]), float(snap.y[i]), float(snap.th[i]))
+                    course = self.oracle.course(path, *pose, float(snap.v[i]))
+                    out.append(Decision(vid, tid, path, course, "target"))
+                    continue
+            m.target = -1
+            out.append(self._fallback(m, i, snap, t))
+        return tuple(out)
+
+    def _target_path(
+        self, m: _Memory, i: int, c: int, goal_th: F64, snap: _Snapshot, t: float
+    ) -> Any:
+        """The safe path to target column c: the previous one if still right, else a new one."""
+        gx, gy = float(snap.txy[c, 0]), float(snap.txy[c, 1])
+        gth = float(goal_th[i, c])
+        tid = int(snap.tid[c])
+        r = float(snap.rmin[i])
+        if m.path is not None and m.path_key is not None and m.path_key[0] == tid:
+            _, kx, ky, kth = m.path_key
+            same_goal = (
+                math.hypot(kx - gx, ky - gy) <= 0.05 * r
+                and abs(math.remainder(kth - gth, 2 * math.pi)) < 1e-6
+            )
+            if same_goal and self._on_path(m, i, snap, t):
+                return m.path
+        pose = (float(snap.x[i]), float(snap.y[i]), float(snap.th[i]))
+        path = self.oracle.path(pose, r, (gx, gy), gth, snap.zones)
+        if path is None or not _clear(path, snap.zones):
+            return None
+        m.path, m.path_key, m.path_t_s = path, (tid, gx, gy, gth), t
+        return path
+
+    @staticmethod
+    def _on_path(m: _Memory, i: int, snap: _Snapshot, t: float) -> bool:
+        """The vehicle is still where the previous path expects it (within R_min / 4)."""
+        s = float(snap.v[i]) * (t - m.path_t_s)
+        length = float(m.path.length_m)
+        if s >= length:
+            return False
+        px, py, _ = m.path.pose_at(np.array([s]))
+        err = math.hypot(
+            float(np.asarray(px).ravel()[0]) - snap.x[i],
+            float(np.asarray(py).ravel()[0]) - snap.y[i],
+        )
+        return err <= 0.25 * float(snap.rmin[i])
+
+    def _fallback(self, m: _Memory, i: int, snap: _Snapshot, t: float) -> Decision:
+        """No target path: safe loiter, else the previous safe path, else escape."""
+        vid = int(snap.vid[i])
+        pose = (float(snap.x[i]), float(snap.y[i]), float(snap.th[i]))
+        loiter = self.oracle.loiter(pose, float(snap.rmin[i]), snap.zones)
+        if loiter is not None:
+            m.path, m.path_key, m.path_t_s = loiter, None, t
+            course = self.oracle.course(loiter, *pose, float(snap.v[i]))
+            return Decision(vid, None, loiter, course, "loiter")
+        if m.path is not None and float(snap.v[i]) * (t - m.path_t_s) < float(m.path.length_m):
+            course = self.oracle.course(m.path, *pose, float(snap.v[i]))
+            return Decision(vid, None, m.path, course, "previous")
+        return Decision(vid, None, None, _escape_course(pose, snap.zones), "escape")
+
+
+def _fixed(choice: I64, k: int) -> F64:
+    """A reward matrix whose assignment is exactly `choice` (the rules' round-1 result)."""
+    r = np.full((choice.size, k), -np.inf)
+    got = np.flatnonzero(choice >= 0)
+    r[got, choice[got]] = 0.0
+    return r
+
+
+def _clear(path: Any, zones: F64) -> bool:
+    """Defence in depth: a new path must not touch any zone."""
+    if zones.shape[0] == 0:
+        return True
+    return bool(float(path.min_clearance_m(zones)) >= 0.0)
+
+
+def _escape_course(pose: tuple[float, float, float], zones: F64) -> float:
+    """Straight away from the nearest zone's centre (or keep the course without zones)."""
+    x, y, th = pose
+    if zones.shape[0] == 0:
+        return th
+    d = np.hypot(zones[:, 0] - x, zones[:, 1] - y) - zones[:, 2]
+    j = int(np.argmin(d))
+    return float(math.atan2(y - zones[j, 1], x - zones[j, 0]))
+
+
+__all__ = ["STAGES", "Decision", "PathOracle", "PlanResult", "Planner", "PlannerConfig"]

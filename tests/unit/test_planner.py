@@ -1,0 +1,315 @@
+"""Planner.step: N < K, N = K, N > K, losses, pop-ups, infeasible pairs, holds, timings.
+
+The logic tests use a small fake at the geometry seam (`DubinsOracle`: plain
+Dubins paths, infeasible when they come within R_min of a zone) so that they
+pin the planner's decisions independently of planner.avoid; the safety test at
+the end uses the real planner.avoid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import pytest
+
+from planner.dubins import DubinsPath, dubins_lengths, shortest_path
+from planner.errors import PlannerError
+from planner.planner import STAGES, Planner, PlannerConfig
+from planner.rules import RuleSet
+from planner.world import ForbiddenZone, Region, Target, Vehicle, World
+
+REGION = Region(0.0, 0.0, 10000.0, 10000.0)
+
+
+class FakePath(DubinsPath):
+    """A Dubins path with the SafePath clearance query the planner uses."""
+
+    def min_clearance_m(self, zones: np.ndarray) -> float:
+        x, y, _ = self.sample(5.0)
+        d = np.hypot(x[:, None] - zones[None, :, 0], y[:, None] - zones[None, :, 1])
+        return float((d - zones[None, :, 2]).min())
+
+
+def fake_path(start: Any, goal: Any, r: float) -> FakePath:
+    p = shortest_path(start, goal, r)
+    return FakePath(p.start, p.r_m, p.word, p.seg_lengths_m)
+
+
+class DubinsOracle:
+    """Fake planner.avoid: Dubins paths, infeasible if any sample is within R_min of a zone."""
+
+    def __init__(self, blocked: set[tuple[int, int]] | None = None) -> None:
+        self.blocked = blocked or set()
+        self.path_calls = 0
+
+    @staticmethod
+    def _clear(path: DubinsPath, zones: np.ndarray, margin: float) -> bool:
+        if zones.shape[0] == 0:
+            return True
+        x, y, _ = path.sample(5.0)
+        d = np.hypot(x[:, None] - zones[None, :, 0], y[:, None] - zones[None, :, 1])
+        return bool((d >= zones[None, :, 2] + margin).all())
+
+    def lengths(self, starts, r_min, goals_xy, goal_th, zones):  # type: ignore[no-untyped-def]
+        n, k = starts.shape[0], goals_xy.shape[0]
+        th = np.broadcast_to(goal_th, (n, k))
+        out = dubins_lengths(
+            starts[:, 0:1],
+            starts[:, 1:2],
+            starts[:, 2:3],
+            goals_xy[None, :, 0],
+            goals_xy[None, :, 1],
+            th,
+            r_min[:, None],
+        )
+        out = np.array(out, dtype=np.float64)
+        for i in range(n):
+            for j in range(k):
+                p = shortest_path(tuple(starts[i]), (*goals_xy[j], th[i, j]), float(r_min[i]))
+                if (i, j) in self.blocked or not self._clear(p, zones, float(r_min[i])):
+                    out[i, j] = np.inf
+        return out
+
+    def path(self, start, r_min, goal_xy, goal_th, zones):  # type: ignore[no-untyped-def]
+        self.path_calls += 1
+        p = fake_path(start, (*goal_xy, goal_th), r_min)
+        return p if self._clear(p, zones, r_min) else None
+
+    def loiter(self, pose, r_min, zones):  # type: ignore[no-untyped-def]
+        p = FakePath(start=pose, r_m=r_min, word="LSL", seg_lengths_m=(2 * math.pi * r_min, 0, 0))
+        return p if self._clear(p, zones, 0.0) else None
+
+    def course(self, path: Any, x: float, y: float, theta: float, speed: float) -> float:
+        _, _, th = path.pose_at(np.array([min(2 * speed, path.length_m)]))
+        return float(np.asarray(th).ravel()[0])
+
+
+def uav(i: int, x: float, y: float, heading_rad: float = 0.0, **kw: Any) -> Vehicle:
+    return Vehicle(i, x, y, heading_rad, 25.0, 30.0, **kw)
+
+
+def tgt(j: int, x: float, y: float, **kw: Any) -> Target:
+    return Target(j, x, y, 300.0, **kw)
+
+
+def world(
+    vs: list[Vehicle], ts: list[Target], zs: list[ForbiddenZone] | None = None, t: float = 0.0
+) -> World:
+    return World(t, REGION, tuple(vs), tuple(ts), tuple(zs or ()))
+
+
+def planner(**kw: Any) -> Planner:
+    oracle = kw.pop("oracle", DubinsOracle())
+    return Planner(PlannerConfig(**kw), oracle=oracle)
+
+
+def targets_of(res: Any) -> dict[int, int | None]:
+    return {d.vehicle_id: d.target_id for d in res.decisions}
+
+
+# --- configuration -------------------------------------------------------------------
+
+
+def test_config_from_overrides_accepts_flat_and_nested_rule_keys() -> None:
+    cfg = PlannerConfig.from_overrides(
+        {"objective": "paper", "rule3": False, "rules": {"horizon_s": 60}, "switch_penalty": 0.2}
+    )
+    assert cfg.objective == "paper"
+    assert cfg.switch_penalty == 0.2
+    assert cfg.rules == RuleSet(rule3=False, horizon_s=60)
+    assert PlannerConfig.from_overrides({}) == PlannerConfig()
+    assert PlannerConfig().objective == "gain"
+
+
+@pytest.mark.parametrize(
+    ("overrides", "msg"),
+    [
+        ({"objectiv": "paper"}, "unknown key 'objectiv'"),
+        ({"objective": "best"}, "objective"),
+        ({"rules": {"rule5": True}}, "unknown key 'rule5'"),
+        ({"switch_penalty": -1}, "switch_penalty"),
+        ({"switch_penalty": "high"}, "switch_penalty"),
+        ({"rule1": 1}, "rule1"),
+        ({"rules": [1]}, "mapping"),
+    ],
+)
+def test_config_rejects_unknown_keys_and_bad_values(overrides: dict[str, Any], msg: str) -> None:
+    with pytest.raises(PlannerError, match=msg):
+        PlannerConfig.from_overrides(overrides)
+
+
+# --- N < K, N = K, N > K ---------------------------------------------------------------
+
+
+def test_fewer_uavs_than_targets_each_gets_its_own_nearby_target() -> None:
+    p = planner()
+    res = p.step(
+        world(
+            [uav(1, 1000, 1000), uav(2, 9000, 9000, math.pi)],
+            [tgt(1, 2500, 1000), tgt(2, 3000, 2500), tgt(3, 7500, 9000), tgt(4, 7000, 7500)],
+        )
+    )
+    got = targets_of(res)
+    assert got[1] in {1, 2} and got[2] in {3, 4}
+    assert all(d.mode == "target" and d.path is not None for d in res.decisions)
+
+
+def test_as_many_uavs_as_targets_is_a_perfect_matching() -> None:
+    p = planner()
+    vs = [uav(i, 1000.0 + 3000 * i, 1000.0, math.pi / 2) for i in range(1, 4)]
+    ts = [tgt(j, 1000.0 + 3000 * j, 3000.0) for j in range(1, 4)]
+    got = targets_of(p.step(world(vs, ts)))
+    assert got == {1: 1, 2: 2, 3: 3}
+
+
+def test_more_uavs_than_targets_places_every_uav_and_covers_every_target() -> None:
+    p = planner()
+    vs = [uav(i, 1000.0 * i, 1000.0, math.pi / 2) for i in range(1, 6)]
+    ts = [tgt(1, 2000, 5000), tgt(2, 4000, 5000)]
+    got = targets_of(p.step(world(vs, ts)))
+    assert all(v is not None for v in got.values())
+    assert set(got.values()) == {1, 2}
+    counts = [list(got.values()).count(j) for j in (1, 2)]
+    assert max(counts) - min(counts) <= 1  # each round gives a target one more vehicle
+
+
+def test_extra_uavs_loiter_when_backup_rounds_are_off() -> None:
+    p = planner(backup_rounds=False)
+    res = p.step(world([uav(1, 1000, 1000), uav(2, 1200, 1000)], [tgt(1, 3000, 3000)]))
+    modes = sorted(d.mode for d in res.decisions)
+    assert modes == ["loiter", "target"]
+
+
+def test_greedy_baseline_lets_two_uavs_pick_the_same_target() -> None:
+    p = planner(objective="greedy")
+    res = p.step(
+        world(
+            [uav(1, 1000, 1000), uav(2, 1000, 1300)],
+            [tgt(1, 3000, 1100), tgt(2, 9000, 9000)],
+        )
+    )
+    assert targets_of(res) == {1: 1, 2: 1}
+
+
+# --- events ------------------------------------------------------------------------
+
+
+def test_lost_uav_targets_are_reassigned() -> None:
+    p = planner()
+    vs = [uav(1, 1000, 1000, math.pi / 2), uav(2, 8000, 8000, math.pi / 2)]
+    # Target 2 was just visited (little to gain), target 1 never (full information).
+    ts = [tgt(1, 1000, 3000), tgt(2, 8000, 9000, last_visit_s=0.0)]
+    assert targets_of(p.step(world(vs, ts, t=0.0))) == {1: 1, 2: 2}
+    res = p.step(world([replace(vs[0], alive=False), vs[1]], ts, t=1.0))
+    assert "lost 1" in res.events
+    assert targets_of(res) == {2: 1}
+
+
+def test_popup_target_enters_when_it_becomes_active() -> None:
+    p = planner()
+    vs = [uav(1, 1000, 1000), uav(2, 5000, 1000)]
+    ts = [tgt(1, 1000, 4000), tgt(7, 5000, 3000, appears_s=10.0)]
+    before = p.step(world(vs, ts, t=0.0))
+    assert 7 not in targets_of(before).values()
+    after = p.step(world(vs, ts, t=10.0))
+    assert "popup 7" in after.events
+    assert 7 in targets_of(after).values()
+
+
+def test_infeasible_pairs_are_never_assigned() -> None:
+    # Vehicle row 0 cannot reach target column 0 (its obvious choice).
+    p = planner(oracle=DubinsOracle(blocked={(0, 0)}))
+    vs = [uav(1, 1000, 1000), uav(2, 8000, 8000)]
+    ts = [tgt(1, 2000, 1000), tgt(2, 5000, 5000)]
+    for t in range(3):
+        got = targets_of(p.step(world(vs, ts, t=float(t))))
+        assert got[1] != 1
+
+
+def test_uav_with_no_feasible_target_loiters_on_a_safe_circle() -> None:
+    p = planner(oracle=DubinsOracle(blocked={(0, 0)}))
+    res = p.step(world([uav(1, 1000, 1000)], [tgt(1, 4000, 1000)]))
+    (d,) = res.decisions
+    assert d.mode == "loiter" and d.target_id is None and d.path is not None
+
+
+# --- rules inside the planner ---------------------------------------------------------
+
+
+def test_rule1_holds_heading_while_crossing_its_only_target() -> None:
+    p = planner(rules=RuleSet(rule4=False))
+    res = p.step(world([uav(1, 5000, 5000, 0.3)], [tgt(1, 5050, 5000)]))
+    (d,) = res.decisions
+    assert d.mode == "hold" and d.target_id == 1 and d.path is None
+    assert d.course_rad == pytest.approx(0.3)
+
+
+def test_rule1_off_turns_back_into_the_target_instead() -> None:
+    p = planner(rules=RuleSet(rule1=False, rule4=False))
+    (d,) = p.step(world([uav(1, 5000, 5000, 0.3)], [tgt(1, 5050, 5000)])).decisions
+    assert d.mode == "target" and d.path is not None
+
+
+def test_rule4_keeps_the_heading_after_leaving_then_turns_back() -> None:
+    p = planner(rules=RuleSet(rule1=False, reentry_s=15.0))
+    inside = world([uav(1, 5000, 5000)], [tgt(1, 5100, 5000)], t=0.0)
+    p.step(inside)
+    # Left the target at t = 1; re-entry is locked until t = 16.
+    out = world([uav(1, 5450, 5000)], [tgt(1, 5100, 5000)], t=1.0)
+    assert p.step(out).decisions[0].mode == "hold"
+    later = world([uav(1, 5800, 5000)], [tgt(1, 5100, 5000)], t=17.0)
+    d = p.step(later).decisions[0]
+    assert d.mode == "target" and d.target_id == 1
+
+
+def test_hold_is_refused_when_the_straight_run_enters_a_zone() -> None:
+    zone = ForbiddenZone(1, 5600, 5000, 150)
+    p = planner(rules=RuleSet(rule4=False, hold_turn_radii=4.0))
+    (d,) = p.step(world([uav(1, 5000, 5000, 0.0)], [tgt(1, 5050, 5000)], [zone])).decisions
+    assert d.mode != "hold"
+
+
+def test_rule2_keeps_the_target_when_the_longer_horizon_disagrees() -> None:
+    # Target 1 is close but was just visited by someone else (tau 100 s); target 2 is far
+    # and never visited. Now: gain(1) = 1 - e^-1.2 - 0.15 = 0.55 < gain(2) ~ 0.74, so the
+    # short horizon switches to 2; 300 s later target 1 would be worth 1 - e^-4.2 - 0.15 =
+    # 0.84 > 0.74, so rule 2 keeps the vehicle on target 1.
+    rules = {"rule1": False, "rule4": False, "horizon_s": 300.0}
+    on = planner(switch_penalty=0.0, rules=RuleSet(**rules))
+    off = planner(switch_penalty=0.0, rules=RuleSet(rule2=False, **rules))
+    vs = [uav(1, 1000, 1000)]
+    fresh = [tgt(1, 4000, 1000), tgt(2, 1000, 6000)]
+    visited = [replace(fresh[0], last_visit_s=10.0), fresh[1]]
+    for p in (on, off):
+        assert targets_of(p.step(world(vs, fresh, t=0.0))) == {1: 1}
+    assert targets_of(off.step(world(vs, visited, t=10.0))) == {1: 2}
+    assert targets_of(on.step(world(vs, visited, t=10.0))) == {1: 1}
+
+
+# --- timings and paths ------------------------------------------------------------------
+
+
+def test_timings_come_from_the_injected_clock_for_every_stage() -> None:
+    ticks = iter(np.arange(0.0, 1.0, 0.001))
+    p = Planner(PlannerConfig(), oracle=DubinsOracle(), clock=lambda: float(next(ticks)))
+    res = p.step(world([uav(1, 1000, 1000)], [tgt(1, 3000, 3000)]))
+    assert set(res.timings_ms) == set(STAGES)
+    for stage in STAGES[:-1]:
+        assert res.timings_ms[stage] == pytest.approx(1.0)
+    assert res.timings_ms["total"] == pytest.approx(6.0)
+
+
+def test_unchanged_assignment_reuses_the_previous_path_object() -> None:
+    oracle = DubinsOracle()
+    p = planner(oracle=oracle)
+    ts = [tgt(1, 4000, 1000), tgt(2, 9000, 9000)]
+    a = p.step(world([uav(1, 1000, 1000)], ts, t=0.0)).decisions[0]
+    # Flown 25 m along the path (straight east) in 1 s: same goal, on the path -> reuse.
+    b = p.step(world([uav(1, 1025, 1000)], ts, t=1.0)).decisions[0]
+    assert b.path is a.path and oracle.path_calls == 1
+    # Knocked 200 m off the path: a new one is planned from where the vehicle is.
+    c = p.step(world([uav(1, 1050, 1200)], ts, t=2.0)).decisions[0]
+    assert c.path is not a.path and c.path.start[:2] == (1050.0, 1200.0)
