@@ -176,21 +176,50 @@ class Decoder:
     def decode(self, data: bytes) -> list[Any]:
         """Feed bytes; return the complete, valid, known messages they finish."""
         self.stats.bytes_in += len(data)
+        mav = self._mav
         out: list[Any] = []
-        msgs = self._mav.parse_buffer(data)
-        if not msgs:
-            return out
-        for msg in msgs:
+        chunk: bytes = data
+        # Bounded: every resync drops at least one byte of what is buffered.
+        for _ in range(len(data) + len(mav.buf) + 8):
+            msg = mav.parse_char(chunk)
+            chunk = b""
+            if msg is None:
+                break
             mtype = msg.get_type()
             if mtype == "BAD_DATA":
-                self._count_bad(str(getattr(msg, "reason", "")))
+                reason = str(getattr(msg, "reason", ""))
+                self._count_bad(reason)
+                if "prefix" not in reason.lower() and "signature" not in reason.lower():
+                    chunk = self._resync(bytes(msg.data))
             elif mtype.startswith("UNKNOWN_"):
                 self.stats.unknown += 1
                 self.stats.unknown_ids.add(int(mtype[len("UNKNOWN_") :]))
+                # pymavlink cannot check the CRC of an id it does not know, so this may
+                # be line noise that happened to start with 0xFD: rescan it too.
+                chunk = self._resync(bytes(msg.data))
             else:
                 self.stats.messages += 1
                 out.append(msg)
+        if mav.buf_index > 4096:
+            # pymavlink only frees its buffer when it drains completely, which a
+            # busy stream (a frame always straddling reads) never does.
+            mav.buf = mav.buf[mav.buf_index :]
+            mav.buf_index = 0
         return out
+
+    def _resync(self, bad_frame: bytes) -> bytes:
+        """After a frame that failed to decode, rescan from the byte after its false start.
+
+        A stray 0xFD/0xFE in line noise announces a frame of up to 280 bytes; without
+        this, the real frames inside that span would be thrown away with it.
+        """
+        mav = self._mav
+        rest = bytes(mav.buf[mav.buf_index :])
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = dialect.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
+        return bad_frame[1:] + rest
 
     def _count_bad(self, reason: str) -> None:
         low = reason.lower()

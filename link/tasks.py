@@ -46,4 +46,7 @@ class TaskScope:
             task.cancel()
         tg, self._tg = self._tg, None
         if tg is not None:
-            await tg.__aexit__(exc_type, exc, tb)
+            # The body's own exception propagates unchanged (not wrapped in an
+            # ExceptionGroup); our tasks contain their errors, so the group only
+            # has cancellations to collect.
+            await tg.__aexit__(None, None, None)

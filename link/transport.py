@@ -75,8 +75,8 @@ def _host_port(conn: str, rest: str) -> tuple[str, int]:
     if m is None:
         raise ConnectionStringError(conn, "expected HOST:PORT after the scheme")
     port = int(m["port"])
-    if not 0 < port < 65536:
-        raise ConnectionStringError(conn, f"port {port} out of range 1-65535")
+    if not 0 <= port < 65536:
+        raise ConnectionStringError(conn, f"port {port} out of range 0-65535")
     return m["host"] or "0.0.0.0", port
 
 
@@ -86,6 +86,8 @@ def parse_connection(conn: str) -> EndpointSpec:
     scheme, sep, rest = text.partition(":")
     if sep and scheme in ("tcp", "udpin", "udpout", "udp"):
         host, port = _host_port(conn, rest)
+        if port == 0 and scheme not in ("udpin", "udp"):
+            raise ConnectionStringError(conn, "port 0 (any free port) only makes sense for udpin")
         if scheme == "tcp":
             if host == "0.0.0.0":
                 raise ConnectionStringError(conn, "tcp needs a host to connect to")

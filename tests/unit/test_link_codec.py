@@ -106,3 +106,22 @@ def test_replayed_signed_frame_is_rejected() -> None:
 def test_malformed_signing_keys_are_refused(text: str) -> None:
     with pytest.raises(LinkError, match="64 hex digits"):
         signing_key_from_hex(text)
+
+
+def test_a_stray_start_byte_does_not_swallow_the_frames_behind_it() -> None:
+    good = heartbeat(Encoder(1, 1))
+    stats = CodecStats()
+    # 0xFD announces a MAVLink 2 frame of 255 bytes: the real heartbeats sit inside it.
+    msgs = Decoder(stats).decode(b"\xfd\xff\x00\x00" + good * 3 + bytes(300))
+    assert len(msgs) == 3
+    assert stats.dropped >= 1
+
+
+@given(st.binary(max_size=400))
+def test_valid_frames_after_any_garbage_are_recovered(garbage: bytes) -> None:
+    good = heartbeat(Encoder(1, 1))
+    stats = CodecStats()
+    dec = Decoder(stats)
+    msgs = dec.decode(garbage + good * 3)
+    msgs += dec.decode(bytes(600))  # flush: completes any frame the garbage announced
+    assert sum(1 for m in msgs if m.get_type() == "HEARTBEAT" and m.custom_mode == 15) >= 3
