@@ -186,16 +186,25 @@ class PathOracle(Protocol):
 
 
 class AvoidOracle:
-    """PathOracle backed by planner.avoid and planner.guidance (imported on first use)."""
+    """PathOracle backed by planner.avoid, with one cached AvoidanceMap per zone layout."""
 
     def __init__(self, margin_m: float | None = None) -> None:
         self._avoid = importlib.import_module("planner.avoid")
-        self._guidance = importlib.import_module("planner.guidance")
         self._margin = margin_m
+        self._map_key: bytes | None = None
+        self._map: Any = None
+
+    def _zones(self, zones: F64) -> Any:
+        key = np.ascontiguousarray(zones, dtype=np.float64).tobytes()
+        if key != self._map_key:
+            self._map = self._avoid.AvoidanceMap(zones)
+            self._map_key = key
+        return self._map
 
     def lengths(self, starts: F64, r_min: F64, goals_xy: F64, goal_th: F64, zones: F64) -> F64:
+        margin = None if self._margin is None else np.full(r_min.shape, self._margin)
         out = self._avoid.safe_path_lengths(
-            starts, r_min, goals_xy, goal_th, zones, margin_m=self._margin
+            starts, r_min, goals_xy, goal_th, self._zones(zones), margin_m=margin
         )
         return np.asarray(out, dtype=np.float64)
 
@@ -207,14 +216,26 @@ class AvoidOracle:
         goal_th: float,
         zones: F64,
     ) -> Any:
-        return self._avoid.safe_path(start, r_min, goal_xy, goal_th, zones, margin_m=self._margin)
+        return self._avoid.safe_path(
+            start, r_min, goal_xy, goal_th, self._zones(zones), margin_m=self._margin
+        )
 
     def loiter(self, pose: tuple[float, float, float], r_min: float, zones: F64) -> Any:
-        return self._avoid.safe_loiter(pose, r_min, zones)
+        return self._avoid.safe_loiter(pose, r_min, self._zones(zones))
 
     def course(self, path: Any, x: float, y: float, theta: float, speed: float) -> float:
-        c, _ = self._guidance.course_command(path, x, y, theta, speed)
-        return float(c)
+        return lookahead_course(path, speed)
+
+
+def lookahead_course(path: Any, speed_mps: float, lookahead_s: float = 2.0) -> float:
+    """The path's heading `lookahead_s` of flight ahead of its start, radians.
+
+    Informational (a follower steers with planner.guidance along `path`); it is
+    what a vehicle holding a bare course for a moment should fly.
+    """
+    s = min(max(speed_mps, 0.0) * lookahead_s, float(path.length_m))
+    _, _, th = path.pose_at(np.array([s]))
+    return float(np.asarray(th).ravel()[0])
 
 
 # --- per-vehicle memory ----------------------------------------------------------------

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from planner.dubins import DubinsPath, dubins_lengths, shortest_path
 from planner.errors import PlannerError
@@ -313,3 +315,76 @@ def test_unchanged_assignment_reuses_the_previous_path_object() -> None:
     # Knocked 200 m off the path: a new one is planned from where the vehicle is.
     c = p.step(world([uav(1, 1050, 1200)], ts, t=2.0)).decisions[0]
     assert c.path is not a.path and c.path.start[:2] == (1050.0, 1200.0)
+
+
+# --- safety with the real planner.avoid ------------------------------------------------
+
+
+def _advance(d: Any, v: Vehicle, dt: float) -> Vehicle:
+    """Move a vehicle dt seconds along its decision (path start or held course)."""
+    if d.path is not None:
+        x, y, th = d.path.pose_at(np.array([min(v.speed_mps * dt, d.path.length_m)]))
+        return replace(v, x_m=float(x[0]), y_m=float(y[0]), theta_rad=float(th[0]))
+    return replace(
+        v,
+        x_m=v.x_m + v.speed_mps * dt * math.cos(d.course_rad),
+        y_m=v.y_m + v.speed_mps * dt * math.sin(d.course_rad),
+        theta_rad=d.course_rad,
+    )
+
+
+@st.composite
+def risky_worlds(draw: st.DrawFn) -> World:
+    """Several (often overlapping) zones, targets hugging them, vehicles outside them."""
+    coord = st.floats(1500.0, 8500.0)
+    zones = []
+    for i in range(draw(st.integers(1, 4))):
+        zones.append(ForbiddenZone(i + 1, draw(coord), draw(coord), draw(st.floats(200.0, 900.0))))
+    z = np.array([(q.x_m, q.y_m, q.radius_m) for q in zones])
+
+    def clear(x: float, y: float, need: float) -> bool:
+        return bool((np.hypot(z[:, 0] - x, z[:, 1] - y) - z[:, 2] >= need).all())
+
+    targets = []
+    for j in range(draw(st.integers(1, 5))):
+        zi = zones[draw(st.integers(0, len(zones) - 1))]
+        ang = draw(st.floats(0.0, 2 * math.pi))
+        gap = draw(st.floats(50.0, 600.0))
+        x = zi.x_m + (zi.radius_m + gap) * math.cos(ang)
+        y = zi.y_m + (zi.radius_m + gap) * math.sin(ang)
+        targets.append(tgt(j + 1, x, y, appears_s=draw(st.sampled_from([0.0, 0.0, 2.0]))))
+    vehicles = []
+    for i in range(draw(st.integers(1, 4))):
+        x, y = draw(coord), draw(coord)
+        if draw(st.booleans()):
+            # Start inside a target (rules 1 and 4 hold headings there), near its zone.
+            tj = targets[draw(st.integers(0, len(targets) - 1))]
+            x, y = tj.x_m, tj.y_m
+        if not clear(x, y, 250.0):
+            continue
+        vehicles.append(uav(i + 1, x, y, draw(st.floats(-math.pi, math.pi))))
+    assume(vehicles)
+    return world(vehicles, targets, zones)
+
+
+@settings(max_examples=25, deadline=None)
+@given(risky_worlds(), st.sampled_from(["gain", "paper", "greedy"]))
+def test_planner_never_returns_a_decision_that_enters_a_zone(w: World, objective: str) -> None:
+    p = Planner(PlannerConfig(objective=objective))
+    zones = w.zone_array
+    vs = list(w.vehicles)
+    for step in range(4):
+        if step == 2 and len(vs) > 1:
+            vs[0] = replace(vs[0], alive=False)  # a loss mid-run
+        res = p.step(World(float(step), w.region, tuple(vs), w.targets, w.zones))
+        by_id = {d.vehicle_id: d for d in res.decisions}
+        for d in res.decisions:
+            if d.path is not None:
+                assert d.path.min_clearance_m(zones) > 0.0, d
+            else:
+                v = next(q for q in vs if q.id == d.vehicle_id)
+                ex = v.x_m + v.speed_mps * math.cos(d.course_rad) * np.linspace(0, 1, 11)
+                ey = v.y_m + v.speed_mps * math.sin(d.course_rad) * np.linspace(0, 1, 11)
+                dist = np.hypot(ex[:, None] - zones[:, 0], ey[:, None] - zones[:, 1])
+                assert (dist > zones[:, 2]).all(), d
+        vs = [_advance(by_id[v.id], v, 1.0) if v.id in by_id else v for v in vs]
