@@ -45,5 +45,10 @@ lint-docker: $(STAMP)
 
 test: lint lint-docker typecheck pytest
 
+# Mock vehicles + the GCS flying paper scenario 2 at 25x real time (a few minutes); stops
+# everything it started, also on Ctrl-C. Knobs: DEMO_SPEEDUP, DEMO_DURATION_S, DEMO_OUT.
+demo: $(STAMP)
+	scripts/demo.sh
+
 clean:
 	rm -rf $(VENV) .mypy_cache .pytest_cache .ruff_cache .hypothesis build *.egg-info

@@ -101,6 +101,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.WARNING - 10 * min(args.verbose, 2),
         format=f"{PROG}: %(levelname)s %(name)s: %(message)s",
     )
+    if args.verbose == 0:
+        # Command retries to a vehicle that is lost are expected; the loss itself is reported.
+        logging.getLogger("link.commands").setLevel(logging.ERROR)
     try:
         return asyncio.run(_fly(args))
     except KeyboardInterrupt:

@@ -212,6 +212,24 @@ class MissionState:
         ]
 
 
+def _repair(path: Path) -> float:
+    """Drop a partial last line (a GCS killed mid-write); return the last row's time."""
+    if not path.exists():
+        return -math.inf
+    data = path.read_bytes()
+    end = data.rfind(b"\n") + 1
+    if end < len(data):
+        with path.open("r+b") as fh:
+            fh.truncate(end)
+    last = data[:end].rstrip(b"\n").rsplit(b"\n", 1)[-1]
+    if not last:
+        return -math.inf
+    try:
+        return float(json.loads(last)["t"])
+    except (ValueError, KeyError):
+        return -math.inf
+
+
 def _restore(target: Target, rec: TargetRecord | None) -> Target:
     if rec is None:
         return target
@@ -226,6 +244,8 @@ class TraceWriter:
     def __init__(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
+        self.last_t_s = _repair(path)
+        """Time of the last complete row already in the file (-inf for a new file)."""
         self._fh: IO[str] | None = path.open("a", encoding="utf-8")
 
     def write(
@@ -235,8 +255,9 @@ class TraceWriter:
         assigned: Mapping[int, int | None],
         targets: Sequence[Target],
     ) -> None:
-        if self._fh is None:
-            return
+        if self._fh is None or t_s <= self.last_t_s:
+            return  # rows stay in time order across a restart
+        self.last_t_s = t_s
         row: dict[str, Any] = {
             "t": round(t_s, 3),
             "uavs": [

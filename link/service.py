@@ -171,6 +171,9 @@ class GcsService:
         self._strategies: dict[int, AutopilotStrategy] = {}
         self._follow: dict[int, _Follow] = {}
         self._wakeup = asyncio.Event()
+        self._heard: dict[int, float] = {}
+        self._objective = ""
+        """Mission time of each vehicle's latest timestamped message."""
         self.summary: dict[str, Any] | None = None
         self._planner = planner
         self._follower = follower
@@ -262,6 +265,7 @@ class GcsService:
             targets=record.targets() if resumed else None,
         )
         planner = self._planner or default_planner(self.scenario)
+        self._objective = str(getattr(getattr(planner, "config", None), "objective", ""))
         if self._follower is None:
             self._follower = default_follower()
         self._readback_clocks(clock)
@@ -269,8 +273,15 @@ class GcsService:
         record.add_event(
             now,
             "resume" if resumed else "start",
-            detail=f"turn radii {', '.join(f'{k}: {r:.0f} m' for k, r in turn_r.items())}",
+            detail=json.dumps(
+                {
+                    "elapsed_s": start_s,
+                    "last_visit_s": {str(t.id): t.last_visit_s for t in state.targets},
+                    "turn_radius_m": {str(k): round(r, 1) for k, r in turn_r.items()},
+                }
+            ),
         )
+        record.checkpoint(now)
         self._say(
             f"uavplan-gcs: {'resuming' if resumed else 'starting'} {self.scenario.name} "
             f"at t={now:.0f} s, {len(self._vehicles)} vehicles, until t={self.end_s:.0f} s"
@@ -310,10 +321,24 @@ class GcsService:
         }
 
     def _readback_clocks(self, clock: MissionClock) -> None:
+        """Map each vehicle's latest clock reading to mission time (also: when last heard)."""
         for vid, v in self._vehicles.items():
             tb = v.state.time_boot_ms
             if tb is not None:
-                clock.mission_time(vid, tb / 1000.0)
+                self._heard[vid] = clock.mission_time(vid, tb / 1000.0)
+
+    def _liveness(self, now: float) -> dict[int, bool]:
+        """Who is alive, judged on the mission clock the other vehicles keep advancing.
+
+        A vehicle is lost once `heartbeat_timeout_s` of mission time has passed since
+        its clock last advanced. A stall of the GCS (or of a simulator) stops every
+        clock together and loses nobody. When every vehicle falls silent the mission
+        clock stops too, and the link layer's host-time judgement decides.
+        """
+        timeout = self.fleet.gcs.heartbeat_timeout_s
+        if not any(v.alive for v in self._vehicles.values()):
+            return dict.fromkeys(self._vehicles, False)
+        return {vid: now - self._heard.get(vid, -math.inf) < timeout for vid in self._vehicles}
 
     async def _loop(
         self, stop: asyncio.Event, clock: MissionClock, state: MissionState, planner: PlannerLike
@@ -323,10 +348,10 @@ class GcsService:
         step = self.scenario.step_s
         guidance_dt = step / max(1, self.options.guidance_per_step)
         next_plan = clock.now_s
-        next_progress = math.floor(clock.now_s / self.options.progress_every_s + 1) * (
-            self.options.progress_every_s
-        )
-        alive = {vid: v.alive for vid, v in self._vehicles.items()}
+        every = self.options.progress_every_s
+        next_progress = math.floor(clock.now_s / every + 1) * every
+        alive = dict.fromkeys(self._vehicles, True)
+        all_lost_since: float | None = None
         replan_reason = "start"
         while not stop.is_set():
             with contextlib.suppress(TimeoutError):
@@ -334,21 +359,44 @@ class GcsService:
                     await self._wakeup.wait()
             self._wakeup.clear()
             while not self.hub.events.empty():
-                ev = self.hub.events.get_nowait()
-                reason = self._on_vehicle_event(ev, clock)
-                replan_reason = replan_reason or reason
+                self._on_vehicle_event(self.hub.events.get_nowait())
             self._readback_clocks(clock)
             now = clock.now_s
             if now >= self.end_s:
                 return "finished"
+            live = self._liveness(now)
+            if any(alive[v] and not up for v, up in live.items()):
+                # Confirm a loss after the other links had their turn: a backlog read from
+                # one connection first must not make the others look silent.
+                await asyncio.sleep(0.01)
+                self._readback_clocks(clock)
+                now = clock.now_s
+                live = self._liveness(now)
+            for vid, up in live.items():
+                if up != alive[vid]:
+                    alive[vid] = up
+                    if not up:
+                        self._follow[vid].decision = None
+                    kind = "rejoined" if up else "lost"
+                    silent = now - self._heard.get(vid, now)
+                    record.add_event(now, kind, vehicle_id=vid, detail=f"silent {silent:.1f} s")
+                    self._say(f"  t={now:7.1f} s  vehicle {vid} {kind}")
+                    replan_reason = replan_reason or f"vehicle {vid} {kind}"
+            if any(alive.values()):
+                all_lost_since = None
+            elif all_lost_since is None:
+                all_lost_since = time.monotonic()
+            elif time.monotonic() - all_lost_since > max(
+                10.0, 3 * self.fleet.gcs.heartbeat_timeout_s
+            ):
+                record.add_event(now, "error", detail="every vehicle lost; ending the mission")
+                self._say("uavplan-gcs: every vehicle lost; ending the mission")
+                return "stopped"
             for tid in state.advance_to(now):
                 record.add_event(now, "popup", target_id=tid, detail=f"target {tid} appeared")
+                self._say(f"  t={now:7.1f} s  target {tid} popped up")
                 replan_reason = replan_reason or f"pop-up target {tid}"
-            samples = self._samples(now)
-            for vid, s in samples.items():
-                if s.alive != alive.get(vid):
-                    alive[vid] = s.alive
-                    replan_reason = replan_reason or f"vehicle {vid} {'up' if s.alive else 'down'}"
+            samples = self._samples(now, alive)
             for tid, vid in state.observe(samples.values()):
                 record.add_visit(now, tid, vid)
                 replan_reason = replan_reason or f"visit {tid}"
@@ -360,21 +408,13 @@ class GcsService:
             self._guide(now, samples, guidance_dt)
             if now >= next_progress:
                 self._progress(now, samples, state)
-                next_progress += self.options.progress_every_s
+                next_progress += every
         return "stopped"
 
-    def _on_vehicle_event(self, ev: VehicleEvent, clock: MissionClock) -> str:
-        vid = self._vid_of(ev.system_id)
-        if vid is None or self.record is None:
-            return ""
-        if ev.kind in (EventKind.LOST, EventKind.REJOINED):
-            kind = "lost" if ev.kind is EventKind.LOST else "rejoined"
-            self.record.add_event(
-                clock.now_s, kind, vehicle_id=vid, detail=f"silent {ev.silence_s:.1f} s"
-            )
-            self._say(f"  t={clock.now_s:7.1f} s  vehicle {vid} {kind}")
-            return f"vehicle {vid} {kind}"
-        return ""
+    def _on_vehicle_event(self, ev: VehicleEvent) -> None:
+        """Link-layer events: mode changes go to the log (liveness is judged in _liveness)."""
+        if ev.kind is EventKind.MODE_CHANGED:
+            log.info("vehicle %d: mode %s -> %s", ev.system_id, ev.previous_mode, ev.mode)
 
     def _vid_of(self, system_id: int) -> int | None:
         for vid, c in self.configs.items():
@@ -382,14 +422,13 @@ class GcsService:
                 return vid
         return None
 
-    def _samples(self, now: float) -> dict[int, VehicleSample]:
+    def _samples(self, now: float, alive: dict[int, bool]) -> dict[int, VehicleSample]:
+        """Every vehicle's telemetry, dead-reckoned from its own clock's time to now."""
         out: dict[int, VehicleSample] = {}
-        host = time.monotonic()
         for vid, v in self._vehicles.items():
             st = v.state
             if not st.has_position:
                 continue
-            age = max(0.0, (host - st.position_host_time_s) * v.clock_rate)
             speed = st.groundspeed_mps if math.isfinite(st.groundspeed_mps) else 0.0
             sample = VehicleSample(
                 vid,
@@ -397,10 +436,10 @@ class GcsService:
                 st.y_m,
                 float(compass_deg_to_theta(st.course_deg)),
                 speed,
-                now - age,
-                alive=v.alive,
+                self._heard.get(vid, now),
+                alive=alive[vid],
             )
-            out[vid] = sample.extrapolated(now)
+            out[vid] = sample.extrapolated(now) if sample.alive else sample
         return out
 
     def _plan(
@@ -553,7 +592,7 @@ class GcsService:
     def _summary(self) -> dict[str, Any]:
         assert self.record is not None
         trace = self.options.log_dir / TRACE_NAME
-        summary = summary_from_trace(trace, self.scenario)
+        summary = summary_from_trace(trace, self.scenario, objective=self._objective)
         times = np.asarray(self.record.plan_times_ms(), dtype=np.float64)
         if times.size:
             summary["plan_time_ms"] = {

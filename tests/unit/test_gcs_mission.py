@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
-from link.gcs_mission import MissionClock, MissionState, VehicleSample
+from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSample
 from link.missionlog import ClockRecord, TargetRecord
 from planner.scenario import parse_scenario
 
@@ -102,3 +104,20 @@ def test_extrapolation_compensates_telemetry_age() -> None:
     e = s.extrapolated(10.5)
     assert math.isclose(e.x_m, 10.0) and e.y_m == 0.0
     assert s.extrapolated(100.0).x_m == 40.0  # bounded look-ahead
+
+
+def test_trace_survives_a_kill_mid_line_and_stays_in_time_order(tmp_path: Path) -> None:
+    path = tmp_path / "trace.jsonl"
+    w = TraceWriter(path)
+    w.write(1.0, [VehicleSample(1, 0.0, 0.0, 0.0, 25.0, 1.0)], {1: None}, [])
+    w.close()
+    with path.open("a", encoding="utf-8") as fh:
+        fh.write('{"t": 2.0, "uav')  # SIGKILL mid-write
+    w = TraceWriter(path)
+    assert w.last_t_s == 1.0
+    w.write(0.5, [VehicleSample(1, 0.0, 0.0, 0.0, 25.0, 0.5)], {1: None}, [])  # dropped
+    w.write(3.0, [VehicleSample(1, 5.0, 0.0, 0.0, 25.0, 3.0)], {1: 2}, [])
+    w.close()
+    rows = [json.loads(line) for line in path.read_text().splitlines()]
+    assert [r["t"] for r in rows] == [1.0, 3.0]
+    assert rows[1]["uavs"][0]["target"] == 2
