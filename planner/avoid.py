@@ -48,8 +48,6 @@ from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import shortest_path as csgraph_shortest_path
 
 from planner.dubins import (
     WORDS,
@@ -71,6 +69,7 @@ from planner.geometry import (
     mod2pi,
     point_clearance,
     segment_circle_clearance,
+    segment_point_distance,
     turning_centres,
 )
 
@@ -174,15 +173,14 @@ class SafePath:
 class _OrbitGraph:
     """The static zone-to-zone part of the tangent graph for one (r_min, margin).
 
-    Nodes are directed orbits u (zone u // 2, direction +1 for even u, -1 for odd);
-    edges are the usable tangent lines between orbits of different zones. The
-    line graph (edge -> edge through an orbit arc) is solved all-pairs once.
+    Orbits u: zone u // 2, direction +1 (CCW) for even u, -1 (CW) for odd u.
+    Edges: the usable tangent lines between orbits of different zones.
+    Transitions (edge e -> edge f through a free arc of the orbit between them)
+    form the line graph that each query relaxes from its start.
     """
 
     def __init__(self, zones: F64, r_m: float, margin_m: float) -> None:
         m_count = zones.shape[0]
-        self.r_m = r_m
-        self.margin_m = margin_m
         self.zx, self.zy, self.zr = zones[:, 0], zones[:, 1], zones[:, 2]
         self.inflated = self.zr + margin_m
         u = np.arange(2 * m_count)
@@ -197,6 +195,15 @@ class _OrbitGraph:
         )  # fmt: skip
         bh = np.where(self.zone[:, None] == np.arange(m_count)[None, :], 0.0, bh)
         self.block_c, self.block_h = bc, bh
+        # Each orbit is cut open at the entry of one blocked arc (angle 0 if none), so a
+        # free stretch never wraps past the cut; positions are measured from the cut.
+        active = bh > SWEEP_TOL_RAD
+        first = np.argmax(active, axis=1) if m_count else np.zeros(0, dtype=np.intp)
+        has = active.any(axis=1) if m_count else np.zeros(0, dtype=bool)
+        rows = np.arange(u.size)
+        entry = bc[rows, first] - self.dir * (bh[rows, first] - SWEEP_TOL_RAD) if u.size else u
+        self.cut = np.where(has, mod2pi(entry), 0.0) if u.size else np.zeros(0)
+        self.cut_ext = free_sweep(self.cut, self.dir, bc, bh)
         # Tangent edges between orbits of different zones.
         src, dst = np.meshgrid(u, u, indexing="ij")
         keep = self.zone[src] != self.zone[dst]
@@ -206,7 +213,7 @@ class _OrbitGraph:
             self.cx[dst], self.cy[dst], self.rho[dst], self.dir[dst],
         )  # fmt: skip
         ok = np.isfinite(length)
-        if m_count and ok.any():
+        if ok.any():
             ax = self.cx[src] + self.rho[src] * np.cos(dep)
             ay = self.cy[src] + self.rho[src] * np.sin(dep)
             bx = self.cx[dst] + self.rho[dst] * np.cos(arr)
@@ -220,33 +227,55 @@ class _OrbitGraph:
         self.e_psi, self.e_len = psi[ok], length[ok]
         self.e_dep, self.e_arr = mod2pi(dep[ok]), mod2pi(arr[ok])
         n_e = self.e_src.size
-        # Free sweep along the arrival orbit from each edge's arrival point.
         self.e_ext = free_sweep(
             self.e_arr, self.dir[self.e_dst], self.block_c[self.e_dst], self.block_h[self.e_dst]
         )
-        # Line graph: e -> f when f leaves the orbit e arrives on, through a free arc.
+        # Transitions e -> f (f leaves the orbit e arrives on) through a free arc.
         ee, ff = np.nonzero(self.e_dst[:, None] == self.e_src[None, :])
         sweep = mod2pi(self.dir[self.e_dst[ee]] * (self.e_dep[ff] - self.e_arr[ee]))
         usable = sweep <= self.e_ext[ee] + SWEEP_TOL_RAD
         ee, ff, sweep = ee[usable], ff[usable], sweep[usable]
-        w = self.rho[self.e_dst[ee]] * sweep + self.e_len[ff]
-        # csgraph treats explicit zeros as absent edges; lengths are > 0 between zones.
-        graph = csr_matrix((np.maximum(w, 1e-12), (ee, ff)), shape=(n_e, n_e))
-        if n_e:
-            dist, pred = csgraph_shortest_path(
-                graph, method="D", directed=True, return_predecessors=True
-            )
-        else:
-            dist, pred = np.zeros((0, 0)), np.zeros((0, 0), dtype=np.int32)
-        self.apsp, self.pred = np.asarray(dist), np.asarray(pred)
-        # Incoming edges of each orbit, padded with -1, for the goal-side lookup.
-        n_u = 2 * m_count
-        counts = np.bincount(self.e_dst, minlength=n_u) if n_e else np.zeros(n_u, dtype=int)
+        order = np.argsort(ff, kind="stable")
+        self.t_src, self.t_dst = ee[order], ff[order]
+        self.t_w = (self.rho[self.e_dst[ee]] * sweep + self.e_len[ff])[order]
+        self.t_targets, self.t_starts = np.unique(self.t_dst, return_index=True)
+        # Incoming edges of each orbit, padded with -1.
+        n_u = u.size
+        counts = np.bincount(self.e_dst, minlength=n_u) if n_e else np.zeros(n_u, dtype=np.intp)
         width = int(counts.max()) if n_u and n_e else 0
         self.incoming = np.full((n_u, width), -1, dtype=np.intp)
-        order = np.argsort(self.e_dst, kind="stable")
+        by_dst = np.argsort(self.e_dst, kind="stable")
         slot = np.arange(n_e) - np.repeat(np.cumsum(counts) - counts, counts)
-        self.incoming[self.e_dst[order], slot] = order
+        self.incoming[self.e_dst[by_dst], slot] = by_dst
+
+    def relax(self, dist0: F64) -> F64:
+        """Shortest costs over the line graph from initial edge costs (rows: queries)."""
+        dist = dist0.copy()
+        if self.t_src.size == 0:
+            return dist
+        for _ in range(self.e_src.size + 1):
+            cand = dist[:, self.t_src] + self.t_w
+            red = np.minimum.reduceat(cand, self.t_starts, axis=1)
+            cur = dist[:, self.t_targets]
+            better = red < cur
+            if not better.any():
+                break
+            dist[:, self.t_targets] = np.where(better, red, cur)
+        return dist
+
+    def chain_to(self, dist0: F64, dist: F64, e_last: int) -> list[int]:
+        """The zone-zone edges of the relaxed route ending with e_last (one query row)."""
+        chain = [e_last]
+        e = e_last
+        for _ in range(self.e_src.size + 1):
+            if dist[e] == dist0[e]:
+                break
+            ts = np.flatnonzero(self.t_dst == e)
+            hit = ts[dist[self.t_src[ts]] + self.t_w[ts] == dist[e]]
+            e = int(self.t_src[hit[0]])
+            chain.append(e)
+        chain.reverse()
+        return chain
 
 
 @dataclass(frozen=True)
@@ -260,30 +289,32 @@ class _GraphChoice:
     last_orbit: int
 
 
-@dataclass
-class _StartSide:
-    cost: F64  # (2, U) start circle c -> orbit u: arc + line
-    arr: F64  # (2, U) arrival angle on u
-    ext: F64  # (2, U) free sweep from the arrival
-    dep: F64  # (2, U) departure angle on the start circle
-    psi: F64
-    length: F64
-    sweep: F64
-    dist: F64  # (E,) best cost arriving via each zone-zone edge
-    via_first: NDArray[np.intp]  # (E,) first zone-zone edge of that best route (-1: none)
-    first_from: NDArray[np.intp]  # (E,) start circle used before each first edge
+@dataclass(frozen=True)
+class _GoalEdges:
+    """The usable last legs (orbit u -> goal circle c -> goal pose) of one goal pose."""
+
+    u: NDArray[np.intp]
+    c: NDArray[np.intp]
+    dep: F64
+    """Departure angle on orbit u."""
+    cost: F64
+    """Tangent line + goal-circle arc, metres."""
 
 
 class AvoidanceMap:
     """Static forbidden-zone geometry, reused across planning calls.
 
     `zones` is the (M, 3) table of TRUE zones (x_m, y_m, radius_m). The tangent
-    graph for each (r_min, margin) pair is built on first use and kept.
+    graph of each (r_min, margin) and the last legs of each goal pose are built
+    on first use and kept (the goal cache is bounded).
     """
+
+    GOAL_CACHE_MAX = 50_000
 
     def __init__(self, zones: ArrayLike) -> None:
         self.zones = _zones_array(zones)
         self._graphs: dict[tuple[float, float], _OrbitGraph] = {}
+        self._goal_cache: dict[tuple[float, ...], _GoalEdges] = {}
 
     def graph(self, r_m: float, margin_m: float) -> _OrbitGraph:
         key = (float(r_m), float(margin_m))
@@ -293,7 +324,6 @@ class AvoidanceMap:
             self._graphs[key] = g
         return g
 
-    # ---------------------------------------------------------------- lengths
     def lengths(
         self,
         starts: ArrayLike,
@@ -303,7 +333,7 @@ class AvoidanceMap:
         margin_m: ArrayLike | None = None,
     ) -> F64:
         """(N, K) safe path lengths in metres, inf where no safe path exists."""
-        return self._solve(starts, r_min, goals_xy, goal_th, margin_m, None)[0]
+        return self._solve(starts, r_min, goals_xy, goal_th, margin_m, False)[0]
 
     def path(
         self,
@@ -317,12 +347,11 @@ class AvoidanceMap:
         margin = None if margin_m is None else [margin_m]
         length, found = self._solve(
             f64(start).reshape(1, 3), [r_min], f64(goal_xy).reshape(1, 2), [goal_th], margin,
-            (0, 0),
+            True,
         )  # fmt: skip
-        if not np.isfinite(length[0, 0]) or found is None:
-            return None
-        return found
+        return found if np.isfinite(length[0, 0]) else None
 
+    # ------------------------------------------------------------------ the batch
     def _solve(
         self,
         starts: ArrayLike,
@@ -330,7 +359,7 @@ class AvoidanceMap:
         goals_xy: ArrayLike,
         goal_th: ArrayLike,
         margin_m: ArrayLike | None,
-        want: tuple[int, int] | None,
+        want_path: bool,
     ) -> tuple[F64, SafePath | None]:
         s = f64(starts).reshape(-1, 3)
         n = s.shape[0]
@@ -338,115 +367,251 @@ class AvoidanceMap:
         k = g.shape[0]
         r = np.broadcast_to(f64(r_min), (n,)).astype(np.float64)
         m = r.copy() if margin_m is None else np.broadcast_to(f64(margin_m), (n,)).astype(float)
-        gth = f64(goal_th)
-        gth = np.broadcast_to(gth if gth.ndim == 2 else gth.reshape(1, -1), (n, k))
+        gth_in = f64(goal_th)
+        gth = np.broadcast_to(gth_in if gth_in.ndim == 2 else gth_in.reshape(1, -1), (n, k))
+        if not (np.isfinite(s).all() and np.isfinite(g).all() and np.isfinite(gth).all()):
+            raise ValueError("starts, goals and goal headings must be finite")
         if (r <= 0).any() or (m < 0).any():
             raise ValueError("r_min must be > 0 and margin_m >= 0")
         z = self.zones
-        sx, sy, sth = s[:, 0:1], s[:, 1:2], s[:, 2:3]
         gx, gy = g[None, :, 0], g[None, :, 1]
-        length, word, seg = dubins_shortest(sx, sy, sth, gx, gy, gth, r[:, None])
+        length, word, seg = dubins_shortest(
+            s[:, 0:1], s[:, 1:2], s[:, 2:3], gx, gy, gth, r[:, None]
+        )
         if z.shape[0] == 0:
-            path = None
-            if want is not None:
-                path = SafePath((_dubins(s[0], r[0], int(word[0, 0]), seg[0, 0]),))
+            path = (
+                SafePath((_dubins(s[0], r[0], int(word[0, 0]), seg[0, 0]),)) if want_path else None
+            )
             return length, path
         cs = point_clearance(s[:, 0], s[:, 1], z)  # (N, M)
         cg = point_clearance(g[:, 0], g[:, 1], z)  # (K, M)
         feasible = (cs.min(axis=1) > TOL_M)[:, None] & (cg.min(axis=1) > TOL_M)[None, :]
         feasible &= _loiter_clear(gx, gy, gth, r[:, None], z)
-        # Ellipse test: a path of length L from s to g stays in {p : |p-s| + |p-g| <= L}.
         ds = np.hypot(s[:, None, 0] - z[:, 0], s[:, None, 1] - z[:, 1])  # (N, M)
         dg = np.hypot(g[:, None, 0] - z[:, 0], g[:, None, 1] - z[:, 1])  # (K, M)
+        # Ellipse test: a path of length L from s to g stays in {p : |p-s| + |p-g| <= L}.
         reach = length[..., None] + 2.0 * (z[:, 2] + m[:, None, None])
         cand = (ds[:, None, :] + dg[None, :, :] <= reach) & feasible[..., None]
         ii, kk, zz = np.nonzero(cand)
         unsafe = np.zeros((n, k), dtype=bool)
         if ii.size:
-            ms = relaxed_margin(cs[ii, zz], m[ii])
-            mg = relaxed_margin(cg[kk, zz], m[ii])
-            need = z[zz, 2] + np.minimum(ms, mg)
-            w = word[ii, kk]
-            px, py, pth = s[ii, 0], s[ii, 1], s[ii, 2]
-            worst = np.full(ii.shape, np.inf)
-            for j in range(3):
-                kap = _WORD_KAPPA[w, j] / r[ii]
-                ln = seg[ii, kk, j]
-                cl = _piece_clearance(px, py, pth, kap, ln, z[zz, 0], z[zz, 1], need)
-                worst = np.minimum(worst, cl)
-                px, py, pth = advance(px, py, pth, kap, ln)
-            bad = worst < -TOL_M
+            need = z[zz, 2] + np.minimum(
+                relaxed_margin(cs[ii, zz], m[ii]), relaxed_margin(cg[kk, zz], m[ii])
+            )
+            pairs, rows = np.unique(ii * k + kk, return_inverse=True)
+            pn, pkk = pairs // k, pairs % k
+            cl = _word_clearance(
+                s[pn], r[pn], word[pn, pkk], seg[pn, pkk], rows.reshape(-1), z[zz], need
+            )
+            bad = cl < -TOL_M
             unsafe[ii[bad], kk[bad]] = True
         out = np.where(feasible, length, np.inf)
-        found: SafePath | None = None
-        if want is not None and feasible[want] and not unsafe[want]:
-            found = SafePath((_dubins(s[0], r[0], int(word[0, 0]), seg[0, 0]),))
-        for i in np.flatnonzero(unsafe.any(axis=1)):
-            ks = np.flatnonzero(unsafe[i])
-            best, path = self._detour(
-                s[i], float(r[i]), float(m[i]), g[ks], gth[i, ks], cs[i], cg[ks], want is not None
+        if want_path and feasible[0, 0] and not unsafe[0, 0]:
+            return out, SafePath((_dubins(s[0], r[0], int(word[0, 0]), seg[0, 0]),))
+        pi, pk = np.nonzero(unsafe)
+        if pi.size == 0:
+            return out, None
+        gth_p = np.ascontiguousarray(gth[pi, pk])
+        ms = relaxed_margin(cs, m[:, None])  # (N, M)
+        need_p = z[:, 2] + np.minimum(ms[pi], relaxed_margin(cg[pk], m[pi, None]))  # (P, M)
+        graph_cost = np.full(pi.size, np.inf)
+        choice: _GraphChoice | None = None
+        keys = np.stack([r[pi], m[pi]], axis=1)
+        for key in np.unique(keys, axis=0):
+            sel = np.flatnonzero((keys == key).all(axis=1))
+            cost, ch = self._graph(
+                float(key[0]), float(key[1]), s, g, gth_p[sel], pi[sel], pk[sel], ms, cg, want_path
             )
-            out[i, ks] = best
-            if want is not None:
-                found = path
+            graph_cost[sel] = cost
+            choice = ch if want_path else None
+        direct, w_direct, segs = self._direct(s, r, g, gth_p, pi, pk, ds, dg, need_p, m, graph_cost)
+        out[pi, pk] = np.minimum(direct, graph_cost)
+        found: SafePath | None = None
+        if want_path and np.isfinite(out[0, 0]):
+            if direct[0] <= graph_cost[0]:
+                found = SafePath((_dubins(s[0], r[0], int(w_direct[0]), segs[0, w_direct[0]]),))
+            elif choice is not None:
+                gr = self.graph(r[0], m[0])
+                found = _rebuild(gr, s[0], float(r[0]), g[0], float(gth_p[0]), choice)
         return out, found
 
-    # ---------------------------------------------------------------- detours
-    def _detour(
+    def _direct(
         self,
-        start: F64,
+        s: F64,
+        r: F64,
+        g: F64,
+        gth_p: F64,
+        pi: NDArray[np.intp],
+        pk: NDArray[np.intp],
+        ds: F64,
+        dg: F64,
+        need_p: F64,
+        m: F64,
+        bound: F64,
+    ) -> tuple[F64, NDArray[np.intp], F64]:
+        """Shortest safe Dubins word per pair (P,) if shorter than `bound`, else inf.
+
+        Words are tried shortest first; a word no shorter than the bound (the
+        graph's cost) cannot win and is not checked.
+        """
+        z = self.zones
+        segs = dubins_word_segments(
+            s[pi, 0], s[pi, 1], s[pi, 2], g[pk, 0], g[pk, 1], gth_p, r[pi]
+        )  # (P, 6, 3)
+        lens = segs.sum(axis=-1)
+        order = np.argsort(lens, axis=1, kind="stable")
+        best = np.full(pi.size, np.inf)
+        w_best = np.zeros(pi.size, dtype=np.intp)
+        open_ = np.ones(pi.size, dtype=bool)
+        for rank in range(len(WORDS)):
+            q = np.flatnonzero(open_)
+            w = order[q, rank]
+            ln = lens[q, w]
+            live = ln < bound[q]
+            q, w, ln = q[live], w[live], ln[live]
+            if q.size == 0:
+                break
+            reach = ln[:, None] + 2.0 * (z[:, 2] + m[pi[q], None])
+            qq, zz = np.nonzero(ds[pi[q]] + dg[pk[q]] <= reach)
+            ok = np.ones(q.size, dtype=bool)
+            if qq.size:
+                cl = _word_clearance(
+                    s[pi[q]], r[pi[q]], w, segs[q, w], qq, z[zz], need_p[q[qq], zz]
+                )
+                ok[qq[cl < -TOL_M]] = False
+            best[q[ok]] = ln[ok]
+            w_best[q[ok]] = w[ok]
+            open_[q[ok]] = False
+        return best, w_best, segs
+
+    # ------------------------------------------------------------------ detours
+    def _graph(
+        self,
         r: float,
         m: float,
-        goals: F64,
-        goal_th: F64,
-        cs: F64,
+        s: F64,
+        g: F64,
+        gth_p: F64,
+        pi: NDArray[np.intp],
+        pk: NDArray[np.intp],
+        ms: F64,
         cg: F64,
         want_path: bool,
-    ) -> tuple[F64, SafePath | None]:
-        """Best safe length to each goal (K',) from one start: safe words or the graph."""
-        z = self.zones
-        ms = relaxed_margin(cs, m)  # (M,)
-        mg = relaxed_margin(cg, m)  # (K', M)
-        # All six words, each checked against every zone.
-        segs = dubins_word_segments(
-            start[0], start[1], start[2], goals[:, 0], goals[:, 1], goal_th, r
-        )  # (K', 6, 3)
-        need = z[:, 2] + np.minimum(ms[None, :], mg)  # (K', M)
-        px = np.full(segs.shape[:2], start[0])
-        py = np.full(segs.shape[:2], start[1])
-        pth = np.full(segs.shape[:2], start[2])
-        worst = np.full(segs.shape[:2], np.inf)
-        for j in range(3):
-            kap = _WORD_KAPPA[None, :, j] / r
-            ln = np.where(np.isfinite(segs[..., j]), segs[..., j], 0.0)
-            cl = _piece_clearance(
-                px[..., None], py[..., None], pth[..., None], kap[..., None], ln[..., None],
-                z[:, 0], z[:, 1], need[:, None, :],
-            )  # fmt: skip
-            worst = np.minimum(worst, cl.min(axis=-1))
-            px, py, pth = advance(px, py, pth, kap, ln)
-        total = segs.sum(axis=-1)
-        total = np.where(worst >= -TOL_M, total, np.inf)
-        w_best = np.argmin(total, axis=1)
-        direct = total[np.arange(goals.shape[0]), w_best]
-        graph_cost, choice = self._graph_costs(start, r, m, ms, goals, goal_th, mg, want_path)
-        best = np.minimum(direct, graph_cost)
-        path: SafePath | None = None
-        if want_path and np.isfinite(best[0]):
-            if direct[0] <= graph_cost[0]:
-                path = SafePath((_dubins(start, r, int(w_best[0]), segs[0, w_best[0]]),))
-            elif choice is not None:
-                path = self._rebuild(start, r, m, goals[0], float(goal_th[0]), choice)
-        return best, path
+    ) -> tuple[F64, _GraphChoice | None]:
+        """Start -> orbits -> goal costs for pairs sharing one (r, margin), shape (P,)."""
+        gr = self.graph(r, m)
+        n_u = gr.rho.size
+        out = np.full(pi.size, np.inf)
+        n_e = gr.e_src.size
+        if n_u == 0:
+            return out, None
+        uavs, iv = np.unique(pi, return_inverse=True)
+        nv = uavs.size
+        st_cost, st_arr, st_ext = self._start_side(gr, s[uavs], r, ms[uavs])
+        # First zone-zone edge f from the orbit it leaves, via either start circle.
+        dist0 = np.full((nv, n_e), np.inf)
+        first_from = np.zeros((nv, n_e), dtype=np.intp)
+        if n_e:
+            uf = gr.e_src
+            sw = mod2pi(gr.dir[uf] * (gr.e_dep - st_arr[:, :, uf]))  # (nv, 2, E)
+            c0 = np.where(
+                sw <= st_ext[:, :, uf] + SWEEP_TOL_RAD,
+                st_cost[:, :, uf] + gr.rho[uf] * sw + gr.e_len,
+                np.inf,
+            )
+            first_from = np.argmin(c0, axis=1)
+            dist0 = np.take_along_axis(c0, first_from[:, None, :], axis=1)[:, 0, :]
+        dist = gr.relax(dist0)
+        # Arrivals on each orbit: [start circle 0, start circle 1, incoming edges...].
+        inc = gr.incoming
+        inc_ok = inc >= 0
+        inc0 = np.maximum(inc, 0)
+        shape = (nv, *inc.shape)
+        a_cost = np.concatenate(
+            [st_cost.transpose(0, 2, 1), np.where(inc_ok, dist[:, inc0], np.inf)], axis=2
+        )  # (nv, U, A)
+        in_ang = np.broadcast_to(np.where(inc_ok, gr.e_arr[inc0], gr.cut[:, None]), shape)
+        in_ext = np.broadcast_to(np.where(inc_ok, gr.e_ext[inc0], gr.cut_ext[:, None]), shape)
+        a_ang = np.concatenate([st_arr.transpose(0, 2, 1), in_ang], axis=2)
+        a_ext = np.concatenate([st_ext.transpose(0, 2, 1), in_ext], axis=2)
+        n_a = a_cost.shape[2]
+        pos = mod2pi(gr.dir[:, None] * (a_ang - gr.cut[:, None]))
+        # Each arrival also appears one turn earlier, so a free orbit wraps round.
+        order = np.argsort(np.concatenate([pos - TWO_PI, pos], axis=2), axis=2, kind="stable")
+        pos2 = np.take_along_axis(np.concatenate([pos - TWO_PI, pos], axis=2), order, axis=2)
+        cost2 = np.take_along_axis(np.concatenate([a_cost, a_cost], axis=2), order, axis=2)
+        ext2 = np.take_along_axis(np.concatenate([a_ext, a_ext], axis=2), order, axis=2)
+        # eff_j: the cheapest way to be at arrival point j (arriving there or upstream).
+        eff = cost2.copy()
+        rho = gr.rho[None, :]
+        for j in range(1, 2 * n_a):
+            reach = pos2[:, :, j - 1] + ext2[:, :, j - 1] >= pos2[:, :, j] - SWEEP_TOL_RAD
+            via = eff[:, :, j - 1] + rho * (pos2[:, :, j] - pos2[:, :, j - 1])
+            eff[:, :, j] = np.where(reach & (via < eff[:, :, j]), via, eff[:, :, j])
+        # Last legs of every goal pose among these pairs (cached across calls).
+        pose_keys = np.stack([pk.astype(np.float64), gth_p], axis=1)
+        uniq, inv = np.unique(pose_keys, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        legs = self._goal_legs(gr, r, m, g, uniq[:, 0].astype(np.intp), uniq[:, 1], cg)
+        cnt = np.array([lg.u.size for lg in legs], dtype=np.intp)
+        off = np.cumsum(cnt) - cnt
+        if cnt.sum() == 0:
+            return out, None
+        l_u = np.concatenate([lg.u for lg in legs])
+        l_c = np.concatenate([lg.c for lg in legs])
+        l_dep = np.concatenate([lg.dep for lg in legs])
+        l_cost = np.concatenate([lg.cost for lg in legs])
+        rep = cnt[inv]
+        pe_pair = np.repeat(np.arange(pi.size), rep)
+        pe_leg = np.repeat(off[inv], rep) + (
+            np.arange(int(rep.sum())) - np.repeat(np.cumsum(rep) - rep, rep)
+        )
+        u = l_u[pe_leg]
+        row = iv[pe_pair] * n_u + u
+        q = mod2pi(gr.dir[u] * (l_dep[pe_leg] - gr.cut[u]))
+        # Nearest arrival upstream of each departure, by one search over all rows.
+        width = 2 * n_a
+        flat_key = (np.arange(nv * n_u)[:, None] * 16.0 + pos2.reshape(nv * n_u, width)).ravel()
+        idx = np.searchsorted(flat_key, row * 16.0 + q, side="right") - 1
+        hit = (idx >= 0) & (idx // width == row)
+        idx = np.maximum(idx, 0)
+        p_pos = pos2.reshape(-1)[idx]
+        ok = hit & (p_pos + ext2.reshape(-1)[idx] >= q - SWEEP_TOL_RAD)
+        pe_cost = np.where(
+            ok, eff.reshape(-1)[idx] + gr.rho[u] * (q - p_pos) + l_cost[pe_leg], np.inf
+        )
+        has = rep > 0
+        starts = np.cumsum(rep) - rep
+        out[has] = np.minimum.reduceat(pe_cost, starts[has])
+        if not (want_path and np.isfinite(out[0])):
+            return out, None
+        # Rebuild the choice for the single pair (row 0).
+        best = int(np.argmin(pe_cost))
+        u_last, c_goal = int(u[best]), int(l_c[pe_leg[best]])
+        j = int(idx[best]) % width
+        cr, er = cost2[0, u_last], eff[0, u_last]
+        while er[j] != cr[j]:
+            j -= 1
+        a = int(order[0, u_last, j]) % n_a
+        if a < 2:
+            return out, _GraphChoice(a, u_last, (), c_goal, u_last)
+        chain = gr.chain_to(dist0[0], dist[0], int(inc[u_last, a - 2]))
+        first = chain[0]
+        return out, _GraphChoice(
+            int(first_from[0, first]), int(gr.e_src[first]), tuple(chain), c_goal, u_last
+        )
 
-    def _start_side(self, gr: _OrbitGraph, start: F64, r: float, ms: F64) -> _StartSide:
+    def _start_side(self, gr: _OrbitGraph, st: F64, r: float, ms: F64) -> tuple[F64, F64, F64]:
+        """(cost, arrival angle, free sweep) of start circle c -> orbit u, each (nv, 2, U)."""
         z = self.zones
-        d = np.array([1.0, -1.0])[:, None]  # start circle c = 0 (left), 1 (right)
-        scx, scy = turning_centres(start[0], start[1], start[2], r, d)
-        psi, length, dep, arr = bitangent(scx, scy, r, d, gr.cx, gr.cy, gr.rho, gr.dir)
-        phi_s = start[2] - d * np.pi / 2
+        d = np.array([1.0, -1.0])[None, :, None]
+        scx, scy = turning_centres(
+            st[:, 0, None, None], st[:, 1, None, None], st[:, 2, None, None], r, d
+        )
+        _, length, dep, arr = bitangent(scx, scy, r, d, gr.cx, gr.cy, gr.rho, gr.dir)
+        phi_s = st[:, 2, None, None] - d * np.pi / 2
         sweep = mod2pi(d * (dep - phi_s))
-        need = z[:, 2] + ms
+        need = (z[:, 2] + ms)[:, None, None, :]
         arc_cl = arc_circle_clearance(
             scx[..., None], scy[..., None], r, phi_s[..., None], (d * sweep)[..., None],
             z[:, 0], z[:, 1], need,
@@ -458,173 +623,156 @@ class AvoidanceMap:
         ).min(axis=-1)
         ok = np.isfinite(length) & (np.minimum(arc_cl, np.nan_to_num(line_cl, nan=-1)) >= -TOL_M)
         cost = np.where(ok, r * sweep + np.nan_to_num(length, nan=0.0), np.inf)
-        arr = mod2pi(arr)
-        dir_u = np.broadcast_to(gr.dir, arr.shape)
-        ext = free_sweep(arr, dir_u, gr.block_c[None, :, :], gr.block_h[None, :, :])
-        # First zone-zone edge f from the orbit it leaves: via either start circle.
-        n_e = gr.e_src.size
-        via_first = np.full(n_e, -1, dtype=np.intp)
-        first_from = np.zeros(n_e, dtype=np.intp)
-        dist = np.full(n_e, np.inf)
-        if n_e:
-            u = gr.e_src
-            sw = mod2pi(gr.dir[u][None, :] * (gr.e_dep[None, :] - arr[:, u]))
-            c0 = np.where(
-                sw <= ext[:, u] + SWEEP_TOL_RAD, cost[:, u] + gr.rho[u] * sw + gr.e_len, np.inf
-            )  # (2, E)
-            first_from = np.argmin(c0, axis=0)
-            dist0 = c0[first_from, np.arange(n_e)]
-            live = np.flatnonzero(np.isfinite(dist0))
-            if live.size:
-                tot = dist0[live, None] + gr.apsp[live]
-                pick = np.argmin(tot, axis=0)
-                dist = tot[pick, np.arange(n_e)]
-                via_first = np.where(np.isfinite(dist), live[pick], -1)
-        return _StartSide(cost, arr, ext, dep, psi, length, sweep, dist, via_first, first_from)
+        arr = np.where(ok, mod2pi(np.nan_to_num(arr)), gr.cut)
+        ext = free_sweep(arr, gr.dir, gr.block_c, gr.block_h)
+        return cost, arr, ext
 
-    def _graph_costs(
-        self,
-        start: F64,
-        r: float,
-        m: float,
-        ms: F64,
-        goals: F64,
-        goal_th: F64,
-        mg: F64,
-        want_path: bool,
-    ) -> tuple[F64, _GraphChoice | None]:
-        """Shortest start -> orbits -> goal cost per goal (K',), inf when none."""
-        gr = self.graph(r, m)
+    def _goal_legs(
+        self, gr: _OrbitGraph, r: float, m: float, g: F64, ks: NDArray[np.intp], ths: F64, cg: F64
+    ) -> list[_GoalEdges]:
+        """Usable last legs of each goal pose (g[ks], ths), from the cache where possible."""
+        keys = [
+            (r, m, float(g[k, 0]), float(g[k, 1]), float(t)) for k, t in zip(ks, ths, strict=True)
+        ]
+        todo = [i for i, key in enumerate(keys) if key not in self._goal_cache]
+        if todo:
+            if len(self._goal_cache) + len(todo) > self.GOAL_CACHE_MAX:
+                self._goal_cache.clear()
+            kt = ks[todo]
+            for i, legs in zip(
+                todo, self._compute_legs(gr, r, m, g[kt], ths[todo], cg[kt]), strict=True
+            ):
+                self._goal_cache[keys[i]] = legs
+        return [self._goal_cache[key] for key in keys]
+
+    def _compute_legs(
+        self, gr: _OrbitGraph, r: float, m: float, goals: F64, goal_th: F64, cg: F64
+    ) -> list[_GoalEdges]:
         z = self.zones
-        kq = goals.shape[0]
-        n_u = gr.rho.size
-        if n_u == 0:
-            return np.full(kq, np.inf), None
-        st = self._start_side(gr, start, r, ms)
-        # Arrival table per orbit: [start circle 0, start circle 1, incoming edges...].
-        inc = gr.incoming
-        inc_ok = inc >= 0
-        zz_cost = np.where(inc_ok, st.dist[np.maximum(inc, 0)], np.inf) if inc.size else inc
-        a_cost = np.concatenate([st.cost.T, zz_cost.reshape(n_u, -1)], axis=1)  # (U, A)
-        a_ang = np.concatenate(
-            [st.arr.T, np.where(inc_ok, gr.e_arr[np.maximum(inc, 0)], 0.0).reshape(n_u, -1)],
-            axis=1,
-        )
-        a_ext = np.concatenate(
-            [st.ext.T, np.where(inc_ok, gr.e_ext[np.maximum(inc, 0)], 0.0).reshape(n_u, -1)],
-            axis=1,
-        )
-        # Goal edges: orbit u -> goal circle c' (0 left, 1 right), then the arc to the goal.
-        d = np.array([1.0, -1.0])  # goal circle directions
+        d = np.array([1.0, -1.0])
         gcx, gcy = turning_centres(
             goals[:, None, 0], goals[:, None, 1], goal_th[:, None], r, d[None, :]
-        )  # (K', 2)
+        )  # (G, 2)
         _, length, dep, arr = bitangent(
             gr.cx[None, :, None], gr.cy[None, :, None], gr.rho[None, :, None],
             gr.dir[None, :, None], gcx[:, None, :], gcy[:, None, :], r, d[None, None, :],
-        )  # fmt: skip  # (K', U, 2)
+        )  # fmt: skip  # (G, U, 2)
         phi_g = goal_th[:, None, None] - d[None, None, :] * np.pi / 2
         g_sweep = mod2pi(d[None, None, :] * (phi_g - arr))
-        need = z[:, 2] + mg  # (K', M)
+        need = (z[:, 2] + relaxed_margin(cg, m))[:, None, None, :]  # (G, 1, 1, M)
         ax = gr.cx[None, :, None] + gr.rho[None, :, None] * np.cos(dep)
         ay = gr.cy[None, :, None] + gr.rho[None, :, None] * np.sin(dep)
         bx = gcx[:, None, :] + r * np.cos(arr)
         by = gcy[:, None, :] + r * np.sin(arr)
-        nz = need[:, None, None, :]
         line_cl = segment_circle_clearance(
-            ax[..., None], ay[..., None], bx[..., None], by[..., None], z[:, 0], z[:, 1], nz
+            ax[..., None], ay[..., None], bx[..., None], by[..., None], z[:, 0], z[:, 1], need
         ).min(axis=-1)
         arc_cl = arc_circle_clearance(
             gcx[:, None, :, None], gcy[:, None, :, None], r, arr[..., None],
-            (d[None, None, :] * g_sweep)[..., None], z[:, 0], z[:, 1], nz,
+            (d[None, None, :] * g_sweep)[..., None], z[:, 0], z[:, 1], need,
         ).min(axis=-1)  # fmt: skip
         ok = np.isfinite(length) & (np.minimum(np.nan_to_num(line_cl, nan=-1), arc_cl) >= -TOL_M)
-        g_cost = np.where(ok, np.nan_to_num(length, nan=0.0) + r * g_sweep, np.inf)
-        # Orbit arc from each arrival to each goal edge's departure point.
-        dep_w = mod2pi(dep)  # (K', U, 2)
-        sw = mod2pi(gr.dir[None, :, None, None] * (dep_w[..., None] - a_ang[None, :, None, :]))
-        via = np.where(
-            sw <= a_ext[None, :, None, :] + SWEEP_TOL_RAD,
-            a_cost[None, :, None, :] + gr.rho[None, :, None, None] * sw,
-            np.inf,
-        )  # (K', U, 2, A)
-        a_best = np.argmin(via, axis=-1)
-        total = np.take_along_axis(via, a_best[..., None], axis=-1)[..., 0] + g_cost
-        flat = total.reshape(kq, -1)
-        pick = np.argmin(flat, axis=1)
-        best = flat[np.arange(kq), pick]
-        choice: _GraphChoice | None = None
-        if want_path and np.isfinite(best[0]):
-            u, c = divmod(int(pick[0]), 2)
-            a = int(a_best[0, u, c])
-            if a < 2:
-                choice = _GraphChoice(a, u, (), c, u)
-            else:
-                e_last = int(inc[u, a - 2])
-                first = int(st.via_first[e_last])
-                chain = [e_last]
-                while chain[-1] != first:
-                    chain.append(int(gr.pred[first, chain[-1]]))
-                chain.reverse()
-                sc = int(st.first_from[first])
-                choice = _GraphChoice(sc, int(gr.e_src[first]), tuple(chain), c, u)
-        return best, choice
+        cost = np.where(ok, np.nan_to_num(length, nan=0.0) + r * g_sweep, np.inf)
+        dep = mod2pi(np.nan_to_num(dep))
+        out = []
+        for i in range(goals.shape[0]):
+            uu, cc = np.nonzero(ok[i])
+            out.append(_GoalEdges(uu, cc, dep[i, uu, cc], cost[i, uu, cc]))
+        return out
 
-    def _rebuild(
-        self, start: F64, r: float, m: float, goal: F64, goal_th: float, ch: _GraphChoice
-    ) -> SafePath:
-        """The pieces of a graph path (same geometry and lengths as `_graph_costs`)."""
-        gr = self.graph(r, m)
-        pieces: list[Piece] = []
-        d0 = 1.0 if ch.start_circle == 0 else -1.0
-        scx, scy = turning_centres(start[0], start[1], start[2], r, d0)
-        u0 = ch.first_orbit
-        psi, ln, dep, arr = (
-            float(v)
-            for v in bitangent(scx, scy, r, d0, gr.cx[u0], gr.cy[u0], gr.rho[u0], gr.dir[u0])
-        )
-        sweep = float(mod2pi(d0 * (dep - (start[2] - d0 * np.pi / 2))))
-        pieces.append(Piece(float(start[0]), float(start[1]), float(start[2]), d0 / r, r * sweep))
-        pieces.append(
-            Piece(float(scx + r * np.cos(dep)), float(scy + r * np.sin(dep)), psi, 0.0, ln)
-        )
-        u, a_ang = u0, float(mod2pi(arr))
-        for e in ch.zz_edges:
-            pieces.append(_orbit_arc(gr, u, a_ang, float(gr.e_dep[e])))
-            dep_e = float(gr.e_dep[e])
-            pieces.append(
-                Piece(
-                    float(gr.cx[u] + gr.rho[u] * np.cos(dep_e)),
-                    float(gr.cy[u] + gr.rho[u] * np.sin(dep_e)),
-                    float(gr.e_psi[e]),
-                    0.0,
-                    float(gr.e_len[e]),
-                )
-            )
-            u, a_ang = int(gr.e_dst[e]), float(gr.e_arr[e])
-        dg = 1.0 if ch.goal_circle == 0 else -1.0
-        gcx, gcy = turning_centres(goal[0], goal[1], goal_th, r, dg)
-        psi, ln, dep, arr = (
-            float(v) for v in bitangent(gr.cx[u], gr.cy[u], gr.rho[u], gr.dir[u], gcx, gcy, r, dg)
-        )
-        pieces.append(_orbit_arc(gr, u, a_ang, float(mod2pi(dep))))
+
+def _word_clearance(
+    s: F64, r: F64, word: NDArray[np.intp], seg: F64, rows: NDArray[np.intp], zone: F64, need: F64
+) -> F64:
+    """Min clearance of Dubins words from zones, one (word, zone) check per triple.
+
+    The words are given per pair (start s (Q, 3), radius r, word, segments seg
+    (Q, 3)); triple t checks pair rows[t] against zone[t] (x, y, radius) with the
+    required radius need[t]. Piece geometry is computed once per pair; an arc is
+    measured exactly only when its whole turning circle comes near the zone.
+    """
+    px, py, pth = s[:, 0], s[:, 1], s[:, 2]
+    zx, zy = zone[:, 0], zone[:, 1]
+    worst = np.full(rows.shape, np.inf)
+    for j in range(3):
+        sgn = _WORD_KAPPA[word, j]
+        ln = seg[:, j]
+        kap = sgn / r
+        ex, ey, eth = advance(px, py, pth, kap, ln)
+        line = sgn[rows] == 0.0
+        tl = np.flatnonzero(line)
+        if tl.size:
+            q = rows[tl]
+            cl = segment_point_distance(px[q], py[q], ex[q], ey[q], zx[tl], zy[tl]) - need[tl]
+            worst[tl] = np.minimum(worst[tl], cl)
+        ta = np.flatnonzero(~line)
+        if ta.size:
+            q = rows[ta]
+            cx = px[q] - sgn[q] * r[q] * np.sin(pth[q])
+            cy = py[q] + sgn[q] * r[q] * np.cos(pth[q])
+            ring = np.abs(np.hypot(cx - zx[ta], cy - zy[ta]) - r[q]) - need[ta]
+            worst[ta] = np.minimum(worst[ta], np.where(ring >= 0.0, ring, np.inf))
+            close = ta[ring < 0.0]
+            if close.size:
+                qc = rows[close]
+                cl = arc_circle_clearance(
+                    px[qc] - sgn[qc] * r[qc] * np.sin(pth[qc]),
+                    py[qc] + sgn[qc] * r[qc] * np.cos(pth[qc]),
+                    r[qc], pth[qc] - sgn[qc] * np.pi / 2, sgn[qc] * ln[qc] / r[qc],
+                    zx[close], zy[close], need[close],
+                )  # fmt: skip
+                worst[close] = np.minimum(worst[close], cl)
+        px, py, pth = ex, ey, eth
+    return worst
+
+
+def _rebuild(
+    gr: _OrbitGraph, start: F64, r: float, goal: F64, goal_th: float, ch: _GraphChoice
+) -> SafePath:
+    """The pieces of a graph path (the same geometry and lengths as `_graph`)."""
+    pieces: list[Piece] = []
+    d0 = 1.0 if ch.start_circle == 0 else -1.0
+    scx, scy = (float(v) for v in turning_centres(start[0], start[1], start[2], r, d0))
+    u0 = ch.first_orbit
+    psi, ln, dep, arr = (
+        float(v) for v in bitangent(scx, scy, r, d0, gr.cx[u0], gr.cy[u0], gr.rho[u0], gr.dir[u0])
+    )
+    sweep = float(mod2pi(d0 * (dep - (start[2] - d0 * np.pi / 2))))
+    pieces.append(Piece(float(start[0]), float(start[1]), float(start[2]), d0 / r, r * sweep))
+    pieces.append(Piece(scx + r * np.cos(dep), scy + r * np.sin(dep), psi, 0.0, ln))
+    u, a_ang = u0, float(mod2pi(arr))
+    for e in ch.zz_edges:
+        dep_e = float(gr.e_dep[e])
+        pieces.append(_orbit_arc(gr, u, a_ang, dep_e))
         pieces.append(
             Piece(
-                float(gr.cx[u] + gr.rho[u] * np.cos(dep)),
-                float(gr.cy[u] + gr.rho[u] * np.sin(dep)),
-                psi,
+                float(gr.cx[u] + gr.rho[u] * np.cos(dep_e)),
+                float(gr.cy[u] + gr.rho[u] * np.sin(dep_e)),
+                float(gr.e_psi[e]),
                 0.0,
-                ln,
+                float(gr.e_len[e]),
             )
         )
-        g_sweep = float(mod2pi(dg * (goal_th - dg * np.pi / 2 - arr)))
-        pieces.append(
-            Piece(
-                float(gcx + r * np.cos(arr)), float(gcy + r * np.sin(arr)), psi, dg / r, r * g_sweep
-            )
+        u, a_ang = int(gr.e_dst[e]), float(gr.e_arr[e])
+    dg = 1.0 if ch.goal_circle == 0 else -1.0
+    gcx, gcy = (float(v) for v in turning_centres(goal[0], goal[1], goal_th, r, dg))
+    psi, ln, dep, arr = (
+        float(v) for v in bitangent(gr.cx[u], gr.cy[u], gr.rho[u], gr.dir[u], gcx, gcy, r, dg)
+    )
+    pieces.append(_orbit_arc(gr, u, a_ang, float(mod2pi(dep))))
+    pieces.append(
+        Piece(
+            float(gr.cx[u] + gr.rho[u] * np.cos(dep)),
+            float(gr.cy[u] + gr.rho[u] * np.sin(dep)),
+            psi,
+            0.0,
+            ln,
         )
-        kept = tuple(p for p in pieces if p.length_m > 0.0) or (pieces[0],)
-        return SafePath(kept)
+    )
+    g_sweep = float(mod2pi(dg * (goal_th - dg * np.pi / 2 - arr)))
+    pieces.append(Piece(gcx + r * np.cos(arr), gcy + r * np.sin(arr), psi, dg / r, r * g_sweep))
+    kept = tuple(p for p in pieces if p.length_m > 0.0) or (pieces[0],)
+    return SafePath(kept)
 
 
 def _orbit_arc(gr: _OrbitGraph, u: int, from_ang: float, to_ang: float) -> Piece:
