@@ -41,6 +41,7 @@ import asyncio
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
@@ -118,33 +119,39 @@ class VehicleState:
         return not math.isnan(self.x_m)
 
 
-@dataclass
 class _ClockEstimate:
-    rate: float = 1.0
-    measured: bool = False
-    anchor_host_s: float = math.nan
-    anchor_tb_ms: int = 0
-    last_host_s: float = math.nan
-    last_tb_ms: int | None = None
+    """Vehicle-clock rate from (host time, time_boot_ms) samples over a sliding window.
+
+    rate = (newest tb - oldest tb) / (newest host - oldest host) over the last
+    `window_s` host seconds (at least `min_span_s`): a receive delay moves only
+    the window's ends, so a 0.2 s hiccup costs a few percent, not a spike.
+    """
+
+    def __init__(self, window_s: float = 5.0, min_span_s: float = 1.0) -> None:
+        self.rate = 1.0
+        self.measured = False
+        self.window_s = window_s
+        self.min_span_s = min_span_s
+        self.last_host_s = math.nan
+        self.last_tb_ms: int | None = None
+        self._samples: deque[tuple[float, int]] = deque()
 
     def update(self, host_s: float, tb_ms: int) -> None:
         if self.last_tb_ms is not None and tb_ms + 5000 < self.last_tb_ms:
-            # The vehicle rebooted: its clock restarted.
-            self.anchor_host_s = math.nan
-        if self.last_tb_ms is not None and tb_ms < self.last_tb_ms:
+            self._samples.clear()  # the vehicle rebooted: its clock restarted
+        elif self.last_tb_ms is not None and tb_ms < self.last_tb_ms:
             return  # reordered sample (UDP): keep the newest
         self.last_host_s, self.last_tb_ms = host_s, tb_ms
-        if math.isnan(self.anchor_host_s):
-            self.anchor_host_s, self.anchor_tb_ms = host_s, tb_ms
-            return
-        dt_host = host_s - self.anchor_host_s
-        if dt_host < 1.0:
-            return
-        sample = (tb_ms - self.anchor_tb_ms) / 1000.0 / dt_host
-        sample = min(max(sample, 0.01), 1000.0)
-        self.rate = sample if not self.measured else 0.5 * self.rate + 0.5 * sample
-        self.measured = True
-        self.anchor_host_s, self.anchor_tb_ms = host_s, tb_ms
+        if self._samples and host_s - self._samples[-1][0] < 0.05:
+            return  # enough samples; keep the window short
+        self._samples.append((host_s, tb_ms))
+        while len(self._samples) > 2 and host_s - self._samples[1][0] >= self.window_s:
+            self._samples.popleft()
+        h0, t0 = self._samples[0]
+        span = host_s - h0
+        if span >= self.min_span_s:
+            self.rate = min(max((tb_ms - t0) / 1000.0 / span, 0.01), 1000.0)
+            self.measured = True
 
     def vehicle_time_s(self, host_s: float) -> float:
         if self.last_tb_ms is None:

@@ -109,7 +109,8 @@ class ArduPlaneStrategy(AutopilotStrategy):
     """Vehicle seconds allowed for takeoff and for reaching the commanded altitude."""
     mode_budget_s = 10.0
     """Vehicle seconds for a commanded mode or arming to show in the heartbeat."""
-    alt_tolerance_m = 5.0
+    alt_tolerance_m = 3.0
+    """Start-up is done when altitude is this close to altitude_m, metres."""
     speed_tolerance_mps = 1.5
     calibration_turn_deg = 90.0
     calibration_budget_s = 90.0
