@@ -23,7 +23,7 @@ from link.config import GcsConfig, VehicleConfig
 from link.errors import CommandTimeout
 from link.geo import GeoFrame, Origin
 from link.hub import LinkHub
-from link.vehicle import EventKind, Vehicle, VehicleEvent
+from link.vehicle import EventKind, Vehicle, VehicleEvent, VehicleState
 
 pytestmark = pytest.mark.integration
 
@@ -57,6 +57,10 @@ async def hub_with(
 
 def angle_err(a: float, b: float) -> float:
     return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def on_course(course_deg: float) -> Callable[[VehicleState], bool]:
+    return lambda s: angle_err(s.course_deg, course_deg) < 3.0
 
 
 def truth(mock_proc: Any, uav_id: int) -> list[dict[str, Any]]:
@@ -200,9 +204,7 @@ async def test_three_vehicles_on_one_udpin_port_are_commanded_independently(mock
             for i, c in courses.items():
                 await aps[i].command_course(c)
             for i, c in courses.items():
-                await hub.vehicle(i).wait_until(
-                    lambda s, c=c: angle_err(s.course_deg, c) < 3.0, 30.0
-                )
+                await hub.vehicle(i).wait_until(on_course(c), 30.0)
             await asyncio.sleep(0.3)
             gcs_view = {i: hub.vehicle(i).state for i in courses}
         stats = hub.connections[conn].stats

@@ -52,6 +52,15 @@ class Flag:
         self.cond = cond
         self.event = asyncio.Event()
 
+    def recorder(self, into: list[int], field: Any) -> Any:
+        """A message sink that appends `field(msg)` to `into`, then re-checks the condition."""
+
+        def sink(msg: Any) -> None:
+            into.append(field(msg))
+            self.poke()
+
+        return sink
+
     def poke(self) -> None:
         if self.cond():
             self.event.set()
@@ -68,8 +77,8 @@ async def test_udpin_demultiplexes_vehicles_by_system_id_and_replies_to_the_righ
     async with conn:
         port = conn.transport.port  # type: ignore[attr-defined]
         flag = Flag(lambda: got[1] and got[2])
-        conn.attach(1, lambda m: (got[1].append(m.custom_mode), flag.poke()))
-        conn.attach(2, lambda m: (got[2].append(m.custom_mode), flag.poke()))
+        conn.attach(1, flag.recorder(got[1], lambda m: m.custom_mode))
+        conn.attach(2, flag.recorder(got[2], lambda m: m.custom_mode))
         socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(3)]
         try:
             for s in socks:
@@ -125,7 +134,7 @@ async def test_tcp_client_reconnects_after_the_server_drops_it_and_garbage_is_on
         conn = MavConnection(f"tcp:127.0.0.1:{port}", heartbeat_period_s=0.05)
         async with conn:
             flag = Flag(lambda: len(modes) >= 2)
-            conn.attach(1, lambda m: (modes.append(m.custom_mode), flag.poke()))
+            conn.attach(1, flag.recorder(modes, lambda m: m.custom_mode))
             await flag.wait()
             assert modes[:2] == [11, 12]
             assert conn.transport.stats.connects >= 2
@@ -146,7 +155,7 @@ async def test_udpout_sends_gcs_heartbeats_and_hears_replies() -> None:
         conn = MavConnection(f"udpout:127.0.0.1:{port}", heartbeat_period_s=0.05)
         async with conn:
             flag = Flag(lambda: heard == [5])
-            conn.attach(5, lambda m: (heard.append(m.get_srcSystem()), flag.poke()))
+            conn.attach(5, flag.recorder(heard, lambda m: m.get_srcSystem()))
             data, addr = await asyncio.wait_for(loop.sock_recvfrom(rx, 4096), 5.0)
             (gcs_hb,) = Decoder(CodecStats()).decode(data)
             assert gcs_hb.get_type() == "HEARTBEAT" and gcs_hb.type == dialect.MAV_TYPE_GCS
