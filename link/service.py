@@ -53,6 +53,7 @@ from link.hub import LinkHub
 from link.missionlog import MissionLog, TlogWriter
 from link.tasks import TaskScope
 from link.vehicle import EventKind, Vehicle, VehicleEvent
+from planner.kinematics import ArduPlaneLike
 from planner.metrics import summary_from_trace
 from planner.scenario import Scenario
 from planner.units import compass_deg_to_theta, theta_to_compass_deg
@@ -83,14 +84,16 @@ def default_planner(scenario: Scenario) -> PlannerLike:
     return planner
 
 
-def default_follower() -> tuple[Follower, LookAhead]:
-    """planner.guidance's course_command and lookahead_point."""
+def default_follower(lookahead_s: float) -> tuple[Follower, LookAhead]:
+    """planner.guidance's course_command (feed-forward `lookahead_s`) and lookahead_point."""
     mod = importlib.import_module("planner.guidance")
 
     def follow(
         path: Any, x: float, y: float, theta: float, speed: float, progress: float
     ) -> tuple[float, float]:
-        course, prog = mod.course_command(path, x, y, theta, speed, progress_hint_m=progress)
+        course, prog = mod.course_command(
+            path, x, y, theta, speed, lookahead_s=lookahead_s, progress_hint_m=progress
+        )
         return float(course), float(prog)
 
     def ahead(path: Any, progress: float, distance: float) -> tuple[float, float]:
@@ -115,6 +118,9 @@ class GcsOptions:
     startup_timeout_s: float = 120.0
     """Host seconds to bring every vehicle into guided flight."""
     figures: bool = True
+    course_response_s: float = ArduPlaneLike.course_time_constant_s
+    """Feed-forward of the path follower: the autopilot's course response time, seconds
+    (ArduPlane's course loop, as `planner.kinematics.ArduPlaneLike` models it)."""
 
 
 @dataclass
@@ -267,7 +273,7 @@ class GcsService:
         planner = self._planner or default_planner(self.scenario)
         self._objective = str(getattr(getattr(planner, "config", None), "objective", ""))
         if self._follower is None:
-            self._follower = default_follower()
+            self._follower = default_follower(self.options.course_response_s)
         self._readback_clocks(clock)
         now = clock.now_s
         record.add_event(
@@ -331,13 +337,11 @@ class GcsService:
         """Who is alive, judged on the mission clock the other vehicles keep advancing.
 
         A vehicle is lost once `heartbeat_timeout_s` of mission time has passed since
-        its clock last advanced. A stall of the GCS (or of a simulator) stops every
-        clock together and loses nobody. When every vehicle falls silent the mission
-        clock stops too, and the link layer's host-time judgement decides.
+        its clock last advanced. A stall of the GCS or of a simulator stops every
+        clock together and loses nobody; when every vehicle falls silent the mission
+        clock stops and `_loop` ends the mission after a while of host time.
         """
         timeout = self.fleet.gcs.heartbeat_timeout_s
-        if not any(v.alive for v in self._vehicles.values()):
-            return dict.fromkeys(self._vehicles, False)
         return {vid: now - self._heard.get(vid, -math.inf) < timeout for vid in self._vehicles}
 
     async def _loop(
@@ -351,7 +355,9 @@ class GcsService:
         every = self.options.progress_every_s
         next_progress = math.floor(clock.now_s / every + 1) * every
         alive = dict.fromkeys(self._vehicles, True)
-        all_lost_since: float | None = None
+        last_now, frozen_since = clock.now_s, time.monotonic()
+        # Host seconds without any vehicle clock advancing after which the mission ends.
+        silent_limit_s = max(10.0, 3.0 * self.fleet.gcs.heartbeat_timeout_s)
         replan_reason = "start"
         while not stop.is_set():
             with contextlib.suppress(TimeoutError):
@@ -382,15 +388,11 @@ class GcsService:
                     record.add_event(now, kind, vehicle_id=vid, detail=f"silent {silent:.1f} s")
                     self._say(f"  t={now:7.1f} s  vehicle {vid} {kind}")
                     replan_reason = replan_reason or f"vehicle {vid} {kind}"
-            if any(alive.values()):
-                all_lost_since = None
-            elif all_lost_since is None:
-                all_lost_since = time.monotonic()
-            elif time.monotonic() - all_lost_since > max(
-                10.0, 3 * self.fleet.gcs.heartbeat_timeout_s
-            ):
-                record.add_event(now, "error", detail="every vehicle lost; ending the mission")
-                self._say("uavplan-gcs: every vehicle lost; ending the mission")
+            if now > last_now:
+                last_now, frozen_since = now, time.monotonic()
+            elif time.monotonic() - frozen_since > silent_limit_s:
+                record.add_event(now, "error", detail="every vehicle silent; ending the mission")
+                self._say(f"uavplan-gcs: every vehicle silent for {silent_limit_s:g} s; ending")
                 return "stopped"
             for tid in state.advance_to(now):
                 record.add_event(now, "popup", target_id=tid, detail=f"target {tid} appeared")

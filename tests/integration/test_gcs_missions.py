@@ -1,0 +1,465 @@
+"""uavplan-gcs flying uavplan-mock vehicles: real processes, MAVLink over 127.0.0.1, at speedup.
+
+Every check is made on the MOCK's ground-truth trace (recomputed with
+planner.metrics), or on the GCS's mission record where the behaviour is the
+GCS's own (events, resume). Missions are combined so the whole file stays
+within its wall-time budget:
+
+- A: scenario 2 (scenario 1's geometry, 3 UAVs), 700 mission-s, UAV 3 killed at 350 s;
+- B: scenario 8 with its pop-ups moved to 150 s, a bad link (10 % loss, 50 ms real
+  latency each way) and a 12 s link outage of UAV 2;
+- C: scenario 1, the GCS SIGKILLed mid-mission and restarted on the same --log-dir.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from link.missionlog import DB_NAME, read_events, read_missions, read_targets, read_visits
+from planner.metrics import MissionMetrics, TargetSample, UavSample, Visit, read_trace
+from planner.motion import advance_targets
+from planner.scenario import Scenario, load_scenario
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+SCENARIOS = ROOT / "configs" / "scenarios"
+HEARTBEAT_TIMEOUT_S = 3.0
+SUMMARY_KEYS = {
+    "scenario", "duration_s", "objective", "mean_information", "final_information",
+    "fr_violation_s", "min_fr_clearance_m", "visits", "visit_sequence", "plan_time_ms",
+    "replans",
+}  # fmt: skip
+
+
+# ---- processes -------------------------------------------------------------------------
+
+
+def free_base_port(span: int) -> int:
+    """A base port with `span` free loopback ports above it."""
+    for _ in range(200):
+        with socket.socket() as probe:
+            probe.bind(("127.0.0.1", 0))
+            base = probe.getsockname()[1]
+        if base + span >= 65535:
+            continue
+        try:
+            for port in range(base, base + span, 10):
+                with socket.socket() as s:
+                    s.bind(("127.0.0.1", port))
+        except OSError:
+            continue
+        return base
+    raise RuntimeError("no free block of loopback ports")
+
+
+def wait_listening(ports: Sequence[int], timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    for port in ports:
+        while True:
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=1.0):
+                    break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"nothing listening on 127.0.0.1:{port}") from None
+                time.sleep(0.05)
+
+
+def write_fleet(path: Path, scenario_path: Path, base_port: int, n: int) -> Path:
+    fleet = {
+        "mission": str(scenario_path),
+        "gcs": {"system_id": 255, "heartbeat_timeout_s": HEARTBEAT_TIMEOUT_S},
+        "vehicles": [
+            {
+                "id": i + 1,
+                "connection": f"tcp:127.0.0.1:{base_port + 10 * i}",
+                "autopilot": "ardupilot-plane",
+                "speed_mps": 25,
+                "max_bank_deg": 30,
+                "altitude_m": 100,
+                "calibrate_turn": False,
+            }
+            for i in range(n)
+        ],
+    }
+    path.write_text(yaml.safe_dump(fleet), encoding="utf-8")
+    return path
+
+
+@dataclass
+class Mission:
+    """One flown mission: where its files are and what the processes said."""
+
+    scenario: Scenario
+    truth: Path
+    """The mock's ground-truth trace."""
+    log_dir: Path
+    gcs_out: str
+    gcs_rc: int
+
+    @property
+    def db(self) -> Path:
+        return self.log_dir / DB_NAME
+
+
+def _stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGTERM) -> None:
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(15)
+
+
+class Fly:
+    """Starts a mock and GCS runs; kills whatever is left at the end."""
+
+    def __init__(self, tmp: Path) -> None:
+        self.tmp = tmp
+        self.procs: list[subprocess.Popen[bytes]] = []
+        self._out: dict[int, Path] = {}
+
+    def mock(self, scenario_path: Path, speedup: float, extra: Sequence[str] = ()) -> int:
+        n = len(load_scenario(scenario_path).uavs)
+        base = free_base_port(10 * n)
+        with (self.tmp / "mock.stderr").open("wb") as err:
+            proc = subprocess.Popen(
+                [str(BIN / "uavplan-mock"), "--scenario", str(scenario_path), "--speedup",
+                 str(speedup), "--base-port", str(base), "--trace", str(self.tmp / "truth.jsonl"),
+                 *extra],
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT,
+            )  # fmt: skip
+        self.procs.append(proc)
+        wait_listening([base + 10 * i for i in range(n)])
+        return base
+
+    def gcs(self, fleet: Path, duration_s: float, log_dir: Path) -> subprocess.Popen[bytes]:
+        """Start uavplan-gcs, its console into a file (read it with `wait_gcs`)."""
+        k = len(self.procs)
+        with (self.tmp / f"gcs{k}.out").open("wb") as out:
+            proc = subprocess.Popen(
+                [str(BIN / "uavplan-gcs"), "--fleet", str(fleet), "--duration", str(duration_s),
+                 "--log-dir", str(log_dir), "--progress", "100"],
+                stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
+            )  # fmt: skip
+        self.procs.append(proc)
+        self._out[proc.pid] = self.tmp / f"gcs{k}.out"
+        return proc
+
+    def wait_gcs(self, proc: subprocess.Popen[bytes], timeout_s: float) -> str:
+        """Wait for a GCS to exit; its console output."""
+        proc.wait(timeout_s)
+        return self._out[proc.pid].read_text(encoding="utf-8", errors="replace")
+
+    def close(self) -> None:
+        for p in reversed(self.procs):
+            _stop(p)
+
+
+def fly(
+    tmp: Path,
+    scenario_path: Path,
+    duration_s: float,
+    speedup: float,
+    mock_args: Sequence[str] = (),
+    timeout_s: float = 120.0,
+) -> Mission:
+    runner = Fly(tmp)
+    try:
+        base = runner.mock(scenario_path, speedup, mock_args)
+        scenario = load_scenario(scenario_path)
+        fleet = write_fleet(tmp / "fleet.yaml", scenario_path, base, len(scenario.uavs))
+        gcs = runner.gcs(fleet, duration_s, tmp / "gcs")
+        out = runner.wait_gcs(gcs, timeout_s)
+    finally:
+        runner.close()
+    return Mission(scenario, tmp / "truth.jsonl", tmp / "gcs", out, gcs.returncode)
+
+
+def derived_scenario(src: Path, dst: Path, **changes: Any) -> Path:
+    """A copy of a paper scenario with top-level keys replaced / targets edited."""
+    raw = yaml.safe_load(src.read_text(encoding="utf-8"))
+    popup_at = changes.pop("popup_at", None)
+    if popup_at is not None:
+        for t in raw["targets"]:
+            if t.get("appears_s", 0) > 0:
+                t["appears_s"] = popup_at
+    raw.update(changes)
+    dst.write_text(yaml.safe_dump(raw), encoding="utf-8")
+    return dst
+
+
+# ---- ground truth ----------------------------------------------------------------------
+
+
+@dataclass
+class Truth:
+    summary: dict[str, Any]
+    visits: list[Visit]
+    t_end_s: float
+    rows: list[dict[str, Any]]
+
+
+def ground_truth(mission: Mission) -> Truth:
+    """The mock trace replayed through planner.metrics, targets moved as the mission says."""
+    sc = mission.scenario
+    metrics = MissionMetrics.for_scenario(sc)
+    targets = sc.initial_world().targets
+    visits: list[Visit] = []
+    rows = list(read_trace(mission.truth))
+    t_prev = 0.0
+    for row in rows:
+        t = float(row["t"])
+        targets = advance_targets(targets, sc.region, t - t_prev, t_s=t_prev)
+        t_prev = t
+        uavs = [UavSample(int(u["id"]), u["x"], u["y"], bool(u["alive"])) for u in row["uavs"]]
+        tgts = [TargetSample(g.id, g.x_m, g.y_m, g.radius_m, g.active(t)) for g in targets]
+        visits.extend(metrics.update(t, uavs, tgts))
+    return Truth(metrics.summary(sc.name, "paper"), visits, t_prev, rows)
+
+
+def lost_events(mission: Mission) -> list[tuple[str, int, float]]:
+    mid = read_missions(mission.db)[-1].id
+    return [
+        (e.kind, int(e.vehicle_id), e.t_s)
+        for e in read_events(mission.db, mid)
+        if e.kind in ("lost", "rejoined") and e.vehicle_id is not None
+    ]
+
+
+def assigned_targets(db: Path, vehicle_id: int, t_from: float, t_to: float) -> set[int]:
+    with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as conn:
+        rows = conn.execute(
+            "SELECT DISTINCT target_id FROM decisions WHERE vehicle_id = ? AND t_s >= ?"
+            " AND t_s <= ? AND target_id IS NOT NULL",
+            (vehicle_id, t_from, t_to),
+        )
+        return {int(r[0]) for r in rows}
+
+
+# ---- mission A: baseline + kill --------------------------------------------------------
+
+KILL_AT_S = 350.0
+
+
+@pytest.fixture(scope="module")
+def mission_a(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Mission]:
+    tmp = tmp_path_factory.mktemp("gcs_a")
+    yield fly(tmp, SCENARIOS / "scenario-2.yaml", 700.0, 40.0, ["--kill", f"3@{KILL_AT_S}"])
+
+
+def test_gcs_exits_zero_and_writes_the_summary_and_record(mission_a: Mission) -> None:
+    assert mission_a.gcs_rc == 0, mission_a.gcs_out
+    summary = json.loads((mission_a.log_dir / "summary.json").read_text())
+    assert set(summary) == SUMMARY_KEYS
+    assert summary["scenario"] == "scenario-2"
+    [m] = read_missions(mission_a.db)
+    assert m.status == "finished" and m.elapsed_s >= 690.0
+    t_start = next(e.t_s for e in read_events(mission_a.db, m.id) if e.kind == "start")
+    # one plan per planning period (some skipped when a loaded machine lags the 40x clock)
+    assert summary["replans"] >= 0.7 * (700.0 - t_start)
+    assert (mission_a.log_dir / "paths.png").stat().st_size > 10_000
+    assert "alive 3/3" in mission_a.gcs_out  # progress lines
+
+
+def test_three_vehicles_fly_600_s_without_entering_a_zone(mission_a: Mission) -> None:
+    truth = ground_truth(mission_a)
+    assert truth.t_end_s >= 600.0
+    assert truth.summary["fr_violation_s"] == 0.0
+    assert truth.summary["min_fr_clearance_m"] > 0.0
+
+
+def test_every_target_is_visited(mission_a: Mission) -> None:
+    truth = ground_truth(mission_a)
+    assert {int(k) for k in truth.summary["visits"]} == {t.id for t in mission_a.scenario.targets}
+
+
+def test_killed_vehicle_is_declared_lost_within_the_heartbeat_timeout(mission_a: Mission) -> None:
+    lost = [t for kind, vid, t in lost_events(mission_a) if kind == "lost" and vid == 3]
+    assert lost, lost_events(mission_a)
+    assert KILL_AT_S <= lost[0] <= KILL_AT_S + HEARTBEAT_TIMEOUT_S + 1.0
+
+
+def test_killed_vehicles_targets_are_visited_by_the_others(mission_a: Mission) -> None:
+    before = assigned_targets(mission_a.db, 3, KILL_AT_S - 200.0, KILL_AT_S)
+    assert before
+    after = {v.target_id for v in ground_truth(mission_a).visits if v.t_s > KILL_AT_S + 5.0}
+    assert before <= after
+    later = assigned_targets(mission_a.db, 3, KILL_AT_S + HEARTBEAT_TIMEOUT_S + 2.0, 1e9)
+    assert later == set()  # a lost vehicle gets nothing
+
+
+def test_tlogs_hold_the_vehicles_telemetry(mission_a: Mission) -> None:
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(mission_a.log_dir / "vehicle-1.tlog"))
+    try:
+        n = 0
+        while conn.recv_match(type="GLOBAL_POSITION_INT") is not None:
+            n += 1
+    finally:
+        conn.close()
+    assert n > 100
+
+
+# ---- mission B: bad link, outage, pop-up -----------------------------------------------
+
+POPUP_AT_S = 150.0
+OUTAGE = (250.0, 262.0)
+
+
+@pytest.fixture(scope="module")
+def mission_b(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Mission]:
+    tmp = tmp_path_factory.mktemp("gcs_b")
+    sc = derived_scenario(
+        SCENARIOS / "scenario-8.yaml", tmp / "scenario-8-early.yaml", popup_at=POPUP_AT_S
+    )
+    args = ["--loss", "0.1", "--latency", "50", "--seed", "7",
+            "--outage", f"2@{OUTAGE[0]:g}-{OUTAGE[1]:g}"]  # fmt: skip
+    yield fly(tmp, sc, 450.0, 20.0, args)
+
+
+def test_bad_link_mission_has_zero_zone_entries(mission_b: Mission) -> None:
+    assert mission_b.gcs_rc == 0, mission_b.gcs_out
+    truth = ground_truth(mission_b)
+    assert truth.t_end_s >= 440.0
+    assert truth.summary["fr_violation_s"] == 0.0
+
+
+def test_popup_target_is_visited_soon_after_it_appears(mission_b: Mission) -> None:
+    popups = {t.id for t in mission_b.scenario.targets if t.appears_s > 0}
+    assert popups
+    first = {
+        tid: min(
+            (v.t_s for v in ground_truth(mission_b).visits if v.target_id == tid), default=None
+        )
+        for tid in popups
+    }
+    # The region is 10 km wide: any UAV reaches any point within ~300 s at 25 m/s.
+    assert any(t is not None and t - POPUP_AT_S <= 300.0 for t in first.values()), first
+    mid = read_missions(mission_b.db)[-1].id
+    events = {(e.kind, e.target_id) for e in read_events(mission_b.db, mid)}
+    assert {("popup", tid) for tid in popups} <= events
+
+
+def test_vehicle_rejoins_the_plan_after_a_link_outage(mission_b: Mission) -> None:
+    ev = [(kind, t) for kind, vid, t in lost_events(mission_b) if vid == 2]
+    kinds = [k for k, _ in ev]
+    assert "lost" in kinds and "rejoined" in kinds, ev
+    t_rejoin = max(t for k, t in ev if k == "rejoined")
+    assert OUTAGE[0] < t_rejoin < OUTAGE[1] + 5.0
+    assert assigned_targets(mission_b.db, 2, t_rejoin, t_rejoin + 30.0)
+    # and in truth it goes on visiting targets after the outage
+    assert any(v.uav_id == 2 and v.t_s > t_rejoin for v in ground_truth(mission_b).visits)
+
+
+# ---- mission C: SIGKILL and restart ----------------------------------------------------
+
+END_C_S = 500.0
+
+
+def _ready_to_kill(db: Path) -> bool:
+    """At least 200 mission-s flown and some target visited (so there is state to carry)."""
+    try:
+        ms = read_missions(db)
+        if not ms or ms[-1].elapsed_s < 200.0:
+            return False
+        return any(t.last_visit_s is not None for t in read_targets(db, ms[-1].id).values())
+    except sqlite3.Error:
+        return False
+
+
+@pytest.fixture(scope="module")
+def mission_c(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    tmp = tmp_path_factory.mktemp("gcs_c")
+    sc_path = SCENARIOS / "scenario-1.yaml"
+    runner = Fly(tmp)
+    log_dir = tmp / "gcs"
+    try:
+        base = runner.mock(sc_path, 40.0)
+        fleet = write_fleet(tmp / "fleet.yaml", sc_path, base, 2)
+        first = runner.gcs(fleet, END_C_S, log_dir)
+        deadline = time.monotonic() + 60.0
+        while not _ready_to_kill(log_dir / DB_NAME):
+            assert first.poll() is None, runner.wait_gcs(first, 5.0)
+            assert time.monotonic() < deadline, "first GCS did not reach t=200 s and a visit"
+            time.sleep(0.05)
+        first.send_signal(signal.SIGKILL)
+        first.wait(10)
+        killed = {
+            "mission": read_missions(log_dir / DB_NAME)[-1],
+            "targets": read_targets(log_dir / DB_NAME, 1),
+            "visits": read_visits(log_dir / DB_NAME, 1),
+        }
+        second = runner.gcs(fleet, END_C_S, log_dir)
+        out = runner.wait_gcs(second, 90.0)
+    finally:
+        runner.close()
+    yield {
+        "killed": killed,
+        "rc": second.returncode,
+        "out": out,
+        "db": log_dir / DB_NAME,
+        "mission": Mission(load_scenario(sc_path), tmp / "truth.jsonl", log_dir, out, 0),
+    }
+
+
+def test_restart_resumes_the_same_mission(mission_c: dict[str, Any]) -> None:
+    assert mission_c["rc"] == 0, mission_c["out"]
+    missions = read_missions(mission_c["db"])
+    assert len(missions) == 1
+    assert missions[0].starts == 2 and missions[0].status == "finished"
+    assert "resuming scenario-1" in mission_c["out"]
+
+
+def test_restart_keeps_elapsed_time_and_last_visit_times(mission_c: dict[str, Any]) -> None:
+    killed = mission_c["killed"]
+    events = read_events(mission_c["db"], 1)
+    [resume] = [e for e in events if e.kind == "resume"]
+    detail = json.loads(resume.detail)
+    assert detail["elapsed_s"] == killed["mission"].elapsed_s >= 200.0
+    assert resume.t_s >= killed["mission"].elapsed_s  # did not start again from zero
+    carried = {int(k): v for k, v in detail["last_visit_s"].items()}
+    assert carried == {tid: t.last_visit_s for tid, t in killed["targets"].items()}
+    assert any(v is not None for v in carried.values())
+    final = read_targets(mission_c["db"], 1)
+    for tid, t in killed["targets"].items():
+        if t.last_visit_s is not None:
+            assert final[tid].last_visit_s is not None
+            assert final[tid].last_visit_s >= t.last_visit_s
+
+
+def test_restart_loses_no_visit(mission_c: dict[str, Any]) -> None:
+    killed = mission_c["killed"]
+    after = read_visits(mission_c["db"], 1)
+    assert after[: len(killed["visits"])] == killed["visits"]
+    # every true visit while a GCS was running is in the record
+    events = read_events(mission_c["db"], 1)
+    t_start = next(e.t_s for e in events if e.kind == "start")
+    t_resume = next(e.t_s for e in events if e.kind == "resume")
+    t_kill = killed["mission"].elapsed_s
+    up = [(t_start + 5.0, t_kill - 5.0), (t_resume + 5.0, END_C_S - 5.0)]
+    truth = ground_truth(mission_c["mission"])
+    recorded = [(v.t_s, v.target_id) for v in after]
+    for v in truth.visits:
+        if any(lo <= v.t_s <= hi for lo, hi in up):
+            assert any(tid == v.target_id and abs(t - v.t_s) <= 5.0 for t, tid in recorded), (
+                v,
+                recorded,
+            )
