@@ -57,7 +57,7 @@ def _check_key(value: str | None) -> str | None:
     return value.strip().lower()
 
 
-class Guidance(StrEnum):
+class GuidanceMode(StrEnum):
     """How course commands reach the autopilot."""
 
     HEADING = "heading"
@@ -130,7 +130,7 @@ class VehicleConfig(BaseModel):
     """Commanded altitude above home, metres."""
     signing_key_hex: str | None = None
     """This vehicle's signing key; overrides gcs.signing_key_hex."""
-    guidance: Guidance = Guidance.HEADING
+    guidance: GuidanceMode = GuidanceMode.HEADING
     """Course commands (heading) or look-ahead points (reposition)."""
     lookahead_s: float = Field(default=8.0, gt=0)
     """For `reposition`: the look-ahead point is this many seconds ahead on the path."""

@@ -35,8 +35,7 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import ClassVar, Self
 
-from link.config import Guidance as GuidanceMode
-from link.config import VehicleConfig
+from link.config import GuidanceMode, VehicleConfig
 from link.errors import LinkError
 from link.tasks import TaskScope
 from link.turning import TurnMeasurement

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from link.config import Guidance, OnExit, load_fleet
+from link.config import GuidanceMode, OnExit, load_fleet
 from link.errors import ConfigError, LinkError
 from link.turning import predicted_turn_radius_m
 from planner.units import min_turn_radius_m
@@ -38,8 +38,8 @@ def test_good_fleet_loads_with_paths_relative_to_the_fleet_file(tmp_path: Path) 
     assert fleet.mission == (tmp_path / "scen" / "s1.yaml").resolve()
     assert fleet.origin is not None and fleet.origin.alt_m == 900
     v1, v2, v3 = fleet.vehicles
-    assert v1.guidance is Guidance.HEADING and v1.on_exit is OnExit.LOITER
-    assert v2.guidance is Guidance.REPOSITION and v2.on_exit is OnExit.RTL
+    assert v1.guidance is GuidanceMode.HEADING and v1.on_exit is OnExit.LOITER
+    assert v2.guidance is GuidanceMode.REPOSITION and v2.on_exit is OnExit.RTL
     assert (v1.mav_system_id, v3.mav_system_id) == (1, 13)
     assert fleet.signing_key_for(v1) is None
 
