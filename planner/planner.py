@@ -52,6 +52,7 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
 STAGES = ("world", "etas", "reward", "assign", "rules", "headings", "total")
+REVISIT_MODES = ("auto", "always", "off")
 
 
 # --- configuration -------------------------------------------------------------------
@@ -62,15 +63,18 @@ class PlannerConfig:
     """Planner settings; scenario files override them with `planner:` (from_overrides)."""
 
     objective: str = "gain"
-    """Reward: 'paper' (eq 8 as printed), 'gain' (information added on arrival) or 'greedy'."""
+    """Reward: 'paper' (eq 8 as printed), 'gain' (information added on arrival), 'rate'
+    (information added per second of flight) or 'greedy' (uncoordinated baseline)."""
     switch_penalty: float = 0.1
     """Eq 15 penalty for changing a vehicle's assignment, eq-14 units (range 2)."""
-    revisit_penalty: bool = True
-    """Eq 15: ETA := max ETA for a target the same vehicle visited less than tau_j ago."""
+    revisit_penalty: str = "auto"
+    """Eq 15: ETA := max ETA for a target the same vehicle visited less than tau_j ago.
+    'always', 'off', or 'auto' = only while there are fewer vehicles than targets (N < K;
+    with N >= K it would push every vehicle off its own target, against scenario 3)."""
     backup_rounds: bool = True
     """N > K: place the extra vehicles in further re-priced rounds (else they loiter)."""
-    greedy_eta_floor_s: float = 1.0
-    """Greedy baseline: ETA floor when dividing gain by ETA, seconds."""
+    eta_floor_s: float = 1.0
+    """ETA floor when dividing a gain by ETA ('rate', 'greedy'), seconds."""
     margin_m: float | None = None
     """Extra clearance passed to planner.avoid (None = its default, the R_min inflation)."""
     rules: R.RuleSet = field(default_factory=R.RuleSet)
@@ -81,17 +85,21 @@ class PlannerConfig:
             raise PlannerError(
                 f"planner objective {self.objective!r}: use one of {', '.join(OBJECTIVES)}"
             )
-        for name in ("switch_penalty", "greedy_eta_floor_s"):
+        for name in ("switch_penalty", "eta_floor_s"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise PlannerError(f"planner {name}: must be a number")
             if v < 0:
                 raise PlannerError(f"planner {name}: must be >= 0")
-        if self.greedy_eta_floor_s <= 0:
-            raise PlannerError("planner greedy_eta_floor_s: must be > 0")
-        for name in ("revisit_penalty", "backup_rounds"):
-            if not isinstance(getattr(self, name), bool):
-                raise PlannerError(f"planner {name}: must be true or false")
+        if self.eta_floor_s <= 0:
+            raise PlannerError("planner eta_floor_s: must be > 0")
+        if self.revisit_penalty not in REVISIT_MODES:
+            raise PlannerError(
+                f"planner revisit_penalty {self.revisit_penalty!r}: use one of "
+                + ", ".join(REVISIT_MODES)
+            )
+        if not isinstance(self.backup_rounds, bool):
+            raise PlannerError("planner backup_rounds: must be true or false")
         if self.margin_m is not None and (
             isinstance(self.margin_m, bool)
             or not isinstance(self.margin_m, int | float)
@@ -128,6 +136,8 @@ class PlannerConfig:
                     rule_kw[rk] = rv
             elif key in rule_keys:
                 rule_kw[key] = value
+            elif key == "revisit_penalty" and isinstance(value, bool):
+                kw[key] = "always" if value else "off"
             elif key in top:
                 kw[key] = value
             else:
@@ -336,6 +346,8 @@ class Planner:
         cols = {int(j): c for c, j in enumerate(snap.tid)}
         self._locks = [lk for lk in self._locks if lk.until_s > t]
 
+        revisit = cfg.revisit_penalty == "always" or (cfg.revisit_penalty == "auto" and n < k)
+
         def rmat(t_eval: float, t_last: F64, sel: I64 | None = None) -> F64:
             e = eta if sel is None else eta[sel]
             return reward_matrix(
@@ -350,7 +362,8 @@ class Planner:
                 prev_col=prev_col if sel is None else prev_col[sel],
                 recent=recent if sel is None else recent[sel],
                 switch_weight=cfg.switch_penalty,
-                revisit=cfg.revisit_penalty,
+                revisit=revisit,
+                eta_floor_s=cfg.eta_floor_s,
             )
 
         greedy = cfg.objective == "greedy"
@@ -363,7 +376,7 @@ class Planner:
                     tau_s=snap.tau,
                     t_last_s=snap.t_last,
                     t_s=t,
-                    eta_floor_s=cfg.greedy_eta_floor_s,
+                    eta_floor_s=cfg.eta_floor_s,
                 )
             else:
                 rew = R.apply_locks(rmat(t, snap.t_last), rows, cols, self._locks)

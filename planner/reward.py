@@ -19,6 +19,14 @@ Objectives
 - ``gain``: the information a visit would add on arrival,
   RI = max(I_j (1 - exp(-(t + ETA_ij - t_last_j) / tau_j)) - alpha ETA_ij, 0),
   = I_j - alpha ETA_ij for a never-visited target.
+- ``rate``: the information a visit adds per second of flight,
+  RI = gain(ETA_ij) / max(ETA_ij, floor), through the same assignment,
+  normalisation and penalties (no alpha term: the division already charges
+  for distance). Not in the paper: the coordinated version of the greedy
+  baseline. ``gain`` grows with ETA faster than alpha ETA does whenever a
+  target is fresher than tau_j (d gain / d ETA = I_j/tau_j e^(-age/tau_j) >
+  I_j / ETA_max), so under ``gain`` vehicles prefer far targets and rotate;
+  a rate does not.
 - ``greedy`` (baseline, not an assignment): `greedy_scores`, gain per second
   of ETA, each vehicle on its own.
 
@@ -36,7 +44,8 @@ to fly from one corner of the region to the opposite one along its boundary,
   ETA_ij is replaced by the matrix's largest finite ETA (paper, "Objective
   function construction", first item). For ``paper`` the substitution is made
   in the whole of eq 8, as printed. For ``gain`` it is made in the alpha ETA
-  cost term only: substituting into the gain term would *raise* the reward
+  cost term only (for ``rate``, in the divisor): substituting into the gain
+  term would *raise* the reward
   (later arrival = more decayed information = more to gain), the opposite of
   the paper's stated intent that "the reward of visiting the same target is
   decreased".
@@ -55,8 +64,8 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 B = NDArray[np.bool_]
 
-Objective = Literal["paper", "gain", "greedy"]
-OBJECTIVES: tuple[str, ...] = ("paper", "gain", "greedy")
+Objective = Literal["paper", "gain", "rate", "greedy"]
+OBJECTIVES: tuple[str, ...] = ("paper", "gain", "rate", "greedy")
 
 NEVER = float("-inf")
 """Reward of an infeasible pair: the assignment must never choose it."""
@@ -150,6 +159,17 @@ def gain_ri(
     return np.asarray(np.where(finite, ri, NEVER), dtype=np.float64)
 
 
+def rate_ri(
+    eta: F64, info: F64, tau_s: F64, t_last_s: F64, t_s: float, cost_eta: F64, floor_s: float
+) -> F64:
+    """gain(ETA) / max(cost_eta, floor): information added per second of flight."""
+    finite = np.isfinite(eta)
+    e = np.where(finite, eta, 0.0)
+    c = np.maximum(np.where(finite, cost_eta, 0.0), floor_s)
+    ri = info_gain(e, info, tau_s, t_last_s, t_s) / c
+    return np.asarray(np.where(finite, ri, NEVER), dtype=np.float64)
+
+
 def normalize(ri: F64) -> F64:
     """Eq 14: 2 (RI - min) / (max - min) - 1 over the feasible entries; NEVER stays NEVER.
 
@@ -192,6 +212,7 @@ def reward_matrix(
     recent: B,
     switch_weight: float,
     revisit: bool = True,
+    eta_floor_s: float = 1.0,
 ) -> F64:
     """The assignment matrix R of eq 15 (maximise): normalised RI minus penalties.
 
@@ -218,8 +239,10 @@ def reward_matrix(
         ri = paper_ri(e_rev, info_, tau, t_lv, t_s, a)
     elif objective == "gain":
         ri = gain_ri(e, info_, tau, t_last, t_s, a, e_rev)
+    elif objective == "rate":
+        ri = rate_ri(e, info_, tau, t_last, t_s, e_rev, eta_floor_s)
     else:
-        raise MatrixError(f"objective {objective!r} has no reward matrix (use paper or gain)")
+        raise MatrixError(f"objective {objective!r} has no reward matrix (use paper, gain or rate)")
     r = normalize(ri) - switch_penalty(prev_col, k, switch_weight)
     return np.asarray(r, dtype=np.float64)
 

@@ -178,6 +178,24 @@ def test_more_uavs_than_targets_places_every_uav_and_covers_every_target() -> No
     assert max(counts) - min(counts) <= 1  # each round gives a target one more vehicle
 
 
+def test_revisit_penalty_auto_applies_only_with_fewer_uavs_than_targets() -> None:
+    assert PlannerConfig.from_overrides({"revisit_penalty": False}).revisit_penalty == "off"
+    assert PlannerConfig.from_overrides({"revisit_penalty": True}).revisit_penalty == "always"
+    with pytest.raises(PlannerError, match="revisit_penalty"):
+        PlannerConfig(revisit_penalty="sometimes")
+    # One UAV just left target 1 (its own visit); target 2 is farther and equally stale.
+    ts = [tgt(1, 5000, 5000, last_visit_s=0.0), tgt(2, 5000, 7500, last_visit_s=0.0)]
+    inside = world([uav(1, 5000, 5000, math.pi / 2)], ts, t=0.0)
+    out = world([uav(1, 5000, 5400, -math.pi / 2)], ts, t=60.0)
+    got = {}
+    for mode in ("auto", "off"):
+        p = planner(objective="rate", revisit_penalty=mode, rules=RuleSet(rule1=False, rule4=False))
+        p.step(inside)
+        got[mode] = targets_of(p.step(out))[1]
+    # N = 1 < K = 2: 'auto' applies eq 15 and sends it on; 'off' lets it turn back.
+    assert got == {"auto": 2, "off": 1}
+
+
 def test_extra_uavs_loiter_when_backup_rounds_are_off() -> None:
     p = planner(backup_rounds=False)
     res = p.step(world([uav(1, 1000, 1000), uav(2, 1200, 1000)], [tgt(1, 3000, 3000)]))
@@ -368,7 +386,7 @@ def risky_worlds(draw: st.DrawFn) -> World:
 
 
 @settings(max_examples=25, deadline=None)
-@given(risky_worlds(), st.sampled_from(["gain", "paper", "greedy"]))
+@given(risky_worlds(), st.sampled_from(["gain", "paper", "rate", "greedy"]))
 def test_planner_never_returns_a_decision_that_enters_a_zone(w: World, objective: str) -> None:
     p = Planner(PlannerConfig(objective=objective))
     zones = w.zone_array

@@ -17,6 +17,7 @@ from planner.reward import (
     greedy_scores,
     normalize,
     paper_ri,
+    rate_ri,
     revisit_eta,
     reward_matrix,
     switch_penalty,
@@ -71,6 +72,25 @@ def test_gain_scores_a_stale_target_higher() -> None:
     eta = np.array([[20.0, 20.0]])
     ri = gain_ri(eta, a1(1.0, 1.0), a1(100.0, 100.0), a1(0.0, 40.0), 50.0, np.zeros((1, 2)), eta)
     assert ri[0, 0] > ri[0, 1]
+
+
+def test_rate_is_gain_per_second_with_the_revisit_eta_in_the_divisor() -> None:
+    eta = np.array([[20.0, 0.5]])
+    cost = np.array([[80.0, 0.5]])
+    ri = rate_ri(eta, a1(2.0, 1.0), a1(100.0, 100.0), a1(10.0, np.nan), 50.0, cost, 1.0)
+    # 2 (1 - e^-0.6) / 80 (revisit ETA in the divisor); never visited at 0.5 s -> 1 / 1 s floor.
+    assert ri[0, 0] == pytest.approx(2.0 * (1.0 - math.exp(-0.6)) / 80.0, rel=1e-12)
+    assert ri[0, 1] == pytest.approx(1.0)
+
+
+def test_rate_prefers_the_near_target_where_gain_prefers_the_far_one() -> None:
+    # Both targets visited at t = 0, tau 100 s; near one 30 s away, far one 100 s away.
+    eta = np.array([[30.0, 100.0]])
+    args = (a1(1.0, 1.0), a1(100.0, 100.0), a1(0.0, 0.0), 0.0)
+    g = gain_ri(eta, *args, np.full((1, 2), 1.0 / 640.0), eta)
+    r = rate_ri(eta, *args, eta, 1.0)
+    assert g[0, 1] > g[0, 0]
+    assert r[0, 0] > r[0, 1]
 
 
 def test_eq14_normalisation_maps_feasible_entries_to_minus_one_one() -> None:
@@ -173,6 +193,7 @@ def test_wrong_vector_shapes_and_unknown_objective_raise_matrix_error() -> None:
         _matrix("gain", info=a1(1.0))
     with pytest.raises(MatrixError, match="objective"):
         _matrix("greedy")
+    assert _matrix("rate").shape == (2, 2)
 
 
 def test_greedy_takes_best_gain_per_second_without_coordination() -> None:
