@@ -258,9 +258,9 @@ class PieceTable:
         lengths = f64([p.length_m for p in pieces])
         self.s0_m = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
         self.length_m = float(lengths.sum())
-        self._x = f64([p.x_m for p in pieces])
-        self._y = f64([p.y_m for p in pieces])
-        self._th = f64([p.theta_rad for p in pieces])
+        self.x0 = f64([p.x_m for p in pieces])
+        self.y0 = f64([p.y_m for p in pieces])
+        self.th0 = f64([p.theta_rad for p in pieces])
         self.kappa = f64([p.kappa_per_m for p in pieces])
         self.lengths = lengths
 
@@ -274,7 +274,7 @@ class PieceTable:
         s = np.clip(f64(s_m), 0.0, self.length_m)
         i = self.piece_index(s)
         ds = np.clip(s - self.s0_m[i], 0.0, self.lengths[i])
-        return advance(self._x[i], self._y[i], self._th[i], self.kappa[i], ds)
+        return advance(self.x0[i], self.y0[i], self.th0[i], self.kappa[i], ds)
 
     def curvature_at(self, s_m: ArrayLike) -> F64:
         """Curvature (1/m, positive = left) at arc length s."""

@@ -1,0 +1,115 @@
+"""Path following: vehicles commanded by course_command stay on random safe paths."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from planner.avoid import AvoidanceMap, SafePath
+from planner.dubins import Piece, shortest_path
+from planner.guidance import (
+    course_command,
+    lookahead_point,
+    project,
+    recommended_lookahead_s,
+)
+from planner.kinematics import AirState, ArduPlaneLike, Command, IdealDubins
+from planner.units import min_turn_radius_m
+
+SPEED = 25.0
+BANK = math.radians(30.0)
+R_MIN = float(min_turn_radius_m(SPEED, 30.0))
+ARDUPLANE_BOUND_M = 45.0
+"""Measured: ArduPlaneLike following r_min paths deviates up to ~32 m (roll-in lag at
+max-bank arcs the ideal vehicle enters instantly); the bound leaves margin."""
+
+
+def _random_paths(seed: int, count: int) -> list[SafePath]:
+    rng = np.random.default_rng(seed)
+    out: list[SafePath] = []
+    while len(out) < count:
+        zones = np.c_[rng.uniform(500, 2500, (3, 2)), rng.uniform(100, 300, 3)]
+        start = np.r_[rng.uniform(0, 3000, 2), rng.uniform(-np.pi, np.pi)]
+        p = AvoidanceMap(zones).path(start, R_MIN, rng.uniform(0, 3000, 2), rng.uniform(-3, 3))
+        if p is not None:
+            out.append(p)
+    return out
+
+
+def _fly(path: SafePath, model: IdealDubins | ArduPlaneLike, dt: float, lookahead: float) -> float:
+    """Max distance from the path while flying it with course_command."""
+    x, y, th = path.start_pose
+    state = AirState(x, y, th, SPEED)
+    xs, ys, _ = path.sample(0.5)
+    prog, worst = 0.0, 0.0
+    for _ in range(int(1.2 * path.length_m / (SPEED * dt)) + 100):
+        course, prog = course_command(
+            path, state.x_m, state.y_m, state.theta_rad, SPEED, lookahead, progress_hint_m=prog
+        )
+        if prog >= path.length_m - SPEED * dt:
+            break
+        state = model.step(state, Command(course), dt)
+        worst = max(worst, float(np.hypot(xs - state.x_m, ys - state.y_m).min()))
+    assert prog >= path.length_m - 2 * SPEED * dt  # it got to the end
+    return worst
+
+
+def test_ideal_vehicle_flies_random_safe_paths_within_a_metre() -> None:
+    model = IdealDubins(BANK)
+    dt = 0.1
+    for path in _random_paths(1, 4):
+        assert _fly(path, model, dt, recommended_lookahead_s(model, dt)) < 1.0
+
+
+def test_ideal_vehicle_with_finer_physics_step_still_within_a_metre() -> None:
+    model = IdealDubins(BANK)
+    for path in _random_paths(2, 1):
+        assert _fly(path, model, 0.05, 0.1) < 1.0
+
+
+def test_arduplane_like_vehicle_tracks_within_measured_bound() -> None:
+    model = ArduPlaneLike(BANK)
+    for path in _random_paths(3, 2):
+        assert _fly(path, model, 0.1, recommended_lookahead_s(model, 0.1)) < ARDUPLANE_BOUND_M
+
+
+def test_ideal_vehicle_recovers_from_an_offset_start() -> None:
+    path = SafePath((shortest_path((0.0, 0.0, 0.0), (3000.0, 0.0, 0.0), R_MIN),))
+    state = AirState(0.0, 40.0, 0.0, SPEED)  # 40 m left of a straight path
+    model = IdealDubins(BANK)
+    prog = 0.0
+    for _ in range(600):
+        course, prog = course_command(path, state.x_m, state.y_m, state.theta_rad, SPEED, 0.1, prog)
+        state = model.step(state, Command(course), 0.1)
+    assert abs(state.y_m) < 0.5
+    assert course == pytest.approx(0.0, abs=0.02)
+
+
+def test_projection_progress_and_signed_cross_track() -> None:
+    path = SafePath((shortest_path((0.0, 0.0, 0.0), (0.0, 2 * R_MIN, math.pi), R_MIN),))
+    # A left semicircle centred (0, R): a point 10 m outside it at the quarter turn.
+    s, e = project(path, R_MIN + 10.0, R_MIN, 0.0)
+    assert s == pytest.approx(math.pi * R_MIN / 2, rel=1e-9)
+    assert e == pytest.approx(-10.0, abs=1e-9)  # outside a left turn is to the right
+    s_in, e_in = project(path, R_MIN - 10.0, R_MIN, 0.0)
+    assert s_in == pytest.approx(s, rel=1e-9) and e_in == pytest.approx(10.0, abs=1e-9)
+
+
+def test_projection_searches_forward_from_the_hint() -> None:
+    # A full left circle back through the origin, then straight on: (0, 0) is on the
+    # path twice, at s = 0 and at s = 2 pi R; the hint decides which one is meant.
+    loop = Piece(0.0, 0.0, 0.0, 1.0 / R_MIN, 2 * math.pi * R_MIN)
+    path = SafePath((loop, Piece(0.0, 0.0, 0.0, 0.0, 300.0)))
+    s_early, _ = project(path, 0.0, -1.0, progress_hint_m=0.0)
+    assert s_early == pytest.approx(0.0, abs=1e-9)
+    s_late, e_late = project(path, 0.0, -1.0, progress_hint_m=2 * math.pi * R_MIN - 10.0)
+    assert s_late == pytest.approx(2 * math.pi * R_MIN, abs=1e-6)
+    assert e_late == pytest.approx(-1.0, abs=1e-6)
+
+
+def test_lookahead_point_on_and_beyond_the_path() -> None:
+    path = SafePath((shortest_path((0.0, 0.0, 0.0), (500.0, 0.0, 0.0), R_MIN),))
+    assert lookahead_point(path, 100.0, 50.0) == pytest.approx((150.0, 0.0))
+    assert lookahead_point(path, 480.0, 70.0) == pytest.approx((550.0, 0.0))
