@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import os
 import socket
 from typing import Any
 
@@ -163,3 +164,26 @@ async def test_udpout_sends_gcs_heartbeats_and_hears_replies() -> None:
             await flag.wait()
     finally:
         rx.close()
+
+
+async def test_serial_device_baud_reads_and_writes_through_a_pty() -> None:
+    master, slave = os.openpty()
+    path = os.ttyname(slave)
+    loop = asyncio.get_running_loop()
+    heard: list[int] = []
+    flag = Flag(lambda: heard == [15])
+    try:
+        conn = MavConnection(f"{path},57600", heartbeat_period_s=0.05)
+        async with conn:
+            conn.attach(3, flag.recorder(heard, lambda m: m.custom_mode))
+            # pyserial flushes input when it opens the port: write after it has.
+            await asyncio.wait_for(conn.transport.connected.wait(), 5.0)  # type: ignore[attr-defined]
+            os.write(master, hb(Encoder(3, 1), 15))
+            await flag.wait()
+            # Our GCS heartbeat came out of the serial port.
+            got = await asyncio.wait_for(loop.run_in_executor(None, os.read, master, 4096), 5.0)
+            msgs = Decoder(CodecStats()).decode(got)
+            assert msgs and msgs[0].get_type() == "HEARTBEAT" and msgs[0].get_srcSystem() == 255
+    finally:
+        os.close(master)
+        os.close(slave)
