@@ -17,7 +17,6 @@ measurements). Physics runs at `physics_dt_s` <= 0.1 s, a divisor of `step_s`.
 from __future__ import annotations
 
 import importlib
-import inspect
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -102,18 +101,18 @@ def _default_planner(config: Any) -> PlannerLike:
     return planner_mod.Planner(config)
 
 
-def _default_follower() -> Follower:
-    course_command = importlib.import_module("planner.guidance").course_command
-    params = inspect.signature(course_command).parameters
-    hint = next((p for p in ("progress_hint_m", "progress_m", "s_hint_m") if p in params), None)
+def _default_follower(model: VehicleModel, dt_s: float) -> Follower:
+    """planner.guidance.course_command with the lookahead that matches the vehicle model."""
+    from planner.guidance import course_command, recommended_lookahead_s
+
+    lookahead_s = recommended_lookahead_s(model, dt_s)  # type: ignore[arg-type]
 
     def follow(
         path: Any, x: float, y: float, theta: float, speed: float, progress: float
     ) -> tuple[float, float]:
-        if hint is None:
-            course, prog = course_command(path, x, y, theta, speed)
-        else:
-            course, prog = course_command(path, x, y, theta, speed, **{hint: progress})
+        course, prog = course_command(
+            path, x, y, theta, speed, lookahead_s=lookahead_s, progress_hint_m=progress
+        )
         return float(course), float(prog)
 
     return follow
@@ -310,7 +309,7 @@ def run(
                 course[i] = d.course_rad
                 continue
             if follow is None:
-                follow = _default_follower()
+                follow = _default_follower(fleet.groups[0][0], dt)
             course[i], prog[i] = follow(
                 d.path,
                 float(fleet.x[i]),

@@ -20,4 +20,3 @@ targets:
 forbidden:
   - {id: 1, x: 2000, y: 3000, radius_m: 700}
   - {id: 2, x: 8000, y: 3000, radius_m: 700}
-planner: {objective: paper}
