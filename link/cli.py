@@ -104,6 +104,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.verbose == 0:
         # Command retries to a vehicle that is lost are expected; the loss itself is reported.
         logging.getLogger("link.commands").setLevel(logging.ERROR)
+        # The link layer judges silence on host time; the service judges it on the mission
+        # clock (immune to host stalls) and reports losses itself.
+        logging.getLogger("link.vehicle").setLevel(logging.ERROR)
     try:
         return asyncio.run(_fly(args))
     except KeyboardInterrupt:
