@@ -180,7 +180,7 @@ class PlanResult:
 
 
 class PathOracle(Protocol):
-    """The safe-path services of planner.avoid (P1) and the course of planner.guidance."""
+    """The safe-path services of planner.avoid (P1) the planner needs (a seam for tests)."""
 
     def lengths(self, starts: F64, r_min: F64, goals_xy: F64, goal_th: F64, zones: F64) -> F64: ...
     def path(
@@ -192,7 +192,6 @@ class PathOracle(Protocol):
         zones: F64,
     ) -> Any: ...
     def loiter(self, pose: tuple[float, float, float], r_min: float, zones: F64) -> Any: ...
-    def course(self, path: Any, x: float, y: float, theta: float, speed: float) -> float: ...
 
 
 class AvoidOracle:
@@ -233,19 +232,49 @@ class AvoidOracle:
     def loiter(self, pose: tuple[float, float, float], r_min: float, zones: F64) -> Any:
         return self._avoid.safe_loiter(pose, r_min, self._zones(zones))
 
-    def course(self, path: Any, x: float, y: float, theta: float, speed: float) -> float:
-        return lookahead_course(path, speed)
 
+@dataclass(frozen=True)
+class _Track:
+    """A path issued to a vehicle, sampled once so later checks are O(1) scalar maths."""
 
-def lookahead_course(path: Any, speed_mps: float, lookahead_s: float = 2.0) -> float:
-    """The path's heading `lookahead_s` of flight ahead of its start, radians.
+    path: Any
+    t_s: float
+    """When it was issued (the vehicle was at its start)."""
+    step_m: float
+    xs: list[float]
+    ys: list[float]
+    ths: list[float]
 
-    Informational (a follower steers with planner.guidance along `path`); it is
-    what a vehicle holding a bare course for a moment should fly.
-    """
-    s = min(max(speed_mps, 0.0) * lookahead_s, float(path.length_m))
-    _, _, th = path.pose_at(np.array([s]))
-    return float(np.asarray(th).ravel()[0])
+    @staticmethod
+    def of(path: Any, t_s: float, speed_mps: float) -> _Track:
+        step = max(0.5 * speed_mps, 1.0)
+        x, y, th = path.sample(step)
+        return _Track(path, t_s, step, np.asarray(x).tolist(), np.asarray(y).tolist(),
+                      np.asarray(th).tolist())  # fmt: skip
+
+    def index(self, s_m: float) -> int:
+        return min(max(round(s_m / self.step_m), 0), len(self.xs) - 1)
+
+    def expected_s(self, t_s: float, speed_mps: float) -> float:
+        return speed_mps * (t_s - self.t_s)
+
+    def remaining(self, t_s: float, speed_mps: float) -> bool:
+        return self.expected_s(t_s, speed_mps) < float(self.path.length_m)
+
+    def on_track(self, t_s: float, x: float, y: float, speed_mps: float, tol_m: float) -> bool:
+        """Still where the path expects the vehicle now (within tol_m), and not at its end."""
+        s = self.expected_s(t_s, speed_mps)
+        if s >= float(self.path.length_m):
+            return False
+        i = self.index(s)
+        return math.hypot(self.xs[i] - x, self.ys[i] - y) <= tol_m
+
+    def course(self, t_s: float, speed_mps: float, lookahead_s: float = 2.0) -> float:
+        """The path's heading lookahead_s of flight ahead of where the vehicle should be.
+
+        Informational: a follower steers along `path` with planner.guidance.
+        """
+        return self.ths[self.index(self.expected_s(t_s, speed_mps) + speed_mps * lookahead_s)]
 
 
 # --- per-vehicle memory ----------------------------------------------------------------
@@ -263,12 +292,10 @@ class _Memory:
     """When it left `recent` (NaN while inside / never)."""
     hold_course: float | None = None
     """Heading being held (rules 1/4), None when not holding."""
-    path: Any = None
+    track: _Track | None = None
     """Last safe path issued."""
     path_key: tuple[int, float, float, float] | None = None
     """(target id, goal x, goal y, goal heading) the path was built for."""
-    path_t_s: float = 0.0
-    """When `path` was issued."""
 
 
 @dataclass(frozen=True)
@@ -669,11 +696,12 @@ class Planner:
         course_hold = np.fromiter(
             (snap.th[i] if held[i] is None else float(held[i]) for i in range(n)), np.float64, n
         )
-        safe = (
-            R.hold_is_safe(snap.x, snap.y, course_hold, snap.v, hold, snap.rmin, snap.zones)
-            if n
-            else np.zeros(0, dtype=bool)
-        )
+        safe = np.zeros(n, dtype=bool)
+        h = np.flatnonzero((hold > 0.0) & (choice >= 0))
+        if h.size:
+            safe[h] = R.hold_is_safe(
+                snap.x[h], snap.y[h], course_hold[h], snap.v[h], hold[h], snap.rmin[h], snap.zones
+            )
         out: list[Decision] = []
         for i, vid in enumerate(snap.vid.tolist()):
             m = self._mem[vid]
@@ -687,10 +715,9 @@ class Planner:
             m.hold_course = None
             if c >= 0:
                 path = self._target_path(m, i, c, goal_th, snap, t)
-                if path is not None:
+                if path is not None and m.track is not None:
                     m.target = tid
-                    pose = (float(snap.x[i]), float(snap.y[i]), float(snap.th[i]))
-                    course = self.oracle.course(path, *pose, float(snap.v[i]))
+                    course = m.track.course(t, float(snap.v[i]))
                     out.append(Decision(vid, tid, path, course, "target"))
                     continue
             m.target = -1
@@ -705,47 +732,38 @@ class Planner:
         gth = float(goal_th[i, c])
         tid = int(snap.tid[c])
         r = float(snap.rmin[i])
-        if m.path is not None and m.path_key is not None and m.path_key[0] == tid:
+        v = float(snap.v[i])
+        if m.track is not None and m.path_key is not None and m.path_key[0] == tid:
             _, kx, ky, kth = m.path_key
             same_goal = (
                 math.hypot(kx - gx, ky - gy) <= 0.05 * r
                 and abs(math.remainder(kth - gth, 2 * math.pi)) < 1e-6
             )
-            if same_goal and self._on_path(m, i, snap, t):
-                return m.path
+            # Reuse only while the vehicle is within R_min / 4 of where the path expects it.
+            if same_goal and m.track.on_track(t, float(snap.x[i]), float(snap.y[i]), v, 0.25 * r):
+                return m.track.path
         pose = (float(snap.x[i]), float(snap.y[i]), float(snap.th[i]))
         path = self.oracle.path(pose, r, (gx, gy), gth, snap.zones)
         if path is None or not _clear(path, snap.zones):
             return None
-        m.path, m.path_key, m.path_t_s = path, (tid, gx, gy, gth), t
+        m.track, m.path_key = _Track.of(path, t, v), (tid, gx, gy, gth)
         return path
-
-    @staticmethod
-    def _on_path(m: _Memory, i: int, snap: _Snapshot, t: float) -> bool:
-        """The vehicle is still where the previous path expects it (within R_min / 4)."""
-        s = float(snap.v[i]) * (t - m.path_t_s)
-        length = float(m.path.length_m)
-        if s >= length:
-            return False
-        px, py, _ = m.path.pose_at(np.array([s]))
-        err = math.hypot(
-            float(np.asarray(px).ravel()[0]) - snap.x[i],
-            float(np.asarray(py).ravel()[0]) - snap.y[i],
-        )
-        return err <= 0.25 * float(snap.rmin[i])
 
     def _fallback(self, m: _Memory, i: int, snap: _Snapshot, t: float) -> Decision:
         """No target path: safe loiter, else the previous safe path, else escape."""
         vid = int(snap.vid[i])
         pose = (float(snap.x[i]), float(snap.y[i]), float(snap.th[i]))
+        v = float(snap.v[i])
+        tol = 0.25 * float(snap.rmin[i])
+        tr = m.track
+        if tr is not None and m.path_key is None and tr.on_track(t, pose[0], pose[1], v, tol):
+            return Decision(vid, None, tr.path, tr.course(t, v), "loiter")  # keep circling
         loiter = self.oracle.loiter(pose, float(snap.rmin[i]), snap.zones)
         if loiter is not None:
-            m.path, m.path_key, m.path_t_s = loiter, None, t
-            course = self.oracle.course(loiter, *pose, float(snap.v[i]))
-            return Decision(vid, None, loiter, course, "loiter")
-        if m.path is not None and float(snap.v[i]) * (t - m.path_t_s) < float(m.path.length_m):
-            course = self.oracle.course(m.path, *pose, float(snap.v[i]))
-            return Decision(vid, None, m.path, course, "previous")
+            m.track, m.path_key = _Track.of(loiter, t, v), None
+            return Decision(vid, None, loiter, m.track.course(t, v), "loiter")
+        if tr is not None and tr.remaining(t, v):
+            return Decision(vid, None, tr.path, tr.course(t, v), "previous")
         return Decision(vid, None, None, _escape_course(pose, snap.zones), "escape")
 
 

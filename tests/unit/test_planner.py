@@ -84,10 +84,6 @@ class DubinsOracle:
         p = FakePath(start=pose, r_m=r_min, word="LSL", seg_lengths_m=(2 * math.pi * r_min, 0, 0))
         return p if self._clear(p, zones, 0.0) else None
 
-    def course(self, path: Any, x: float, y: float, theta: float, speed: float) -> float:
-        _, _, th = path.pose_at(np.array([min(2 * speed, path.length_m)]))
-        return float(np.asarray(th).ravel()[0])
-
 
 def uav(i: int, x: float, y: float, heading_rad: float = 0.0, **kw: Any) -> Vehicle:
     return Vehicle(i, x, y, heading_rad, 25.0, 30.0, **kw)
