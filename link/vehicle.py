@@ -225,6 +225,7 @@ class Vehicle:
         self._clock = clock
         self._on_event = on_event
         self._listeners: dict[str, list[Listener]] = {}
+        self._taps: list[Callable[[bool, Any], None]] = []
         self._waiters: list[
             tuple[Callable[[VehicleState], bool], asyncio.Future[VehicleState]]
         ] = []
@@ -284,9 +285,37 @@ class Vehicle:
         """The vehicle's clock now, extrapolated from its last timestamp; NaN before any."""
         return self._time.vehicle_time_s(self._clock())
 
+    @property
+    def connection(self) -> Any:
+        """The `MavConnection` this vehicle is reached through."""
+        return self._conn
+
     def send(self, msg: Any) -> None:
         """Send a message toward this vehicle (never blocks)."""
         self._conn.send(msg, self.system_id)
+        for tap in tuple(self._taps):
+            self._call_tap(tap, True, msg)
+
+    def add_tap(self, tap: Callable[[bool, Any], None]) -> Callable[[], None]:
+        """Call `tap(outgoing, msg)` for every frame to (True) or from (False) this vehicle.
+
+        `msg.get_msgbuf()` is the frame's wire bytes (signature included), which is
+        what a .tlog records. Returns a remover.
+        """
+        self._taps.append(tap)
+
+        def remove() -> None:
+            if tap in self._taps:
+                self._taps.remove(tap)
+
+        return remove
+
+    def _call_tap(self, tap: Callable[[bool, Any], None], outgoing: bool, msg: Any) -> None:
+        try:
+            tap(outgoing, msg)
+        except Exception:
+            self.handler_errors += 1
+            log.exception("vehicle %d: tap failed", self.system_id)
 
     def add_listener(self, msg_type: str, listener: Listener) -> Callable[[], None]:
         """Call `listener(msg)` for every `msg_type` frame from this vehicle; returns a remover."""
@@ -332,6 +361,7 @@ class Vehicle:
             return None
         self._alive = False
         self._set(alive=False)
+        self._publish()
         ev = self._event(EventKind.LOST, now, silence_s=silence)
         log.warning(
             "vehicle %d lost: no heartbeat for %.1f s (vehicle clock)", self.system_id, silence
@@ -348,6 +378,8 @@ class Vehicle:
 
     def handle_message(self, msg: Any) -> None:
         """Entry point for every frame from this system id (called by the connection)."""
+        for tap in tuple(self._taps):
+            self._call_tap(tap, False, msg)
         mtype = msg.get_type()
         handler = self._handlers.get(mtype)
         try:

@@ -353,9 +353,9 @@ class ArduPlaneStrategy(AutopilotStrategy):
         while True:
             await self._left_guided.wait()
             self._left_guided.clear()
-            if not self._want_guided:
-                continue
             mode = v.state.mode
+            if not self._want_guided or mode == PlaneMode.GUIDED:
+                continue  # not ours to hold, or already back (a stale notification)
             if self.config.yield_on_mode_change:
                 self._want_guided = False
                 self.in_control = False

@@ -40,6 +40,7 @@ class FakeConn:
         self.sink = sink
 
     def send(self, msg: Any, system_id: int | None = None) -> None:
+        self.enc.encode(msg)  # as MavConnection does: packs the wire bytes into msg
         self.sent.append(msg)
 
 
@@ -131,7 +132,7 @@ def test_silence_is_judged_on_the_vehicle_clock_at_any_speedup(rate: float) -> N
     s.advance(2.5 / rate, talk=False)
     assert s.v.alive, "2.5 vehicle-seconds of silence is within the 3 s timeout"
     s.advance(1.0 / rate, talk=False)
-    assert not s.v.alive
+    assert not s.v.alive and not s.v.state.alive
     lost = [e for e in s.events if e.kind is EventKind.LOST]
     assert len(lost) == 1 and 3.0 <= lost[0].silence_s <= 3.2
 
@@ -186,3 +187,13 @@ def test_a_failing_listener_is_contained_and_logged(caplog: pytest.LogCaptureFix
         s.heartbeat(mode=15)
     assert s.v.state.mode == 15 and s.v.handler_errors == 1
     assert "listener bug" in caplog.text
+
+
+def test_taps_see_every_frame_in_and_out_with_its_wire_bytes() -> None:
+    s = Sim()
+    seen: list[tuple[bool, str, int]] = []
+    s.v.add_tap(lambda out, m: seen.append((out, m.get_type(), len(m.get_msgbuf()))))
+    s.heartbeat()
+    s.v.send(s.v.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+    assert [(o, t) for o, t, _ in seen] == [(False, "HEARTBEAT"), (True, "COMMAND_LONG")]
+    assert all(n > 10 for _, _, n in seen)
