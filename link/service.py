@@ -252,7 +252,8 @@ class GcsService:
         """Fly the mission until its end or until `stop` is set; return the summary."""
         assert self.record is not None
         record = self.record
-        resumed = record.resumed
+        # A record that never got past start-up (no vehicle clock in it) is a fresh start.
+        resumed = record.resumed and bool(record.clocks())
         start_s = record.elapsed_s if resumed else 0.0
         airborne = await self._bring_up(stop)
         if stop.is_set():
