@@ -1,14 +1,18 @@
 """The ground-control service: vehicles + planner loop + guidance + events + mission record.
 
 `GcsService` is an async context manager (STYLE 3): entering opens the mission
-record, the .tlogs and every vehicle's MAVLink link (`link.hub.LinkHub`), and
-starts its long-lived tasks in a TaskGroup; leaving cancels and awaits them and
-closes everything. `run(stop)` flies one mission:
+record, the .tlogs, every vehicle's MAVLink link (`link.hub.LinkHub`, whose
+TaskGroup runs the transports and the heartbeat watchdog) and every vehicle's
+autopilot strategy (whose TaskGroup runs its steering and supervision tasks);
+leaving cancels and awaits all of them and closes the files, in reverse order.
+`run(stop)` flies one mission:
 
 1. every vehicle is brought into guided flight by its autopilot strategy
    (`link.autopilots`), concurrently;
 2. the mission clock is the vehicles' own clock (`gcs_mission.MissionClock`), so a
-   simulator at any speedup is planned correctly with no flag;
+   simulator at any speedup is planned correctly with no flag; a vehicle is lost
+   when its clock has not advanced for `heartbeat_timeout_s` of mission time
+   while the others' did (a host stall loses nobody), and rejoins when it advances;
 3. every `step_s` of mission time — and at once on an event (a vehicle lost or
    rejoined, a target popped up, a visit started) — `Planner.step` gets the World
    built from telemetry (positions dead-reckoned to now), the targets moved by the
@@ -16,8 +20,8 @@ closes everything. `run(stop)` flies one mission:
 4. between planning steps each decision becomes guidance `guidance_per_step` times
    per planning period: a course from `planner.guidance.course_command` on the
    planned path (MAV_CMD_GUIDED_CHANGE_HEADING), or a look-ahead point
-   (MAV_CMD_DO_REPOSITION), sent by a per-vehicle task that always sends the
-   latest wish and never blocks the loop;
+   (MAV_CMD_DO_REPOSITION), handed to the strategy without waiting (its steering
+   task sends only the newest request);
 5. every planning period the record gets decisions, vehicle states, target
    states and the elapsed time, and is committed (restart loses nothing);
 6. at the end (duration reached, or `stop` set by SIGINT/SIGTERM) the vehicles are
@@ -51,7 +55,6 @@ from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSam
 from link.geo import GeoFrame
 from link.hub import LinkHub
 from link.missionlog import MissionLog, TlogWriter
-from link.tasks import TaskScope
 from link.vehicle import EventKind, Vehicle, VehicleEvent
 from planner.kinematics import ArduPlaneLike
 from planner.metrics import summary_from_trace
@@ -168,7 +171,6 @@ class GcsService:
         self.end_s = scenario.duration_s if options.duration_s is None else options.duration_s
         self.configs: dict[int, VehicleConfig] = {v.id: v for v in fleet.vehicles}
         self._stack = contextlib.AsyncExitStack()
-        self._scope = TaskScope()
         self.hub = LinkHub(fleet.gcs, self.frame)
         self.record: MissionLog | None = None
         self._tlogs: dict[int, TlogWriter] = {}
@@ -201,7 +203,6 @@ class GcsService:
             self._trace = TraceWriter(log_dir / TRACE_NAME)
             self._stack.callback(self._trace.close)
             await self._stack.enter_async_context(self.hub)
-            await self._stack.enter_async_context(self._scope)
             for vc in self.fleet.vehicles:
                 v = await self.hub.add_vehicle(
                     vc.mav_system_id, vc.connection, signing_key_hex=self.fleet.signing_key_for(vc)
