@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from link.autopilots import ArduPlaneStrategy, make_strategy
+from link.autopilots import ArduPlaneStrategy, AutopilotStrategy, make_strategy
 from link.autopilots.ardupilot_plane import PlaneMode
 from link.config import GcsConfig, VehicleConfig
 from link.errors import CommandTimeout
@@ -282,34 +282,36 @@ async def test_an_outage_is_lost_then_rejoined(mock: Any) -> None:
 async def test_commands_complete_through_retries_on_a_lossy_slow_link(
     mock: Any, caplog: pytest.LogCaptureFixture
 ) -> None:
-    m = mock(
-        [
-            "--vehicles",
-            "1",
-            "--airborne",
-            "--speedup",
-            "10",
-            "--home",
-            HOME_ARG,
-            "--loss",
-            "0.2",
-            "--latency",
-            "100",
-            "--seed",
-            "7",
-        ]
-    )
-    conn = m.connection(0)
+    args = ["--vehicles", "3", "--airborne", "--speedup", "10", "--home", HOME_ARG]
+    m = mock([*args, "--loss", "0.2", "--latency", "100", "--seed", "7"])
+    links = [(i + 1, m.connection(i)) for i in range(3)]
+
+    async def exercise(ap: AutopilotStrategy, v: Vehicle) -> None:
+        # Each vehicle: GUIDED, a parameter read, then a run of course commands.
+        await v.commands.set_mode(int(PlaneMode.GUIDED))
+        assert await v.commands.param_read("TKOFF_ALT") > 0
+        for k in range(8):
+            await ap.command_course((45.0 * k) % 360.0)
+
     with caplog.at_level(logging.INFO, logger="link.commands"):
-        async with hub_with([(1, conn)], heartbeat_timeout_s=8.0, command_retries=10) as hub:
-            v = hub.vehicle(1)
-            async with make_strategy(vcfg(1, conn), v) as ap:
-                await asyncio.wait_for(ap.start(), 90.0)
-                for k in range(12):
-                    await ap.command_course((30.0 * k) % 360.0)
-            stats = v.commands.stats
-    assert stats.resends >= 1 and stats.timeouts == 0
-    assert stats.accepted == stats.commands
+        async with hub_with(
+            links, heartbeat_timeout_s=8.0, command_timeout_s=0.6, command_retries=10
+        ) as hub:
+            vs = [hub.vehicle(i) for i, _ in links]
+            await asyncio.gather(*(v.wait_heartbeat(20.0) for v in vs))
+            aps = [
+                make_strategy(vcfg(v.system_id, c), v) for v, (_, c) in zip(vs, links, strict=True)
+            ]
+            await asyncio.wait_for(
+                asyncio.gather(*(exercise(ap, v) for ap, v in zip(aps, vs, strict=True))),
+                60.0,
+            )
+            stats = [v.commands.stats for v in vs]
+    # 30 exchanges over a link losing 20% each way: resends are all but certain
+    # (P(none) ~ 0.64^30), and every command still completed.
+    assert sum(s.resends for s in stats) >= 1
+    assert all(s.timeouts == 0 and s.rejected == 0 for s in stats)
+    assert sum(s.accepted for s in stats) == 3 * 9
     assert "resending (attempt 2 of 11" in caplog.text
     assert "accepted after" in caplog.text
 
