@@ -3,6 +3,10 @@
     .venv/bin/python benchmarks/bench_planner.py [uavplan-bench options]
     .venv/bin/python benchmarks/bench_planner.py --profile [--uavs N --targets K
         --forbidden M] [--reps R] [--top T]
+    .venv/bin/python benchmarks/bench_planner.py --table REPORT.json
+
+--table renders a saved `uavplan-bench --sweep --json` report as the Markdown
+tables of docs/performance.md.
 
 Without --profile this is exactly `uavplan-bench` (planner/bench.py). With
 --profile it runs R warm planning cycles of one case under cProfile and prints
@@ -15,9 +19,12 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
+import json
 import pstats
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 from planner import bench
 
@@ -40,8 +47,57 @@ def profile(uavs: int, targets: int, forbidden: int, reps: int, top: int, seed: 
     return out.getvalue()
 
 
+def _row(r: dict[str, Any]) -> str:
+    st = r["stages_ms"]
+    cells = [
+        r["case"],
+        str(r["repetitions"]),
+        *(f"{r['cycle_ms'][q]:.3f}" for q in ("median", "p95", "max")),
+        f"{r['cycle_cpu_ms']['median']:.3f}",
+        *(f"{st[s]['median']:.3f}" for s in bench.STAGES),
+        f"{r['cold_cycle_ms']:.1f}",
+        f"{r.get('memory', {}).get('tracemalloc_peak_mb', float('nan')):.1f}",
+    ]
+    return "| " + " | ".join(cells) + " |"
+
+
+def table(report: dict[str, Any]) -> str:
+    """Markdown: target cases with their targets, the scaling fit, then the sweep."""
+    head = (
+        "| case NxKxM | reps | cycle median ms | p95 | max | CPU median | "
+        + " | ".join(bench.STAGES)
+        + " | cold ms | tracemalloc MB |"
+    )
+    rule = "|" + "---|" * (head.count("|") - 1)
+    out = ["### Target cases (whole cycle, medians)", ""]
+    out.append("| case | median ms (wall) | CPU median ms | target ms | met |")
+    out.append("|---|---|---|---|---|")
+    for c in report.get("targets", []):
+        met = "yes" if c["met"] else "**no**"
+        cpu = c.get("cpu_median_ms", float("nan"))
+        out.append(f"| {c['case']} | {c['median_ms']:.3f} | {cpu:.3f} | {c['target_ms']} | {met} |")
+    out += ["", "### Per stage (medians, ms)", "", head, rule]
+    out += [_row(r) for r in report.get("cases", [])]
+    sc = report.get("scaling", {})
+    if sc:
+        out += ["", "### Scaling fit: cycle_ms = a (N K)^b", "", "| points | b | a (ms) | R^2 |"]
+        out.append("|---|---|---|---|")
+        for name, f in sc.items():
+            out.append(f"| {name} | {f['exponent']} | {f['coefficient_ms']} | {f['r2']} |")
+    if report.get("sweep"):
+        out += ["", "### Sweep: N = 1..50 UAVs, 20 targets, 6 zones (paper Figure 32)", ""]
+        out += [head, rule] + [_row(r) for r in report["sweep"]]
+    env = report.get("environment", {})
+    if env:
+        out += ["", "Machine: " + ", ".join(f"{k} {v}" for k, v in env.items())]
+    return "\n".join(out)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
+    if args[:1] == ["--table"] and len(args) == 2:
+        print(table(json.loads(Path(args[1]).read_text())))
+        return 0
     if "--profile" not in args:
         return bench.main(args)
     p = argparse.ArgumentParser(prog="bench_planner.py --profile")

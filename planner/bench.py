@@ -338,8 +338,13 @@ def run_case(
     seed: int = 0,
     memory: bool = True,
     clock: Callable[[], float] = time.perf_counter,
+    cpu_clock: Callable[[], float] = time.thread_time,
 ) -> dict[str, Any]:
-    """Time `reps` warm planning cycles of one case (adaptive to `budget_s` when None)."""
+    """Time `reps` warm planning cycles of one case (adaptive to `budget_s` when None).
+
+    `cycle_ms` is wall time (the contract); `cycle_cpu_ms` is this thread's CPU
+    time over the same calls, less sensitive to other processes on a busy machine.
+    """
     mission = Mission(random_world(case.uavs, case.targets, case.forbidden, seed))
     planner = _make_planner()
     world = mission.world
@@ -349,6 +354,7 @@ def run_case(
     cold_ms = (clock() - c0) * 1000.0
     world = mission.advance(res.decisions)
     cycles: list[float] = []
+    cpu: list[float] = []
     stages: dict[str, list[float]] = {s: [] for s in STAGES}
     modes: dict[str, int] = {}
     infeasible = 0
@@ -356,9 +362,10 @@ def run_case(
 
     def one() -> None:
         nonlocal world, res
-        c = clock()
+        c, c_cpu = clock(), cpu_clock()
         res = planner.step(world)
         cycles.append((clock() - c) * 1000.0)
+        cpu.append((cpu_clock() - c_cpu) * 1000.0)
         for s in STAGES:
             stages[s].append(float(res.timings_ms.get(s, math.nan)))
         for d in res.decisions:
@@ -383,6 +390,7 @@ def run_case(
         "mission_s": [T0_S, round(world.t_s, 3)],
         "cold_cycle_ms": round(cold_ms, 4),
         "cycle_ms": stats_ms(cycles),
+        "cycle_cpu_ms": stats_ms(cpu),
         "stages_ms": {s: stats_ms(v) for s, v in stages.items()},
         "decision_modes": dict(sorted(modes.items())),
         "unassigned_last_cycle": infeasible,
@@ -478,6 +486,7 @@ def sweep(
         check: dict[str, Any] = {
             "case": r["case"],
             "median_ms": r["cycle_ms"]["median"],
+            "cpu_median_ms": r["cycle_cpu_ms"]["median"],
             "target_ms": goal_ms,
             "met": bool(r["cycle_ms"]["median"] <= goal_ms),
         }

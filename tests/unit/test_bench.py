@@ -79,7 +79,7 @@ def test_mission_moves_vehicles_along_their_paths() -> None:
 def test_run_case_reports_sane_numbers() -> None:
     r = bench.run_case(bench.Case(3, 6, 2), reps=4, seed=1)
     assert r["case"] == "3x6x2" and r["repetitions"] == 4
-    stats = [r["cycle_ms"], *r["stages_ms"].values()]
+    stats = [r["cycle_ms"], r["cycle_cpu_ms"], *r["stages_ms"].values()]
     assert set(r["stages_ms"]) == set(bench.STAGES)
     for s in stats:
         assert 0.0 < s["median"] <= s["p95"] <= s["max"] < 60_000.0
@@ -174,3 +174,25 @@ def test_help_exits_0(capsys: pytest.CaptureFixture[str]) -> None:
         bench.main(["--help"])
     assert exc.value.code == 0
     assert "--sweep" in capsys.readouterr().out
+
+
+def test_markdown_table_lists_every_case_and_the_fit(
+    repo_root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "bench_planner", repo_root / "benchmarks" / "bench_planner.py"
+    )
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    monkeypatch.setattr(bench, "SWEEP_UAVS", (1, 2))
+    monkeypatch.setattr(bench, "SWEEP_TARGETS", 3)
+    monkeypatch.setattr(bench, "SWEEP_ZONES", 1)
+    monkeypatch.setattr(bench, "TARGET_CASES", ((2, 4, 1, 1e-9),))
+    report = {"environment": bench.environment(), **bench.sweep(reps=2)}
+    md = mod.table(report)
+    assert "| 2x4x1 |" in md and "**no**" in md  # an impossible target is reported missed
+    assert "| 1x3x1 |" in md and "| 2x3x1 |" in md
+    assert "sweep_n_1_50_k_20" in md and "Machine:" in md
