@@ -220,57 +220,36 @@ async def test_three_vehicles_on_one_udpin_port_are_commanded_independently(mock
 # ---- loss and rejoin ----------------------------------------------------------------
 
 
-async def test_a_killed_vehicle_is_lost_within_the_timeout_plus_one_second(mock: Any) -> None:
-    kill_t = 25.0
-    m = mock(
-        [
-            "--vehicles",
-            "2",
-            "--airborne",
-            "--speedup",
-            "10",
-            "--home",
-            HOME_ARG,
-            "--kill",
-            f"2@{kill_t}",
-        ]
-    )
-    async with hub_with(
-        [(1, m.connection(0)), (2, m.connection(1))], heartbeat_timeout_s=3.0
-    ) as hub:
-        ev = await next_event(hub, lambda e: e.kind is EventKind.LOST, 30.0)
-        assert ev.system_id == 2
-        assert hub.vehicle(1).alive
-        # Vehicle clock = mission clock (boot at t 0). Silence counts from the last
-        # heartbeat (up to 1 s before the kill), so the loss lands in
-        # [kill + timeout - 1, kill + timeout + 1] on the surviving vehicle's clock.
-        now = hub.vehicle(1).vehicle_time_s()
-        assert kill_t + 3.0 - 1.0 <= now <= kill_t + 3.0 + 1.0
-        assert kill_t + 3.0 - 1.0 <= ev.vehicle_time_s <= kill_t + 3.0 + 1.0
-        assert 3.0 <= ev.silence_s < 3.0 + 1.0
-
-
-async def test_an_outage_is_lost_then_rejoined(mock: Any) -> None:
-    t1, t2 = 20.0, 30.0
-    m = mock(
-        [
-            "--vehicles",
-            "1",
-            "--airborne",
-            "--speedup",
-            "10",
-            "--home",
-            HOME_ARG,
-            "--outage",
-            f"1@{t1}-{t2}",
-        ]
-    )
-    async with hub_with([(1, m.connection(0))], heartbeat_timeout_s=3.0) as hub:
-        lost = await next_event(hub, lambda e: e.kind is EventKind.LOST, 30.0)
-        back = await next_event(hub, lambda e: e.kind is EventKind.REJOINED, 30.0)
-    assert t1 + 3.0 - 1.0 <= lost.vehicle_time_s <= t1 + 3.0 + 1.0
-    assert 3.0 <= lost.silence_s < 3.0 + 1.0
-    # The first heartbeat back carries no time_boot_ms: the stamp is the clock
+async def test_a_kill_is_lost_within_timeout_plus_1_s_and_an_outage_is_lost_then_rejoined(
+    mock: Any,
+) -> None:
+    kill_t, t1, t2 = 25.0, 20.0, 30.0
+    args = ["--vehicles", "3", "--airborne", "--speedup", "10", "--home", HOME_ARG]
+    m = mock([*args, "--kill", f"2@{kill_t}", "--outage", f"3@{t1}-{t2}"])
+    links = [(i + 1, m.connection(i)) for i in range(3)]
+    seen: dict[tuple[int, EventKind], VehicleEvent] = {}
+    clock_at_loss: dict[int, float] = {}
+    async with hub_with(links, heartbeat_timeout_s=3.0) as hub:
+        async with asyncio.timeout(40.0):
+            while len(seen) < 3:
+                ev = await hub.events.get()
+                if ev.kind in (EventKind.LOST, EventKind.REJOINED):
+                    assert ev.system_id != 1, "the healthy vehicle is never lost"
+                    seen[(ev.system_id, ev.kind)] = ev
+                    if ev.kind is EventKind.LOST:
+                        clock_at_loss[ev.system_id] = hub.vehicle(1).vehicle_time_s()
+        assert hub.vehicle(1).alive and not hub.vehicle(2).alive and hub.vehicle(3).alive
+    assert set(seen) == {(2, EventKind.LOST), (3, EventKind.LOST), (3, EventKind.REJOINED)}
+    # Vehicle clock = mission clock (boot at t 0). Silence counts from the last
+    # heartbeat (up to 1 s before the kill), so each loss lands within
+    # [kill + timeout - 1, kill + timeout + 1], here read on the healthy vehicle's clock.
+    for sid, t_off in ((2, kill_t), (3, t1)):
+        lost = seen[(sid, EventKind.LOST)]
+        assert t_off + 3.0 - 1.0 <= clock_at_loss[sid] <= t_off + 3.0 + 1.0
+        assert t_off + 3.0 - 1.0 <= lost.vehicle_time_s <= t_off + 3.0 + 1.0
+        assert 3.0 <= lost.silence_s < 3.0 + 1.0
+    back = seen[(3, EventKind.REJOINED)]
+    # The first heartbeat back carries no time_boot_ms: its stamp is the clock
     # extrapolated across the silence, good to a fraction of a second.
     assert t2 - 0.5 <= back.vehicle_time_s <= t2 + 2.0
     assert back.silence_s == pytest.approx(t2 - t1, abs=2.0)
@@ -384,51 +363,26 @@ async def test_garbage_in_the_stream_is_counted_and_never_fatal(mock: Any) -> No
 # ---- signing ------------------------------------------------------------------------
 
 
-async def test_a_signed_fleet_flies_a_signed_mock(mock: Any) -> None:
-    m = mock(
-        [
-            "--vehicles",
-            "1",
-            "--airborne",
-            "--speedup",
-            "20",
-            "--home",
-            HOME_ARG,
-            "--signing-key",
-            KEY,
-        ]
-    )
-    conn = m.connection(0)
-    async with hub_with([(1, conn)], key=KEY) as hub:
+async def test_a_signed_fleet_flies_a_signed_mock_that_rejects_an_unsigned_gcs(
+    mock: Any,
+) -> None:
+    args = ["--vehicles", "2", "--airborne", "--speedup", "20", "--home", HOME_ARG]
+    m = mock([*args, "--signing-key", KEY])
+    signed, unsigned = m.connection(0), m.connection(1)
+    async with hub_with([(2, unsigned)], command_timeout_s=0.3, command_retries=2) as hub:
+        v2 = hub.vehicle(2)
+        await v2.wait_heartbeat(10.0)  # we hear the signed vehicle...
+        with pytest.raises(CommandTimeout):  # ...but it ignores our unsigned commands
+            await v2.commands.set_mode(int(PlaneMode.GUIDED))
+    async with hub_with([(1, signed)], key=KEY) as hub:
         v = hub.vehicle(1)
-        async with make_strategy(vcfg(1, conn), v) as ap:
+        async with make_strategy(vcfg(1, signed), v) as ap:
             await asyncio.wait_for(ap.start(), 60.0)
-        stats = hub.connections[conn].stats
-    assert truth(m, 1)[-1]["mode"] == PlaneMode.GUIDED
+        stats = hub.connections[signed].stats
+    last = {u["id"]: u for u in m.trace()[-1]["uavs"]}
+    assert last[1]["mode"] == PlaneMode.GUIDED
+    assert last[2]["mode"] != PlaneMode.GUIDED
     assert stats.bad_signature == 0 and stats.messages > 50
-
-
-async def test_an_unsigned_gcs_is_rejected_by_a_signed_mock(mock: Any) -> None:
-    m = mock(
-        [
-            "--vehicles",
-            "1",
-            "--airborne",
-            "--speedup",
-            "20",
-            "--home",
-            HOME_ARG,
-            "--signing-key",
-            KEY,
-        ]
-    )
-    conn = m.connection(0)
-    async with hub_with([(1, conn)], command_timeout_s=0.3, command_retries=2) as hub:
-        v = hub.vehicle(1)
-        await v.wait_heartbeat(10.0)
-        with pytest.raises(CommandTimeout):
-            await v.commands.set_mode(int(PlaneMode.GUIDED))
-    assert truth(m, 1)[-1]["mode"] != PlaneMode.GUIDED
 
 
 # ---- the event loop -----------------------------------------------------------------
