@@ -135,6 +135,7 @@ class VehicleLink:
         self.channels: list[Channel] = []
         self.intervals_s: dict[int, float] = dict(DEFAULT_INTERVALS_S)
         self._next_due_s: dict[int, float] = dict.fromkeys(self.intervals_s, 0.0)
+        self._next_any_due_s = 0.0
         self.counters: Counter[str] = Counter()
         self._warned: set[str] = set()
         self._handlers: dict[str, Handler] = {
@@ -177,11 +178,14 @@ class VehicleLink:
         return BUILDERS[msg_id](self.vehicle, self.geo, self._now_s())
 
     # -- telemetry --------------------------------------------------------------------
+    def due(self, t_s: float) -> bool:
+        """True if some stream is due at simulated time t_s (a cheap check before `pump`)."""
+        return t_s + 1e-9 >= self._next_any_due_s
+
     def pump(self, t_s: float) -> None:
         """Send every stream that is due at simulated time t_s."""
-        if self.silent():
-            return
-        if not any(ch.sinks for ch in self.channels):
+        if self.silent() or not any(ch.sinks for ch in self.channels):
+            self._advance_schedule(t_s)
             return
         for msg_id, interval in self.intervals_s.items():
             due = self._next_due_s.get(msg_id, 0.0)
@@ -193,11 +197,26 @@ class VehicleLink:
             msg = self._build(msg_id)
             for ch in self.channels:
                 ch.send(msg)
+        self._update_next_any()
+
+    def _advance_schedule(self, t_s: float) -> None:
+        """Nothing is sent (silent, or nobody listening): move every due stream on."""
+        for msg_id, interval in self.intervals_s.items():
+            if interval > 0 and t_s + 1e-9 >= self._next_due_s.get(msg_id, 0.0):
+                self._next_due_s[msg_id] = t_s + interval
+        self._update_next_any()
+
+    def _update_next_any(self) -> None:
+        dues = [
+            self._next_due_s.get(m, 0.0) for m, interval in self.intervals_s.items() if interval > 0
+        ]
+        self._next_any_due_s = min(dues) if dues else math.inf
 
     def set_interval(self, msg_id: int, interval_s: float) -> None:
         """interval_s > 0 streams, 0 stops the message."""
         self.intervals_s[msg_id] = interval_s
         self._next_due_s[msg_id] = self._now_s()
+        self._update_next_any()
 
     # -- receive ----------------------------------------------------------------------
     def receive(self, msg: Any, channel: Channel) -> None:
@@ -247,14 +266,18 @@ class VehicleLink:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
         cmd = int(msg.command)
         after: list[mav.MAVLink_message] = []
-        if cmd == MavCmd.DO_REPOSITION:
-            # ArduPilot converts position-carrying COMMAND_LONGs to COMMAND_INT (degrees -> 1e7).
-            lat_e7, lon_e7 = round(p[4] * 1e7), round(p[5] * 1e7)
-            result = self._command(
-                cmd, p, MavFrame.GLOBAL_RELATIVE_ALT, lat_e7, lon_e7, p[6], after
-            )
-        else:
-            result = self._command(cmd, p, MavFrame.GLOBAL, 0, 0, p[6], after)
+        try:
+            if cmd == MavCmd.DO_REPOSITION:
+                # ArduPilot converts position-carrying COMMAND_LONGs to COMMAND_INT (deg -> 1e7).
+                lat_e7, lon_e7 = round(p[4] * 1e7), round(p[5] * 1e7)
+                result = self._command(
+                    cmd, p, MavFrame.GLOBAL_RELATIVE_ALT, lat_e7, lon_e7, p[6], after
+                )
+            else:
+                result = self._command(cmd, p, MavFrame.GLOBAL, 0, 0, p[6], after)
+        except (ValueError, OverflowError):
+            # NaN or infinite parameters where a number is needed: invalid parameters.
+            result, after = MavResult.DENIED, []
         self._ack(channel, msg, cmd, result)
         for m in after:
             self._reply(channel, m)
@@ -263,7 +286,10 @@ class VehicleLink:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, 0.0, 0.0, msg.z)
         cmd = int(msg.command)
         after: list[mav.MAVLink_message] = []
-        result = self._command(cmd, p, int(msg.frame), int(msg.x), int(msg.y), msg.z, after)
+        try:
+            result = self._command(cmd, p, int(msg.frame), int(msg.x), int(msg.y), msg.z, after)
+        except (ValueError, OverflowError):
+            result, after = MavResult.DENIED, []
         self._ack(channel, msg, cmd, result)
         for m in after:
             self._reply(channel, m)
@@ -297,7 +323,8 @@ class VehicleLink:
         if cmd == MavCmd.DO_CHANGE_SPEED:
             if v.mode != PlaneMode.GUIDED:
                 return MavResult.FAILED
-            if p[1] <= 0:
+            lo, hi = v.params["AIRSPEED_MIN"], v.params["AIRSPEED_MAX"]
+            if not lo <= p[1] <= hi:
                 return MavResult.FAILED
             v.speed_target_mps = float(p[1])
             return MavResult.ACCEPTED
@@ -381,11 +408,13 @@ class VehicleLink:
             return MavResult.ACCEPTED
         if kind not in (HeadingType.COURSE_OVER_GROUND, HeadingType.HEADING):
             return MavResult.DENIED
-        v.change_heading(float(p[1]), float(p[2]))
+        v.change_heading(float(p[1]), float(p[2]) if math.isfinite(p[2]) else 0.0)
         return MavResult.ACCEPTED
 
     def _alt_rel(self, alt_m: float, frame: int) -> float | None:
-        """An altitude in `frame` -> metres above home (flat terrain), or None if unsupported."""
+        """An altitude in `frame` -> metres above home (flat terrain), or None if unusable."""
+        if not math.isfinite(alt_m):
+            return None
         if frame in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT):
             return alt_m - self.geo.home_alt_amsl_m
         if frame in (
@@ -413,6 +442,8 @@ class VehicleLink:
             lx, ly = self.frame.to_local(x / 1e7, y / 1e7)
             px, py = float(lx), float(ly)
         radius = float(p[2]) if math.isfinite(p[2]) and p[2] > 0 else None
+        if not (math.isfinite(px) and math.isfinite(py)):
+            return MavResult.DENIED
         ccw = None if math.isnan(p[3]) or p[3] == 0 else True
         if v.mode != PlaneMode.GUIDED:
             v.set_mode(PlaneMode.GUIDED)

@@ -251,14 +251,17 @@ class MockServer:
                 steps += 1
                 if self._trace is not None:
                     self._trace.maybe_write(fleet.t_s, self.vehicles)
+                # Telemetry goes out at the step it is due, stamped with that step's time, so
+                # a command handled before this tick precedes every message after its ACK.
+                due_links = [link for link in self.links if link.due(fleet.t_s)]
+                if due_links:
+                    self._update_geo()
+                    for link in due_links:
+                        link.pump(fleet.t_s)
                 if cfg.duration_s is not None and fleet.t_s >= cfg.duration_s - 1e-9:
                     break
             if steps >= MAX_STEPS_PER_TICK:
                 clock.slip_to(fleet.t_s)
-            if steps:
-                self._update_geo()
-                for link in self.links:
-                    link.pump(fleet.t_s)
             self.real_elapsed_s = clock.real_elapsed_s()
             if cfg.duration_s is not None and fleet.t_s >= cfg.duration_s - 1e-9:
                 self._stop.set()

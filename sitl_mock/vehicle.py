@@ -119,9 +119,12 @@ class MockVehicle:
         return limit
 
     def cruise_speed_mps(self) -> float:
+        """The airspeed to fly: the guided target, else AIRSPEED_CRUISE (kept to a sane range)."""
         if self.mode == PlaneMode.GUIDED and self.speed_target_mps is not None:
-            return self.speed_target_mps
-        return float(self.params["AIRSPEED_CRUISE"])
+            speed = self.speed_target_mps
+        else:
+            speed = float(self.params["AIRSPEED_CRUISE"])
+        return min(max(speed, 3.0), 100.0)
 
     def loiter_radius_m(self) -> tuple[float, bool]:
         """WP_LOITER_RAD as (radius, counter-clockwise): a negative value loiters CCW."""
@@ -198,7 +201,7 @@ class MockVehicle:
 
     # -- guidance ------------------------------------------------------------------------
     def _takeoff_loiter(self, x_m: float, y_m: float, course_rad: float) -> None:
-        dist = float(self.params["TKOFF_DIST"])
+        dist = min(max(float(self.params["TKOFF_DIST"]), 0.0), 10_000.0)
         radius, ccw = self.loiter_radius_m()
         self.loiter = _Loiter(
             x_m + dist * math.cos(course_rad), y_m + dist * math.sin(course_rad), radius, ccw
@@ -235,8 +238,8 @@ class MockVehicle:
             self.climb_mps = 0.0
             return
         target = self.alt_target_rel_m if self.armed else -1.0
-        climb_max = float(self.params["TECS_CLMB_MAX"])
-        sink_max = float(self.params["TECS_SINK_MAX"])
+        climb_max = max(float(self.params["TECS_CLMB_MAX"]), 0.1)
+        sink_max = max(float(self.params["TECS_SINK_MAX"]), 0.1)
         if self.alt_rate_mps is not None:
             climb_max = min(climb_max, self.alt_rate_mps)
             sink_max = min(sink_max, self.alt_rate_mps)
@@ -259,7 +262,7 @@ class MockVehicle:
         self.speed_mps = min(self.speed_mps + GROUND_ACCEL_MPS2 * dt_s, self.cruise_speed_mps())
         self.x_m += self.speed_mps * math.cos(self.theta_rad) * dt_s
         self.y_m += self.speed_mps * math.sin(self.theta_rad) * dt_s
-        rotate_mps = float(self.params["AIRSPEED_MIN"]) + 2.0
+        rotate_mps = min(float(self.params["AIRSPEED_MIN"]) + 2.0, self.cruise_speed_mps())
         if self.speed_mps >= rotate_mps:
             self.on_ground = False
             x0, y0, c0 = self.takeoff_start
