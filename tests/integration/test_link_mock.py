@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from link.autopilots import ArduPlaneStrategy, AutopilotStrategy, make_strategy
+from link.autopilots import ArduPlaneStrategy, AutopilotStrategy, Guidance, make_strategy
 from link.autopilots.ardupilot_plane import PlaneMode
 from link.config import GcsConfig, VehicleConfig
 from link.errors import CommandTimeout
@@ -165,6 +165,24 @@ async def test_leaving_guided_is_undone_unless_configured_to_yield(mock: Any) ->
             await asyncio.sleep(0.5)
             assert isinstance(keep, ArduPlaneStrategy) and keep.reentries == 1
             assert v2.state.mode == PlaneMode.LOITER and not give.in_control
+
+
+async def test_reposition_guidance_flies_toward_the_lookahead_point(mock: Any) -> None:
+    m = mock(["--vehicles", "1", "--airborne", "--speedup", "20", "--home", HOME_ARG])
+    conn = m.connection(0)
+    cfg = vcfg(1, conn, guidance="reposition")
+    async with hub_with([(1, conn)]) as hub:
+        v = hub.vehicle(1)
+        async with make_strategy(cfg, v) as ap:
+            await asyncio.wait_for(ap.start(), 60.0)
+            s = v.state
+            point = (s.x_m + 3000.0, s.y_m - 3000.0)  # south-east of it: bearing 135
+            await ap.guide(Guidance(course_deg=0.0, lookahead_xy_m=point))
+            await v.wait_until(on_course(135.0), 30.0)
+            await asyncio.sleep(0.3)
+    last = truth(m, 1)[-1]
+    bearing = math.degrees(math.atan2(point[0] - last["x"], point[1] - last["y"])) % 360.0
+    assert angle_err(last["heading_deg"], bearing) < 5.0
 
 
 # ---- demultiplexing -----------------------------------------------------------------
