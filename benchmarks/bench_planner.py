@@ -22,6 +22,7 @@ import io
 import json
 import pstats
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,7 @@ def profile(uavs: int, targets: int, forbidden: int, reps: int, top: int, seed: 
     mission = bench.Mission(bench.random_world(uavs, targets, forbidden, seed))
     planner = bench._make_planner()
     world = mission.advance(planner.step(mission.world).decisions)
-    prof = cProfile.Profile()
+    prof = cProfile.Profile(time.thread_time)  # CPU time: steadier on a shared machine
     for _ in range(reps):
         prof.enable()
         res = planner.step(world)
@@ -53,7 +54,7 @@ def _row(r: dict[str, Any]) -> str:
         r["case"],
         str(r["repetitions"]),
         *(f"{r['cycle_ms'][q]:.3f}" for q in ("median", "p95", "max")),
-        f"{r['cycle_cpu_ms']['median']:.3f}",
+        f"{r.get('cycle_cpu_ms', {}).get('median', float('nan')):.3f}",
         *(f"{st[s]['median']:.3f}" for s in bench.STAGES),
         f"{r['cold_cycle_ms']:.1f}",
         f"{r.get('memory', {}).get('tracemalloc_peak_mb', float('nan')):.1f}",

@@ -5,7 +5,9 @@
 
 Each repeat runs the real command line in a fresh process (interpreter start,
 imports, scenario load, the closed loop, the summary), exactly what a user
-waits for; the issue-4 target is <= 3 s for scenario 7. The summary's own
+waits for; the issue-4 target is <= 3 s for scenario 7. The child's CPU
+time (user + sys) is reported beside the wall time: on a shared, loaded
+machine it is the steadier figure. The summary's own
 plan_time_ms (planner cycles inside the run) is reported beside it. With
 --profile, one run is made in-process under cProfile instead and the top
 functions are printed (to see whether the planner, guidance or the loop
@@ -20,6 +22,7 @@ import io
 import json
 import os
 import pstats
+import resource
 import shutil
 import statistics
 import subprocess
@@ -42,13 +45,17 @@ def sim_command(scenario: Path, duration: float | None) -> list[str]:
     return cmd
 
 
-def run_once(cmd: list[str]) -> tuple[float, dict[str, Any]]:
+def run_once(cmd: list[str]) -> tuple[float, float, dict[str, Any]]:
+    """(wall s, child CPU s (user + sys), summary) of one run of the command."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT, check=False)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, cwd=ROOT, check=False)
     wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} exited {proc.returncode}: {proc.stderr.strip()}")
-    return wall, json.loads(proc.stdout)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return wall, cpu, json.loads(proc.stdout)
 
 
 def profile_in_process(scenario: Path, duration: float | None, top: int = 30) -> str:
@@ -58,7 +65,7 @@ def profile_in_process(scenario: Path, duration: float | None, top: int = 30) ->
 
     scen = load_scenario(scenario)
     config = planner_config(scen, None)
-    prof = cProfile.Profile()
+    prof = cProfile.Profile(time.thread_time)  # CPU time: steadier on a shared machine
     prof.enable()
     sim.run(scen, config, duration_s=duration)
     prof.disable()
@@ -82,10 +89,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     cmd = sim_command(a.scenario, a.duration)
     walls: list[float] = []
+    cpus: list[float] = []
     summary: dict[str, Any] = {}
     for _ in range(max(a.repeats, 1)):
-        wall, summary = run_once(cmd)
+        wall, cpu, summary = run_once(cmd)
         walls.append(wall)
+        cpus.append(cpu)
     report = {
         "command": cmd,
         "scenario": summary.get("scenario"),
@@ -96,6 +105,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             "min": round(min(walls), 3),
             "max": round(max(walls), 3),
             "runs": [round(w, 3) for w in walls],
+        },
+        "cpu_s": {
+            "median": round(statistics.median(cpus), 3),
+            "runs": [round(c, 3) for c in cpus],
         },
         "target_wall_s": 3.0,
         "met": statistics.median(walls) <= 3.0,
