@@ -17,7 +17,8 @@ watchdog checks every vehicle's heartbeat silence (in vehicle-clock seconds,
 see `link.vehicle`) often enough to resolve a tenth of the timeout even at a
 high simulator speedup, and puts LOST events on `events`; REJOINED,
 FIRST_HEARTBEAT and MODE_CHANGED events are put there as they happen.
-`add_vehicle` may be called while the hub runs (a vehicle added late).
+`add_vehicle` may be called while the hub runs (a vehicle added late), from
+the task that entered the hub (its connection's tasks live in the hub's scope).
 """
 
 from __future__ import annotations
@@ -66,11 +67,15 @@ class LinkHub:
 
     async def __aenter__(self) -> Self:
         await self._stack.__aenter__()
-        await self._stack.enter_async_context(self._scope)
-        self._scope.start(self._watchdog(), name="link-watchdog")
+        try:
+            await self._stack.enter_async_context(self._scope)
+            self._scope.start(self._watchdog(), name="link-watchdog")
+            for conn in self.connections.values():
+                await self._stack.enter_async_context(conn)
+        except BaseException as exc:
+            await self._stack.__aexit__(type(exc), exc, exc.__traceback__)
+            raise
         self._running = True
-        for conn in self.connections.values():
-            await self._stack.enter_async_context(conn)
         return self
 
     async def __aexit__(
