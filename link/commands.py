@@ -70,6 +70,8 @@ class MavCmd(IntEnum):
     """The MAV_CMD numbers this layer sends."""
 
     DO_SET_MODE = 176
+    DO_CHANGE_SPEED = 178
+    DO_CHANGE_ALTITUDE = 186
     DO_REPOSITION = 192
     COMPONENT_ARM_DISARM = 400
     SET_MESSAGE_INTERVAL = 511

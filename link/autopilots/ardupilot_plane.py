@@ -44,7 +44,7 @@ from link.autopilots.base import AutopilotStrategy, StartupReport, StartupStep
 from link.codec import dialect
 from link.commands import MavCmd
 from link.config import OnExit
-from link.errors import LinkError, ParamError, StartupError
+from link.errors import CommandUnsupported, LinkError, ParamError, StartupError
 from link.turning import TrackPoint, turn_radius_from_track
 from link.vehicle import VehicleState
 from planner.units import G_MPS2
@@ -123,6 +123,8 @@ class ArduPlaneStrategy(AutopilotStrategy):
         self._t0 = time.monotonic()
         self.reentries = 0
         """How many times supervision put the vehicle back into GUIDED."""
+        self.heading_supported = True
+        """False once the vehicle answered UNSUPPORTED to 43002 (then DO_REPOSITION)."""
         self.vehicle.add_listener("HEARTBEAT", self._on_heartbeat)
 
     # ---- helpers ------------------------------------------------------------------
@@ -193,19 +195,33 @@ class ArduPlaneStrategy(AutopilotStrategy):
         await self._wait(step, lambda s: s.mode == mode, self.mode_budget_s)
 
     async def _apply_guided_targets(self) -> None:
-        """Speed and altitude overrides (they last until the next mode change)."""
+        """Speed and altitude overrides (they last until the next mode change).
+
+        ArduPlane builds without the guided slew commands answer UNSUPPORTED; then
+        the plain DO_CHANGE_SPEED (178) / DO_CHANGE_ALTITUDE (186) are used.
+        """
         c = self.config
         cmds = self.vehicle.commands
-        await cmds.command_int(
-            MavCmd.GUIDED_CHANGE_SPEED, (_SPEED_TYPE_AIRSPEED, c.speed_mps, 0.0, 0.0)
-        )
-        # param3 = 0: climb at the best rate; a non-zero rate leaves ArduPlane where it is.
-        await cmds.command_int(
-            MavCmd.GUIDED_CHANGE_ALTITUDE,
-            (0.0, 0.0, 0.0, 0.0),
-            frame=_FRAME_GLOBAL_RELATIVE_ALT,
-            z=c.altitude_m,
-        )
+        try:
+            await cmds.command_int(
+                MavCmd.GUIDED_CHANGE_SPEED, (_SPEED_TYPE_AIRSPEED, c.speed_mps, 0.0, 0.0)
+            )
+        except CommandUnsupported:
+            log.warning("vehicle %d: no 43000; using DO_CHANGE_SPEED", self.vehicle.system_id)
+            await cmds.command_long(MavCmd.DO_CHANGE_SPEED, (_SPEED_TYPE_AIRSPEED, c.speed_mps, -1))
+        try:
+            # param3 = 0: climb at the best rate; a non-zero rate leaves ArduPlane where it is.
+            await cmds.command_int(
+                MavCmd.GUIDED_CHANGE_ALTITUDE,
+                (0.0, 0.0, 0.0, 0.0),
+                frame=_FRAME_GLOBAL_RELATIVE_ALT,
+                z=c.altitude_m,
+            )
+        except CommandUnsupported:
+            log.warning("vehicle %d: no 43001; using DO_CHANGE_ALTITUDE", self.vehicle.system_id)
+            await cmds.command_long(
+                MavCmd.DO_CHANGE_ALTITUDE, (c.altitude_m, float(_FRAME_GLOBAL_RELATIVE_ALT))
+            )
 
     def _on_ground(self, s: VehicleState) -> bool:
         if s.landed_state is not None:
@@ -331,11 +347,24 @@ class ArduPlaneStrategy(AutopilotStrategy):
         course = course_deg % 360.0
         if course >= 360.0:
             course = 0.0
-        await self.vehicle.commands.command_int(
-            MavCmd.GUIDED_CHANGE_HEADING,
-            (_HEADING_TYPE_COG, course, self.lateral_accel_mps2, 0.0),
-            frame=_FRAME_GLOBAL,
-        )
+        if not self.heading_supported:
+            await self.command_point(*self._project(course))
+            return
+        try:
+            await self.vehicle.commands.command_int(
+                MavCmd.GUIDED_CHANGE_HEADING,
+                (_HEADING_TYPE_COG, course, self.lateral_accel_mps2, 0.0),
+                frame=_FRAME_GLOBAL,
+            )
+        except CommandUnsupported:
+            # An autopilot without 43002: fall back to look-ahead points for good.
+            self.heading_supported = False
+            log.warning(
+                "vehicle %d: MAV_CMD_GUIDED_CHANGE_HEADING unsupported; steering with "
+                "DO_REPOSITION look-ahead points from now on",
+                self.vehicle.system_id,
+            )
+            await self.command_point(*self._project(course))
 
     async def command_point(self, x_m: float, y_m: float) -> None:
         lat_e7, lon_e7 = self.vehicle.frame.to_int_e7(x_m, y_m)
