@@ -48,6 +48,8 @@ from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from planner.dubins import (
     WORDS,
@@ -249,19 +251,23 @@ class _OrbitGraph:
         self.incoming[self.e_dst[by_dst], slot] = by_dst
 
     def relax(self, dist0: F64) -> F64:
-        """Shortest costs over the line graph from initial edge costs (rows: queries)."""
-        dist = dist0.copy()
-        if self.t_src.size == 0:
-            return dist
-        for _ in range(self.e_src.size + 1):
-            cand = dist[:, self.t_src] + self.t_w
-            red = np.minimum.reduceat(cand, self.t_starts, axis=1)
-            cur = dist[:, self.t_targets]
-            better = red < cur
-            if not better.any():
-                break
-            dist[:, self.t_targets] = np.where(better, red, cur)
-        return dist
+        """Shortest costs over the line graph from initial edge costs (one row per query).
+
+        Each query row becomes a source node joined to every edge f by dist0[f];
+        one multi-source Dijkstra (scipy) then gives every row's costs.
+        """
+        nv, n_e = dist0.shape
+        if n_e == 0 or nv == 0:
+            return dist0.copy()
+        qi, fi = np.nonzero(np.isfinite(dist0))
+        # csgraph drops explicit zeros; a 1e-300 floor keeps zero-length links and
+        # changes no sum of lengths in metres.
+        w = np.concatenate([self.t_w, dist0[qi, fi]])
+        rows = np.concatenate([self.t_src, n_e + qi])
+        cols = np.concatenate([self.t_dst, fi])
+        graph = csr_matrix((np.maximum(w, 1e-300), (rows, cols)), shape=(n_e + nv, n_e + nv))
+        out = dijkstra(graph, directed=True, indices=np.arange(n_e, n_e + nv))
+        return np.asarray(out[:, :n_e], dtype=np.float64)
 
     def chain_to(self, dist0: F64, dist: F64, e_last: int) -> list[int]:
         """The zone-zone edges of the relaxed route ending with e_last (one query row)."""
@@ -798,7 +804,19 @@ def _dubins(start: F64, r: float, word: int, seg: F64) -> DubinsPath:
 
 
 def _loiter_clear(gx: F64, gy: F64, gth: F64, r: F64, zones: F64) -> NDArray[np.bool_]:
-    """True where the left or the right turning circle at the goal pose avoids every zone."""
+    """True where the left or the right turning circle at the goal pose avoids every zone.
+
+    gx, gy (1, K); gth (N, K); r (N, 1). Rows sharing r and goal headings (the
+    usual case: one exit heading per target) are computed once.
+    """
+    if gth.shape[0] > 1 and (gth == gth[:1]).all():
+        rs, inv = np.unique(r[:, 0], return_inverse=True)
+        per = _loiter_rows(gx, gy, gth[:1].repeat(rs.size, axis=0), rs[:, None], zones)
+        return np.asarray(per[inv.reshape(-1)])
+    return _loiter_rows(gx, gy, gth, r, zones)
+
+
+def _loiter_rows(gx: F64, gy: F64, gth: F64, r: F64, zones: F64) -> NDArray[np.bool_]:
     ok = np.zeros(np.broadcast_shapes(gx.shape, gth.shape, r.shape), dtype=bool)
     for d in (1.0, -1.0):
         cx, cy = turning_centres(gx, gy, gth, r, d)
