@@ -1,0 +1,113 @@
+"""Flying a mock ArduPlane as a GCS would: takeoff, parameters with effects, rates, the clock."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from planner.geodesy import LocalFrame, Origin
+
+pytestmark = pytest.mark.integration
+
+SITL_HOME = Origin(-35.363261, 149.165230, 584.0)
+
+
+def _wait_sim(proc, t_s: float, timeout_s: float = 60.0) -> list[dict]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        lines = proc.trace()
+        if lines and lines[-1]["t"] >= t_s:
+            return lines
+        time.sleep(0.1)
+    raise TimeoutError(f"simulation never reached t={t_s}")
+
+
+def test_takeoff_mode_climbs_to_tkoff_alt_then_loiters_ahead(mock, mav_client) -> None:
+    proc = mock(["--vehicles", "1", "--speedup", "40", "--trace-interval", "0.5"])
+    c = mav_client(proc.port(0))
+    c.wait_heartbeat()
+    assert c.recv("EXTENDED_SYS_STATE").landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+    # Armed in MANUAL on the ground nothing happens; TAKEOFF mode launches it.
+    assert c.set_mode(13).result == 0
+    assert c.command_long(400, 1).result == 0
+    c.recv("EXTENDED_SYS_STATE", lambda m: m.landed_state == mav.MAV_LANDED_STATE_TAKEOFF, 20)
+    c.recv("EXTENDED_SYS_STATE", lambda m: m.landed_state == mav.MAV_LANDED_STATE_IN_AIR, 20)
+    c.drain()
+    gpi = c.recv("GLOBAL_POSITION_INT")
+    assert gpi.relative_alt / 1000 == pytest.approx(50.0, abs=3.0)  # TKOFF_ALT
+    t0 = proc.trace()[-1]["t"]
+    lines = _wait_sim(proc, t0 + 150)
+    # Loiter around the point TKOFF_DIST (200 m) north of the launch point (heading 0).
+    pts = [(u["x"], u["y"]) for ln in lines if ln["t"] > t0 + 60 for u in ln["uavs"]]
+    dist = [math.hypot(x - 0.0, y - 200.0) for x, y in pts]
+    assert sum(dist) / len(dist) == pytest.approx(60.0, rel=0.25)  # WP_LOITER_RAD at 45 deg
+    assert max(abs(u["alt_m"] - 50.0) for ln in lines[-20:] for u in ln["uavs"]) < 1.0
+    assert c.recv("HEARTBEAT").custom_mode == 13  # ArduPlane stays in TAKEOFF, loitering
+
+
+def test_roll_limit_deg_bounds_the_bank_of_a_guided_turn(mock, mav_client) -> None:
+    proc = mock(["--vehicles", "1", "--airborne", "--speedup", "20"], trace=False)
+    c = mav_client(proc.port(0))
+    c.wait_heartbeat()
+    c.send(mav.MAVLink_param_set_message(1, 1, b"ROLL_LIMIT_DEG", 15.0, 9))
+    assert c.recv("PARAM_VALUE", lambda p: p.param_id == "ROLL_LIMIT_DEG").param_value == 15.0
+    assert c.message_interval(mav.MAVLINK_MSG_ID_ATTITUDE, 20).result == 0
+    assert c.set_mode(15).result == 0
+    # Ask for a 60-degree-bank turn: the vehicle may only bank ROLL_LIMIT_DEG.
+    assert c.command_int(43002, 0, 180, 9.80665 * math.tan(math.radians(60))).result == 0
+    rolls = [abs(math.degrees(m.roll)) for m in c.collect(1.5) if m.get_type() == "ATTITUDE"]
+    assert len(rolls) > 100
+    assert 14.0 < max(rolls) <= 15.0 + 1e-3
+
+
+def test_message_intervals_and_data_streams_set_the_rates(mock, mav_client) -> None:
+    proc = mock(["--vehicles", "1", "--speedup", "20"], trace=False)
+    c = mav_client(proc.port(0))
+    c.wait_heartbeat()
+
+    def rate_hz(mtype: str) -> float:
+        c.drain()
+        stamps = [m.time_boot_ms for m in c.collect(1.0) if m.get_type() == mtype]
+        return 1000.0 * (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 2 else 0.0
+
+    assert rate_hz("GLOBAL_POSITION_INT") == pytest.approx(4.0, rel=0.15)  # default
+    assert c.message_interval(mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10).result == 0
+    assert rate_hz("GLOBAL_POSITION_INT") == pytest.approx(10.0, rel=0.15)
+    assert c.command_long(511, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, -1).result == 0
+    assert rate_hz("GLOBAL_POSITION_INT") == 0.0
+    ack = c.command_long(510, mav.MAVLINK_MSG_ID_ATTITUDE)
+    assert ack.result == 0 and c.recv("MESSAGE_INTERVAL").interval_us == 250_000
+    # REQUEST_DATA_STREAM (MAV_DATA_STREAM_EXTRA1 = ATTITUDE) at 2 Hz
+    c.send(mav.MAVLink_request_data_stream_message(1, 1, 10, 2, 1))
+    assert rate_hz("ATTITUDE") == pytest.approx(2.0, rel=0.15)
+    # MAV_CMD_REQUEST_MESSAGE: AUTOPILOT_VERSION with MISSION_INT and COMMAND_INT
+    assert c.command_long(512, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION).result == 0
+    caps = c.recv("AUTOPILOT_VERSION").capabilities
+    assert caps & mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert caps & mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    assert c.command_long(512, 9999).result == mav.MAV_RESULT_UNSUPPORTED
+
+
+def test_time_boot_ms_and_positions_follow_the_simulated_truth(mock, mav_client) -> None:
+    proc = mock(["--vehicles", "1", "--airborne", "--speedup", "20", "--trace-interval", "0.05"])
+    c = mav_client(proc.port(0))
+    c.wait_heartbeat()
+    st = c.recv("SYSTEM_TIME")
+    real0, boot0 = time.monotonic(), st.time_boot_ms
+    c.drain()
+    gpi = c.recv("GLOBAL_POSITION_INT")
+    elapsed_sim = (gpi.time_boot_ms - boot0) / 1000.0
+    assert elapsed_sim >= 0
+    # simulated time runs faster than real time (the speedup's exact value is a benchmark)
+    c.collect(1.0)
+    later = c.recv("SYSTEM_TIME")
+    assert (later.time_boot_ms - boot0) / 1000.0 > 2.0 * (time.monotonic() - real0)
+    # the reported position is the trace's true position at the same simulated time
+    lines = {round(ln["t"], 2): ln for ln in proc.trace()}
+    truth = lines[round(gpi.time_boot_ms / 1000.0, 2)]["uavs"][0]
+    x, y = LocalFrame(SITL_HOME).to_local(gpi.lat / 1e7, gpi.lon / 1e7)
+    assert math.hypot(float(x) - truth["x"], float(y) - truth["y"]) < 0.05
+    assert gpi.hdg / 100.0 == pytest.approx(truth["heading_deg"], abs=0.02)
