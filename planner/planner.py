@@ -46,7 +46,7 @@ from planner.reward import (
     greedy_scores,
     reward_matrix,
 )
-from planner.world import World
+from planner.world import Region, World
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -75,6 +75,10 @@ class PlannerConfig:
     """N > K: place the extra vehicles in further re-priced rounds (else they loiter)."""
     eta_floor_s: float = 1.0
     """ETA floor when dividing a gain by ETA ('rate', 'greedy'), seconds."""
+    intercept: bool = False
+    """Moving targets: aim at where each target will be when its nearest vehicle arrives
+    (one fixed-point step, straight-line motion folded at the region edges) instead of its
+    current position."""
     margin_m: float | None = None
     """Extra clearance passed to planner.avoid (None = its default, the R_min inflation)."""
     rules: R.RuleSet = field(default_factory=R.RuleSet)
@@ -98,8 +102,9 @@ class PlannerConfig:
                 f"planner revisit_penalty {self.revisit_penalty!r}: use one of "
                 + ", ".join(REVISIT_MODES)
             )
-        if not isinstance(self.backup_rounds, bool):
-            raise PlannerError("planner backup_rounds: must be true or false")
+        for name in ("backup_rounds", "intercept"):
+            if not isinstance(getattr(self, name), bool):
+                raise PlannerError(f"planner {name}: must be true or false")
         if self.margin_m is not None and (
             isinstance(self.margin_m, bool)
             or not isinstance(self.margin_m, int | float)
@@ -315,6 +320,8 @@ class _Snapshot:
     tau: F64
     t_last: F64
     appears: F64
+    tvx: F64
+    tvy: F64
     zones: F64
 
 
@@ -361,7 +368,7 @@ class Planner:
         inside = self._track_visits(snap, t, events)
         marks.append(clock())
 
-        eta, goal_th = self._etas(snap)
+        eta, goal_th, goals = self._etas(snap, world.region)
         marks.append(clock())
 
         n, k = eta.shape
@@ -425,7 +432,7 @@ class Planner:
         hold = self._holds(choice, snap, t, inside)
         marks.append(clock())
 
-        decisions = self._decide(choice, hold, goal_th, snap, t)
+        decisions = self._decide(choice, hold, goal_th, goals, snap, t)
         marks.append(clock())
 
         timings = {name: (marks[i + 1] - marks[i]) * 1000.0 for i, name in enumerate(STAGES[:-1])}
@@ -465,6 +472,8 @@ class Planner:
             tau=ta("tau_s"),
             t_last=t_last,
             appears=ta("appears_s"),
+            tvx=ta("speed_mps") * np.cos(ta("theta_rad")),
+            tvy=ta("speed_mps") * np.sin(ta("theta_rad")),
             zones=world.zone_array,
         )
 
@@ -567,10 +576,11 @@ class Planner:
 
     # -- ETAs ----------------------------------------------------------------------------
 
-    def _etas(self, snap: _Snapshot) -> tuple[F64, F64]:
+    def _etas(self, snap: _Snapshot, region: Region) -> tuple[F64, F64, F64]:
+        """(ETA (N, K) s, goal headings (N, K), goals (K, 2)): where each target is aimed at."""
         n, k = snap.vid.size, snap.tid.size
         if n == 0 or k == 0:
-            return np.zeros((n, k)), np.zeros((n, k))
+            return np.zeros((n, k)), np.zeros((n, k)), snap.txy
         key = snap.txy.tobytes()
         if key != self._order_key:
             self._order = distance_order(snap.txy)
@@ -578,11 +588,25 @@ class Planner:
         taken = np.zeros(k, dtype=bool)
         prev = self._prev_cols(snap)
         taken[prev[prev >= 0]] = True
-        goal_th = exit_headings(snap.txy, self._order, taken, np.stack([snap.x, snap.y], axis=1))
+        vxy = np.stack([snap.x, snap.y], axis=1)
         starts = np.stack([snap.x, snap.y, snap.th], axis=1)
-        lengths = self.oracle.lengths(starts, snap.rmin, snap.txy, goal_th, snap.zones)
-        eta = lengths / np.maximum(snap.v, 1e-9)[:, None]
-        return np.asarray(eta, dtype=np.float64), goal_th
+        speed = np.maximum(snap.v, 1e-9)[:, None]
+        goal_th = exit_headings(snap.txy, self._order, taken, vxy)
+        eta = self.oracle.lengths(starts, snap.rmin, snap.txy, goal_th, snap.zones) / speed
+        goals = snap.txy
+        moving = (snap.tvx != 0.0) | (snap.tvy != 0.0)
+        if self.config.intercept and moving.any():
+            first = np.where(np.isfinite(eta), eta, np.inf).min(axis=0)
+            lead = np.where(moving & np.isfinite(first), first, 0.0)
+            pred = predict_positions(snap.txy, snap.tvx, snap.tvy, lead, region)
+            th2 = exit_headings(pred, self._order, taken, vxy)
+            eta2 = self.oracle.lengths(starts, snap.rmin, pred, th2, snap.zones) / speed
+            # Keep the current position where the predicted point cannot be reached at all.
+            use = (lead > 0.0) & np.isfinite(eta2).any(axis=0)
+            eta = np.where(use[None, :], eta2, eta)
+            goal_th = np.where(use[None, :], th2, goal_th)
+            goals = np.where(use[:, None], pred, snap.txy)
+        return np.asarray(eta, dtype=np.float64), goal_th, goals
 
     # -- rules -----------------------------------------------------------------------------
 
@@ -689,7 +713,7 @@ class Planner:
     # -- decisions --------------------------------------------------------------------------
 
     def _decide(
-        self, choice: I64, hold: F64, goal_th: F64, snap: _Snapshot, t: float
+        self, choice: I64, hold: F64, goal_th: F64, goals: F64, snap: _Snapshot, t: float
     ) -> tuple[Decision, ...]:
         n = choice.size
         held = np.array([self._mem[v].hold_course for v in snap.vid.tolist()], dtype=object)
@@ -714,7 +738,7 @@ class Planner:
                 continue
             m.hold_course = None
             if c >= 0:
-                path = self._target_path(m, i, c, goal_th, snap, t)
+                path = self._target_path(m, i, c, goal_th, goals, snap, t)
                 if path is not None and m.track is not None:
                     m.target = tid
                     course = m.track.course(t, float(snap.v[i]))
@@ -725,10 +749,10 @@ class Planner:
         return tuple(out)
 
     def _target_path(
-        self, m: _Memory, i: int, c: int, goal_th: F64, snap: _Snapshot, t: float
+        self, m: _Memory, i: int, c: int, goal_th: F64, goals: F64, snap: _Snapshot, t: float
     ) -> Any:
         """The safe path to target column c: the previous one if still right, else a new one."""
-        gx, gy = float(snap.txy[c, 0]), float(snap.txy[c, 1])
+        gx, gy = float(goals[c, 0]), float(goals[c, 1])
         gth = float(goal_th[i, c])
         tid = int(snap.tid[c])
         r = float(snap.rmin[i])
@@ -765,6 +789,24 @@ class Planner:
         if tr is not None and tr.remaining(t, v):
             return Decision(vid, None, tr.path, tr.course(t, v), "previous")
         return Decision(vid, None, None, _escape_course(pose, snap.zones), "escape")
+
+
+def predict_positions(xy: F64, vx: F64, vy: F64, lead_s: F64, region: Region) -> F64:
+    """(K, 2) target centres lead_s seconds ahead: straight lines folded at the region edges.
+
+    Same motion model as planner.motion (without its optional zone bounces).
+    """
+
+    def fold(p: F64, lo: float, hi: float) -> F64:
+        span = hi - lo
+        if span <= 0.0:
+            return np.full_like(p, lo)
+        u = np.mod(p - lo, 2.0 * span)
+        return np.asarray(lo + np.where(u > span, 2.0 * span - u, u), dtype=np.float64)
+
+    x = fold(xy[:, 0] + vx * lead_s, region.x_min_m, region.x_max_m)
+    y = fold(xy[:, 1] + vy * lead_s, region.y_min_m, region.y_max_m)
+    return np.stack([x, y], axis=1)
 
 
 def _fixed(choice: I64, k: int) -> F64:

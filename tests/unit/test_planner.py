@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from planner.dubins import DubinsPath, dubins_lengths, shortest_path
 from planner.errors import PlannerError
-from planner.planner import STAGES, Planner, PlannerConfig
+from planner.planner import STAGES, Planner, PlannerConfig, predict_positions
 from planner.rules import RuleSet
 from planner.world import ForbiddenZone, Region, Target, Vehicle, World
 
@@ -303,6 +303,31 @@ def test_rule2_keeps_the_target_when_the_longer_horizon_disagrees() -> None:
         assert targets_of(p.step(world(vs, fresh, t=0.0))) == {1: 1}
     assert targets_of(off.step(world(vs, visited, t=10.0))) == {1: 2}
     assert targets_of(on.step(world(vs, visited, t=10.0))) == {1: 1}
+
+
+# --- moving targets ----------------------------------------------------------------
+
+
+def test_predicted_positions_move_straight_and_fold_at_the_region_edges() -> None:
+    xy = np.array([[5000.0, 5000.0], [9900.0, 100.0]])
+    pred = predict_positions(
+        xy, np.array([10.0, 10.0]), np.array([0.0, -10.0]), np.array([50.0, 30.0]), REGION
+    )
+    # 500 m east; the second one bounces: 9900 + 300 -> 9800, 100 - 300 -> 200.
+    assert pred.tolist() == [[5500.0, 5000.0], [9800.0, 200.0]]
+
+
+def test_intercept_aims_at_where_the_moving_target_will_be() -> None:
+    mover = tgt(1, 5000, 5000, speed_mps=10.0, theta_rad=math.pi / 2)
+    vs = [uav(1, 1000, 5000)]
+    now = Planner(PlannerConfig(), oracle=DubinsOracle()).step(world(vs, [mover])).decisions[0]
+    ahead = Planner(PlannerConfig(intercept=True), oracle=DubinsOracle()).step(world(vs, [mover]))
+    d = ahead.decisions[0]
+    assert now.path.end_pose[:2] == pytest.approx((5000.0, 5000.0))
+    ex, ey, _ = d.path.end_pose
+    # Arrival after ~160 s of flight: the target is ~1600 m further north by then.
+    assert ex == pytest.approx(5000.0)
+    assert 1400.0 < ey - 5000.0 < 1900.0
 
 
 # --- timings and paths ------------------------------------------------------------------
