@@ -192,3 +192,53 @@ def test_figures_are_written_as_pngs(tmp_path: Path) -> None:
     for p in written:
         data = p.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+
+
+# ---- command line, end to end with the real planner ----
+
+
+def test_cli_runs_writes_json_trace_and_figures(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scen = tmp_path / "s.yaml"
+    scen.write_text(SCEN.replace("duration_s: 60", "duration_s: 25"))
+    out_json, trace, figs = tmp_path / "o.json", tmp_path / "t.jsonl", tmp_path / "figs"
+    argv = [str(scen), "--json", str(out_json), "--trace", str(trace), "--plot", str(figs)]
+    code, out, err = run_main([*argv, "--objective", "greedy", "--seed", "3"], capsys)
+    assert code == 0, err
+    summary = json.loads(out_json.read_text())
+    assert summary["scenario"] == "loop" and summary["objective"] == "greedy"
+    assert summary["duration_s"] == 25.0 and summary["fr_violation_s"] == 0.0
+    assert summary["replans"] >= 25 and summary["plan_time_ms"]["median"] > 0
+    assert "mean_information" in out
+    assert (figs / "paths.png").exists() and (figs / "information.png").exists()
+    rows = trace.read_text().splitlines()
+    assert len(rows) == 251 and max(json.loads(r)["t"] for r in rows) == 25.0
+    again = summary_from_trace(trace, parse_scenario(SCEN), "greedy")
+    for key in ("mean_information", "final_information", "visits", "visit_sequence"):
+        assert again[key] == summary[key]
+    # Deterministic: the same run again gives the same summary (timings aside).
+    code, _, _ = run_main(
+        [str(scen), "--json", str(tmp_path / "b.json"), "--objective", "greedy"], capsys
+    )
+    other = json.loads((tmp_path / "b.json").read_text())
+    assert code == 0
+    assert {k: v for k, v in other.items() if k != "plan_time_ms"} == {
+        k: v for k, v in summary.items() if k != "plan_time_ms"
+    }
+
+
+def test_cli_json_to_stdout(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    scen = tmp_path / "s.yaml"
+    scen.write_text(SCEN)
+    code, out, _ = run_main([str(scen), "--duration", "3", "--json", "-"], capsys)
+    assert code == 0 and json.loads(out)["duration_s"] == 3.0
+
+
+def test_cli_unknown_planner_key_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scen = tmp_path / "s.yaml"
+    scen.write_text(SCEN + "planner: {objektive: gain}\n")
+    code, _, err = run_main([str(scen), "--duration", "2"], capsys)
+    assert code == 2 and err.count("\n") == 1 and f"{scen}: planner" in err and "objektive" in err
