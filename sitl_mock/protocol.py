@@ -73,7 +73,11 @@ def signing_timestamp_now() -> int:
 class Sink(Protocol):
     """Where a channel's packed bytes go (a TCP client, a UDP peer)."""
 
-    def send_bytes(self, data: bytes) -> None: ...
+    def send_bytes(self, data: bytes) -> None:
+        """Queue one packed MAVLink frame."""
+
+    def flush(self) -> None:
+        """Hand everything queued to the transport (one write per tick, not per frame)."""
 
 
 class Channel:
@@ -97,6 +101,10 @@ class Channel:
         self.sent += 1
         for sink in self.sinks:
             sink.send_bytes(data)
+
+    def flush(self) -> None:
+        for sink in self.sinks:
+            sink.flush()
 
 
 def make_parser(sysid: int, signing_key: bytes | None) -> mav.MAVLink:
@@ -169,6 +177,11 @@ class VehicleLink:
             return
         for ch in self.channels:
             ch.send(msg)
+
+    def flush(self) -> None:
+        """Push queued frames of every channel to the transports (after handling input)."""
+        for ch in self.channels:
+            ch.flush()
 
     def _reply(self, channel: Channel, msg: mav.MAVLink_message) -> None:
         if not self.silent():

@@ -69,7 +69,11 @@ class MockConfig:
 
 
 class _Sink:
-    """A channel sink for one peer: loss, latency and a slow-reader guard in front of `write`."""
+    """A channel sink for one peer: loss, batching, latency and a slow-reader guard.
+
+    Frames are collected and written once per tick (a syscall per frame would cost
+    more than everything else the mock does); UDP peers get one datagram per frame.
+    """
 
     def __init__(
         self,
@@ -78,13 +82,16 @@ class _Sink:
         loss: LossModel,
         latency_s: float,
         counters: Counter[str],
+        datagrams: bool = False,
     ) -> None:
         self._write = write
         self._buffered = buffered
         self._loss = loss
         self._latency_s = latency_s
         self._counters = counters
-        self.queue: asyncio.Queue[tuple[float, bytes]] | None = (
+        self._datagrams = datagrams
+        self._pending: list[bytes] = []
+        self.queue: asyncio.Queue[tuple[float, list[bytes]]] | None = (
             asyncio.Queue() if latency_s > 0 else None
         )
 
@@ -92,26 +99,36 @@ class _Sink:
         if self._loss.drop():
             self._counters["tx_dropped_loss"] += 1
             return
-        if self.queue is not None:
-            self.queue.put_nowait((time.monotonic() + self._latency_s, data))
-            return
-        self._deliver(data)
+        self._pending.append(data)
 
-    def _deliver(self, data: bytes) -> None:
-        if self._buffered() > MAX_WRITE_BUFFER:
-            self._counters["tx_dropped_slow_client"] += 1
+    def flush(self) -> None:
+        if not self._pending:
             return
-        self._write(data)
+        frames, self._pending = self._pending, []
+        if self.queue is not None:
+            self.queue.put_nowait((time.monotonic() + self._latency_s, frames))
+            return
+        self._deliver(frames)
+
+    def _deliver(self, frames: list[bytes]) -> None:
+        if self._buffered() > MAX_WRITE_BUFFER:
+            self._counters["tx_dropped_slow_client"] += len(frames)
+            return
+        if self._datagrams:
+            for frame in frames:
+                self._write(frame)
+        else:
+            self._write(b"".join(frames))
 
     async def drain_delayed(self) -> None:
         """Deliver latency-delayed packets in order, each at its due time."""
         assert self.queue is not None
         while True:
-            due, data = await self.queue.get()
+            due, frames = await self.queue.get()
             delay = due - time.monotonic()
             if delay > 0:
                 await asyncio.sleep(delay)
-            self._deliver(data)
+            self._deliver(frames)
 
 
 class MockServer:
@@ -262,6 +279,9 @@ class MockServer:
                     break
             if steps >= MAX_STEPS_PER_TICK:
                 clock.slip_to(fleet.t_s)
+            for link in self.links:
+                for ch in link.channels:
+                    ch.flush()
             self.real_elapsed_s = clock.real_elapsed_s()
             if cfg.duration_s is not None and fleet.t_s >= cfg.duration_s - 1e-9:
                 self._stop.set()
@@ -346,6 +366,7 @@ class MockServer:
                     await asyncio.sleep(delay)
                 for msg in msgs:
                     link.receive(msg, channel)
+                link.flush()
 
         tg.create_task(deliver(), name=f"sitl_mock.rx.{link.sysid}")
         return queue
@@ -371,6 +392,7 @@ class MockServer:
         else:
             for msg in msgs:
                 link.receive(msg, channel)
+            link.flush()
         return parser
 
     async def _open_udp(self, link: VehicleLink) -> None:
@@ -392,11 +414,7 @@ class MockServer:
         transport, _ = await loop.create_datagram_endpoint(_Proto, remote_addr=self.config.udp_out)
         self._udp.append(transport)
         sink = _Sink(
-            transport.sendto,
-            lambda: 0,
-            self._loss_model(),
-            0.0,
-            link.counters,
+            transport.sendto, lambda: 0, self._loss_model(), 0.0, link.counters, datagrams=True
         )
         channel.sinks.append(sink)
 

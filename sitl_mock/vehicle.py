@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.kinematics import ArduPlaneLike, Batch, IdealDubins
-from planner.units import G_MPS2, compass_deg_to_theta, theta_to_compass_deg, wrap_pi
+from planner.units import G_MPS2, compass_deg_to_theta, wrap_pi
 from sitl_mock.enums import DISARM_FORCE_MAGIC, LandedState, MavResult, PlaneMode
 from sitl_mock.params import ParamTable
 
@@ -102,7 +102,9 @@ class MockVehicle:
 
     @property
     def heading_deg(self) -> float:
-        return float(theta_to_compass_deg(self.theta_rad))
+        """Compass heading in [0, 360), degrees (planner.units convention, scalar fast path)."""
+        deg = (90.0 - math.degrees(self.theta_rad)) % 360.0
+        return 0.0 if deg >= 360.0 else deg
 
     @property
     def landed_state(self) -> LandedState:

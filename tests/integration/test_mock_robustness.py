@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
@@ -73,9 +74,12 @@ def test_fuzzed_frames_are_ignored_and_counted_and_the_vehicle_still_answers(
     packer = mav.MAVLink(None, srcSystem=255, srcComponent=190)
     fuzz = mav_client(proc.port(0))
     fuzz.wait_heartbeat()
-    for _ in range(3000):
+    deadline = time.monotonic() + 3.0  # a few seconds of fuzzing, bounded in frames too
+    for _ in range(200_000):
         frame = _valid_frames(rng, packer, 1)[0]
         fuzz.send_raw(_mutate(rng, frame) if rng.random() < 0.6 else frame)
+        if time.monotonic() > deadline:
+            break
     fuzz.close()
 
     # A fresh client: the vehicle is alive and answers correctly.
