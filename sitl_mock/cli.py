@@ -208,6 +208,10 @@ def config_from_args(args: argparse.Namespace) -> MockConfig:
             )
             for i in range(args.vehicles)
         )
+    if args.trace is not None and not args.trace.parent.is_dir():
+        raise BadInput(f"--trace {args.trace}: directory {args.trace.parent} does not exist")
+    if args.stats is not None and not args.stats.parent.is_dir():
+        raise BadInput(f"--stats {args.stats}: directory {args.stats.parent} does not exist")
     last_port = args.base_port + 10 * (len(spawns) - 1)
     if not (args.base_port >= 1 and last_port <= 65535):
         raise BadInput(f"--base-port {args.base_port}: ports up to {last_port} do not fit")

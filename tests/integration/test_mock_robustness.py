@@ -141,3 +141,40 @@ def test_clients_share_a_vehicle_and_can_reconnect(mock, mav_client) -> None:
     assert again.wait_heartbeat().custom_mode == 12
     assert again.set_mode(11).result == 0
     assert b.recv("HEARTBEAT", lambda h: h.custom_mode == 11).custom_mode == 11
+
+
+def test_udp_out_streams_every_vehicle_to_a_gcs_port_and_takes_commands_back(mock) -> None:
+    import socket
+
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(0.2)
+    try:
+        port = gcs.getsockname()[1]
+        mock(["--vehicles", "2", "--speedup", "5", "--udp-out", f"127.0.0.1:{port}"])
+        parser = mav.MAVLink(None, srcSystem=255, srcComponent=190)
+        peers: dict[int, tuple[str, int]] = {}
+        deadline = time.monotonic() + 15
+        while len(peers) < 2 and time.monotonic() < deadline:
+            try:
+                data, addr = gcs.recvfrom(65536)
+            except TimeoutError:
+                continue
+            for m in parser.parse_buffer(data) or []:
+                if m.get_type() == "HEARTBEAT":
+                    peers[m.get_srcSystem()] = addr
+        assert sorted(peers) == [1, 2] and peers[1] != peers[2]
+        # A command sent back to vehicle 2's source address is answered on UDP.
+        cmd = mav.MAVLink_command_long_message(2, 1, 176, 0, 1, 12, 0, 0, 0, 0, 0)
+        gcs.sendto(cmd.pack(parser), peers[2])
+        acks = []
+        deadline = time.monotonic() + 10
+        while not acks and time.monotonic() < deadline:
+            try:
+                data, addr = gcs.recvfrom(65536)
+            except TimeoutError:
+                continue
+            acks += [m for m in parser.parse_buffer(data) or [] if m.get_type() == "COMMAND_ACK"]
+        assert acks and acks[0].get_srcSystem() == 2 and acks[0].result == 0
+    finally:
+        gcs.close()
