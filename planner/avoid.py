@@ -7,7 +7,7 @@ waypoint detour with the exact shortest path in a tangent graph, which is never
 longer and handles several and overlapping zones:
 
 - every inflated zone i carries an *orbit*: the circle of radius
-  rho_i = max(R_i + margin, r_min) about its centre, flown either way
+  rho_i = max(R_i + margin, r_min) + ORBIT_SLACK_M about its centre, flown either way
   (counter-clockwise or clockwise), so its curvature is flyable;
 - a path is: an arc on a turning circle of the start pose, a tangent line,
   then any number of (orbit arc, tangent line) pairs, and finally an arc on a
@@ -78,6 +78,9 @@ from planner.geometry import (
 TOL_M = 1e-6
 """Numerical slack, metres: tangent lines touch orbits exactly at the margin."""
 SWEEP_TOL_RAD = 1e-9
+ORBIT_SLACK_M = 1.0
+"""Orbits run this far outside the inflated circle, so a vehicle flying one with small
+tracking errors still starts at >= the margin and its replanned paths have slack."""
 
 _WORD_KAPPA = np.array([[{"L": 1.0, "R": -1.0, "S": 0.0}[c] for c in w] for w in WORDS])
 """(6, 3) curvature sign of each word's segments."""
@@ -189,7 +192,7 @@ class _OrbitGraph:
         self.zone = u // 2
         self.dir = np.where(u % 2 == 0, 1.0, -1.0)
         self.cx, self.cy = self.zx[self.zone], self.zy[self.zone]
-        self.rho = np.maximum(self.inflated[self.zone], r_m)
+        self.rho = np.maximum(self.inflated[self.zone], r_m) + ORBIT_SLACK_M
         # Blocked arcs of each orbit: inside another zone's inflated circle.
         bc, bh = circle_overlap_interval(
             self.cx[:, None], self.cy[:, None], self.rho[:, None],

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from planner.avoid import (
+    ORBIT_SLACK_M,
     AvoidanceMap,
     SafePath,
     pose_is_recoverable,
@@ -50,7 +51,7 @@ def test_detour_around_one_zone_is_the_tangent_arc_tangent_geodesic() -> None:
     # Start and goal on the tangent lines of the inflated circle (radius R_z + margin),
     # headed along them: the optimum is tangent + arc + tangent, with no end turns.
     rz, d = 300.0, 2000.0
-    rho = rz + R
+    rho = rz + R + ORBIT_SLACK_M
     alpha = math.asin(rho / d)
     zones = np.array([[0.0, 0.0, rz]])
     start, goal = (-d, 0.0, alpha), (d, 0.0, -alpha)
@@ -59,7 +60,7 @@ def test_detour_around_one_zone_is_the_tangent_arc_tangent_geodesic() -> None:
     tangent = math.sqrt(d * d - rho * rho)
     geodesic = 2 * tangent + rho * (math.pi - 2 * math.acos(rho / d))
     assert p.length_m == pytest.approx(geodesic, rel=1e-9)
-    assert p.min_clearance_m(zones) == pytest.approx(R, abs=1e-6)
+    assert p.min_clearance_m(zones) == pytest.approx(R + ORBIT_SLACK_M, abs=1e-6)
     assert shortest_path(start, goal, R).length_m < geodesic  # the direct path was shorter
 
 

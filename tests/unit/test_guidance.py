@@ -113,3 +113,42 @@ def test_lookahead_point_on_and_beyond_the_path() -> None:
     path = SafePath((shortest_path((0.0, 0.0, 0.0), (500.0, 0.0, 0.0), R_MIN),))
     assert lookahead_point(path, 100.0, 50.0) == pytest.approx((150.0, 0.0))
     assert lookahead_point(path, 480.0, 70.0) == pytest.approx((550.0, 0.0))
+
+
+def test_replanning_every_second_while_following_never_enters_a_zone() -> None:
+    # Closed loop as in the planner: a new safe path from the current pose each second
+    # (towards goals in turn), followed with course_command in between.
+    rng = np.random.default_rng(5)
+    model = IdealDubins(BANK)
+    zones = np.c_[rng.uniform(500, 3500, (5, 2)), rng.uniform(100, 400, 5)]
+    amap = AvoidanceMap(zones)
+    goals = [np.array(p) for p in ((400.0, 400.0), (2400.0, 2000.0), (3600.0, 800.0))]
+    goals = [g for g in goals if (np.hypot(*(g - zones[:, :2]).T) - zones[:, 2]).min() > R_MIN]
+    state = AirState(2000.0, -300.0, 1.0, SPEED)
+    gi, prog, worst = 0, 0.0, np.inf
+    path: SafePath | None = None
+    for step in range(3000):
+        if step % 10 == 0:
+            goal, nxt = goals[gi % len(goals)], goals[(gi + 1) % len(goals)]
+            new = amap.path(
+                (state.x_m, state.y_m, state.theta_rad),
+                R_MIN,
+                goal,
+                math.atan2(nxt[1] - goal[1], nxt[0] - goal[0]),
+            )
+            assert new is not None  # a safe path exists from every pose flown
+            path, prog = new, 0.0
+        assert path is not None
+        course, prog = course_command(
+            path, state.x_m, state.y_m, state.theta_rad, SPEED, 0.1, progress_hint_m=prog
+        )
+        state = model.step(state, Command(course), 0.1)
+        worst = min(
+            worst,
+            float((np.hypot(state.x_m - zones[:, 0], state.y_m - zones[:, 1]) - zones[:, 2]).min()),
+        )
+        goal = goals[gi % len(goals)]
+        if math.hypot(state.x_m - goal[0], state.y_m - goal[1]) < 150.0:  # inside a target disk
+            gi += 1
+    assert gi >= 2  # it got somewhere
+    assert worst >= R_MIN - 1.0  # the margin held (within tracking error)
