@@ -111,3 +111,31 @@ def test_time_boot_ms_and_positions_follow_the_simulated_truth(mock, mav_client)
     x, y = LocalFrame(SITL_HOME).to_local(gpi.lat / 1e7, gpi.lon / 1e7)
     assert math.hypot(float(x) - truth["x"], float(y) - truth["y"]) < 0.05
     assert gpi.hdg / 100.0 == pytest.approx(truth["heading_deg"], abs=0.02)
+
+
+def test_mission_item_int_current_2_is_a_guided_point_answered_by_mission_ack(
+    mock, mav_client
+) -> None:
+    proc = mock(["--vehicles", "1", "--airborne", "--speedup", "40", "--trace-interval", "0.5"])
+    c = mav_client(proc.port(0))
+    c.wait_heartbeat()
+    lat, lon = LocalFrame(SITL_HOME).to_geodetic(-600.0, 900.0)
+
+    def goto() -> int:
+        c.send(
+            mav.MAVLink_mission_item_int_message(
+                1, 1, 0, 6, 16, 2, 1, 0, 0, 0, 0,
+                round(float(lat) * 1e7), round(float(lon) * 1e7), 80.0,
+            )
+        )  # fmt: skip
+        return int(c.recv("MISSION_ACK").type)
+
+    assert goto() == mav.MAV_MISSION_ERROR  # ArduPlane takes guided points only in GUIDED
+    assert c.set_mode(15).result == 0
+    assert goto() == mav.MAV_MISSION_ACCEPTED
+    t0 = proc.trace()[-1]["t"]
+    lines = _wait_sim(proc, t0 + 120)
+    late = [u for ln in lines if ln["t"] > t0 + 80 for u in ln["uavs"]]
+    dist = [math.hypot(u["x"] + 600.0, u["y"] - 900.0) for u in late]
+    assert sum(dist) / len(dist) == pytest.approx(60.0, rel=0.15)  # WP_LOITER_RAD
+    assert late[-1]["alt_m"] == pytest.approx(80.0, abs=1.0)
