@@ -6,7 +6,8 @@ drains (reads and discards) everything, and reads the achieved speedup from the
 mock's --stats file. Prints JSON:
 
     {"speedup_requested": 10, "achieved": {"1": {...median...}, "10": ..., "50": ...},
-     "sustained_vehicles_at_speedup": 150, ...}
+     "max_speedup_achieved": {"1": ..., "10": ..., "50": ...},
+     "sustained_vehicles_at_speedup": 100, ...}
 
 "Sustained" = the largest N tried whose median achieved speedup is >= 95 % of the
 requested one. Usage: python benchmarks/bench_mock.py [--repeats 3] [--duration 40]
@@ -103,6 +104,8 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--duration", type=float, default=40.0, help="simulated seconds per run")
     p.add_argument("--sizes", default="1,10,50", help="vehicle counts for the speedup table")
+    p.add_argument("--ceiling", type=float, default=1000.0, help="speedup asked for the max run")
+    p.add_argument("--ceiling-duration", type=float, default=200.0, help="sim s of a max run")
     p.add_argument("--sustain", default="50,100,150,200,250", help="counts tried for capacity")
     args = p.parse_args()
 
@@ -110,6 +113,16 @@ def main() -> None:
     for n in (int(x) for x in args.sizes.split(",")):
         runs = [asyncio.run(_run_once(n, args.speedup, args.duration)) for _ in range(args.repeats)]
         achieved[str(n)] = _median_of(runs)
+
+    ceiling: dict[str, float] = {}
+    if args.ceiling > 0:
+        # As fast as it can: request a speedup it cannot reach and see what it gets.
+        for n in (int(x) for x in args.sizes.split(",")):
+            runs = [
+                asyncio.run(_run_once(n, args.ceiling, args.ceiling_duration))
+                for _ in range(args.repeats)
+            ]
+            ceiling[str(n)] = _median_of(runs)["speedup_achieved"]
 
     sustained, tried = 0, {}
     for n in (int(x) for x in args.sustain.split(",")):
@@ -133,6 +146,7 @@ def main() -> None:
                 "repeats": args.repeats,
                 "telemetry": "default rates (HEARTBEAT 1 Hz, GPI/ATTITUDE/VFR_HUD 4 Hz, ...)",
                 "achieved": achieved,
+                "max_speedup_achieved": ceiling,
                 "sustain_tried": tried,
                 "sustained_vehicles_at_speedup": sustained,
                 "cpu_count": os.cpu_count(),
