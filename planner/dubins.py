@@ -93,17 +93,19 @@ def dubins_word_segments(
     """Segment lengths (metres) of every word, shape (..., 6, 3), inf where a word is absent."""
     a = np.broadcast_arrays(f64(x0), f64(y0), f64(th0), f64(x1), f64(y1), f64(th1), f64(r))
     x0_, y0_, th0_, x1_, y1_, th1_, r_ = (np.asarray(v, dtype=np.float64) for v in a)
-    return np.stack(
-        [
-            _csc(x0_, y0_, th0_, x1_, y1_, th1_, r_, 1.0, 1.0),
-            _csc(x0_, y0_, th0_, x1_, y1_, th1_, r_, 1.0, -1.0),
-            _csc(x0_, y0_, th0_, x1_, y1_, th1_, r_, -1.0, 1.0),
-            _csc(x0_, y0_, th0_, x1_, y1_, th1_, r_, -1.0, -1.0),
-            _ccc(x0_, y0_, th0_, x1_, y1_, th1_, r_, -1.0),
-            _ccc(x0_, y0_, th0_, x1_, y1_, th1_, r_, 1.0),
-        ],
-        axis=-2,
-    )
+    args = (x0_, y0_, th0_, x1_, y1_, th1_, r_)
+    out = np.full((*x0_.shape, 6, 3), np.inf)
+    for w, (d0, d1) in enumerate(((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))):
+        out[..., w, :] = _csc(*args, d0, d1)
+    # CCC words exist only where the same-side turning circles are within 4r.
+    for w, d in ((4, -1.0), (5, 1.0)):
+        ax, ay = turning_centres(x0_, y0_, th0_, r_, d)
+        bx, by = turning_centres(x1_, y1_, th1_, r_, d)
+        near = np.hypot(bx - ax, by - ay) <= 4.0 * r_
+        if near.any():
+            sub = [v[near] for v in args]
+            out[near, w, :] = _ccc(sub[0], sub[1], sub[2], sub[3], sub[4], sub[5], sub[6], d)
+    return out
 
 
 def dubins_word_lengths(

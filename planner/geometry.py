@@ -27,8 +27,10 @@ def f64(a: ArrayLike) -> F64:
 
 def mod2pi(angle_rad: ArrayLike) -> F64:
     """Wrap to [0, 2 pi), snapping values within ANGLE_EPS of 2 pi to 0."""
-    m = np.mod(f64(angle_rad), TWO_PI)
-    return np.asarray(np.where(m > TWO_PI - ANGLE_EPS, 0.0, m), dtype=np.float64)
+    a = f64(angle_rad)
+    m = a - TWO_PI * np.floor(a / TWO_PI)
+    # Rounding can land exactly on 2 pi (or a hair below 0); both mean no turn.
+    return np.asarray(np.where((m > TWO_PI - ANGLE_EPS) | (m < 0.0), 0.0, m), dtype=np.float64)
 
 
 def point_clearance(px: ArrayLike, py: ArrayLike, zones: ArrayLike) -> F64:
