@@ -389,7 +389,9 @@ class Vehicle:
                 mtype not in _IGNORED and mtype not in self._listeners and mtype not in self._warned
             ):
                 self._warned.add(mtype)
-                log.info("vehicle %d: ignoring message type %s", self.system_id, mtype)
+                log.warning(
+                    "vehicle %d: ignoring message type %s (said once)", self.system_id, mtype
+                )
             tb = getattr(msg, "time_boot_ms", None)
             if isinstance(tb, int) and msg.get_srcComponent() == self.component_id:
                 self._time.update(self._clock(), tb)
