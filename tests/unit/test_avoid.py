@@ -183,3 +183,46 @@ def test_bad_input_is_rejected() -> None:
         AvoidanceMap(np.array([[0.0, 0.0, -1.0]]))
     with pytest.raises(ValueError):
         safe_path_lengths(np.zeros((1, 3)), [0.0], np.ones((1, 2)), [0.0], np.zeros((0, 3)))
+
+
+def _orbit_detours(start: tuple[float, float, float], goal: tuple[float, float, float],
+                   zone: np.ndarray, rho: float) -> float:  # fmt: skip
+    """Shortest safe 'Dubins to the orbit, orbit arc, Dubins to the goal' over 2-degree steps.
+
+    An upper bound built independently of the tangent graph, in the spirit of the
+    paper's waypoint detour: every composite whose two Dubins legs keep the margin
+    outside the orbit (exact clearance, tested against sampling above) is a safe path, so the
+    planner's optimum may not be longer than the best of them.
+    """
+    phis = np.radians(np.arange(0.0, 360.0, 2.0))
+    best = math.inf
+    for d in (1.0, -1.0):
+        px, py = zone[0] + rho * np.cos(phis), zone[1] + rho * np.sin(phis)
+        heading = phis + d * math.pi / 2
+        legs_in = np.full(phis.size, np.inf)
+        legs_out = np.full(phis.size, np.inf)
+        for i in range(phis.size):
+            pose = (float(px[i]), float(py[i]), float(heading[i]))
+            a = shortest_path(start, pose, R)
+            if SafePath((a,)).min_clearance_m(zone[None, :]) >= rho - zone[2] - 1e-6:
+                legs_in[i] = a.length_m
+            b = shortest_path(pose, goal, R)
+            if SafePath((b,)).min_clearance_m(zone[None, :]) >= rho - zone[2] - 1e-6:
+                legs_out[i] = b.length_m
+        sweep = np.mod(d * (phis[None, :] - phis[:, None]), 2 * math.pi)  # entry i -> exit j
+        best = min(best, float((legs_in[:, None] + rho * sweep + legs_out[None, :]).min()))
+    return best
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_graph_detour_is_no_longer_than_sampled_orbit_detours(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    zone = np.array([0.0, 0.0, rng.uniform(150.0, 400.0)])
+    a, b = rng.uniform(-0.4, 0.4, 2)
+    start = (-1500.0 * math.cos(a), 1500.0 * math.sin(a), float(rng.uniform(-1, 1)))
+    goal = (1500.0 * math.cos(b), 1500.0 * math.sin(b), float(rng.uniform(-1, 1)))
+    p = safe_path(start, R, goal[:2], goal[2], zone[None, :])
+    assert p is not None
+    bound = _orbit_detours(start, goal, zone, zone[2] + R + ORBIT_SLACK_M)
+    assert np.isfinite(bound)
+    assert p.length_m <= bound + 1e-6
