@@ -39,6 +39,18 @@ Loiter invariant: a goal pose is accepted only if its left or right turning
 circle of radius r_min is clear of every true zone, so a vehicle that arrives
 can keep circling safely; `safe_loiter` gives that circle (or a short escape)
 from any pose.
+
+Optimality: within paths made of turning-circle arcs, orbit arcs and tangent
+lines the result is the shortest (exact Dijkstra over the tangent graph, exact
+arc sweeps); it is never longer than the direct Dubins words that are safe, nor
+than a paper-style Dubins -> orbit -> Dubins detour (tests/unit/test_avoid.py).
+Lengths from `lengths` and the path from `path` come from the same
+computation, so they agree to rounding.
+
+Note the Dubins metric is discontinuous: a vehicle a few centimetres inside
+the final turning circle of its goal pose needs a loop, so an ETA can jump up
+just before arrival. A visit counts inside the target disk, which a vehicle
+enters well before the centre, so this rarely matters to the planner.
 """
 
 from __future__ import annotations
