@@ -341,10 +341,11 @@ class Planner:
         self._clock = clock
         self._mem: dict[int, _Memory] = {}
         self._known_targets: set[int] | None = None
-        self._visit_t: dict[int, dict[int, float]] = {}
         self._vrow: dict[int, int] = {}
         self._tcol: dict[int, int] = {}
         self._visit_mat = np.full((0, 0), np.nan)
+        self._index_key: tuple[bytes, bytes] | None = None
+        self._index: tuple[I64, I64] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         self._order_key: bytes | None = None
         self._order: I64 = np.zeros((0, 0), dtype=np.int64)
         self._pingpong = R.EMPTY_PINGPONG
@@ -541,7 +542,10 @@ class Planner:
         return int(hit[0]) if hit.size else None
 
     def _indices(self, snap: _Snapshot) -> tuple[I64, I64]:
-        """Rows/cols of the persistent per-vehicle visit matrix for this snapshot."""
+        """Rows/cols of the persistent per-vehicle visit matrix for this snapshot (cached)."""
+        key = (snap.vid.tobytes(), snap.tid.tobytes())
+        if key == self._index_key:
+            return self._index
         for vid in snap.vid.tolist():
             self._vrow.setdefault(vid, len(self._vrow))
         for tid in snap.tid.tolist():
@@ -554,6 +558,7 @@ class Planner:
             self._visit_mat = grown
         rows = np.fromiter((self._vrow[v] for v in snap.vid.tolist()), np.int64, snap.vid.size)
         cols = np.fromiter((self._tcol[j] for j in snap.tid.tolist()), np.int64, snap.tid.size)
+        self._index_key, self._index = key, (rows, cols)
         return rows, cols
 
     def _store_visits(self, snap: _Snapshot, inside: NDArray[np.bool_], t: float) -> None:
