@@ -100,9 +100,16 @@ def main() -> int:
     p.add_argument("--jobs", type=int, default=1)
     p.add_argument("--json", default=None, help="write all rows as a JSON list here")
     p.add_argument("--markdown", default=None, help="write the Markdown tables here")
+    p.add_argument("--from-json", nargs="+", default=None, help="only re-render these row files")
     args = p.parse_args()
     objectives = args.objectives.split(",")
     models = args.models.split(",")
+    if args.from_json:
+        rows_in: list[dict[str, Any]] = []
+        for f in args.from_json:
+            rows_in += json.loads(Path(f).read_text())
+        print(markdown(rows_in, objectives, models))
+        return 0
     files = sorted(Path(args.scenarios).glob("scenario-*.yaml"))
     jobs = [(str(f), o, m, args.duration) for m in models for f in files for o in objectives]
     rows: list[dict[str, Any]] = []

@@ -1,6 +1,6 @@
 """`uavplan-sim`: run a scenario offline in closed loop (DESIGN §5).
 
-    uavplan-sim SCENARIO.yaml [--duration S] [--objective paper|gain|greedy]
+    uavplan-sim SCENARIO.yaml [--duration S] [--objective paper|gain|rate|greedy]
                 [--json PATH|-] [--trace PATH] [--plot DIR] [--seed N]
                 [--vehicle-model ideal|arduplane] [--physics-dt S]
 
@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, NoReturn, TextIO
 
 from planner.errors import PlannerError, ScenarioError
+from planner.reward import OBJECTIVES
 from planner.scenario import Scenario, load_scenario
 
 EXIT_OK = 0
@@ -54,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive, help="mission seconds (default: the file's)")
     p.add_argument(
         "--objective",
-        choices=("paper", "gain", "greedy"),
+        choices=OBJECTIVES,
         help="reward objective (default: the file's planner.objective, else the planner's)",
     )
     p.add_argument("--json", metavar="PATH|-", help="write the summary JSON here ('-' = stdout)")
