@@ -13,7 +13,8 @@ Cases (N UAVs x K targets x M zones):
 Goal headings are the exit-heading rule's shape: towards each target's nearest
 other target, one (K,) row shared by all UAVs. Each timed call uses fresh UAV
 poses (as after a second of flight) on one reused AvoidanceMap; `cold_ms` is
-the first call (graph build + goal legs), `median_ms`/`p95_ms` the warm ones.
+the first call (graph build + goal legs), `median_ms`/`p95_ms` the warm ones
+(wall clock), `median_cpu_ms` their process CPU time (steadier on a loaded machine).
 """
 
 from __future__ import annotations
@@ -77,7 +78,7 @@ def run_case(make: Callable[[int, int, int, int], Case], n: int, k: int, m: int,
     zones, starts, r, goals, th = make(n, k, m, seed)
     amap = AvoidanceMap(zones)
     rng = np.random.default_rng(seed + 1)
-    times = []
+    times, cpu = [], []
     out = np.zeros(0)
     for i in range(reps + 1):
         # Fly every UAV a second forward (25 m) with a small heading change.
@@ -85,9 +86,10 @@ def run_case(make: Callable[[int, int, int, int], Case], n: int, k: int, m: int,
         moved[:, 0] += 25.0 * i * np.cos(starts[:, 2])
         moved[:, 1] += 25.0 * i * np.sin(starts[:, 2])
         moved[:, 2] += rng.uniform(-0.05, 0.05, n)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = amap.lengths(moved, r, goals, th)
         times.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
     warm = np.array(times[1:])
     return {
         "uavs": n,
@@ -96,6 +98,7 @@ def run_case(make: Callable[[int, int, int, int], Case], n: int, k: int, m: int,
         "cold_ms": round(times[0], 3),
         "median_ms": round(float(np.median(warm)), 3),
         "p95_ms": round(float(np.percentile(warm, 95)), 3),
+        "median_cpu_ms": round(float(np.median(cpu[1:])), 3),
         "reps": reps,
         "infeasible_fraction": round(float(np.isinf(out).mean()), 4),
     }
