@@ -120,11 +120,14 @@ def plot_information(
     fig = _new_figure(9.0, 3.6)
     ax = fig.add_subplot(1, 1, 1)
     ax.plot(h.t_s, h.information, color="tab:blue", lw=0.8)
+    grouped: dict[float, list[str]] = {}
     for t, what in h.events:
+        grouped.setdefault(round(t, 1), []).append(what)
+    top = float(np.max(h.information)) if len(h.information) else 1.0
+    for t, whats in grouped.items():
         ax.axvline(t, color="tab:red", ls=":", lw=1.0)
-        ax.text(
-            t, ax.get_ylim()[1] * 0.95, what, rotation=90, fontsize=7, va="top", color="tab:red"
-        )
+        label_text = ", ".join(whats)
+        ax.text(t, top, label_text, rotation=90, fontsize=7, va="top", ha="right", color="tab:red")
     title = f"{scenario.name}: total information"
     if label:
         title += f" ({label})"
