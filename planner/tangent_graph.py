@@ -1,0 +1,425 @@
+"""The tangent graph behind planner.avoid: orbits, tangent lines, start and goal legs.
+
+A route is: an arc of a start-pose turning circle, a tangent line, any number
+of (orbit arc, tangent line) pairs, and an arc of a goal-pose turning circle
+(see planner.avoid for the rules it obeys). This module holds the static part
+(`OrbitGraph`, built once per (r_min, margin)), the batched per-query parts
+(`start_side`, `goal_legs`, `detour_costs`) and `rebuild_pieces`, which turns
+the best route of one pair back into path pieces.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from planner.dubins import Piece
+from planner.geometry import (
+    F64,
+    TWO_PI,
+    arc_circle_clearance,
+    bitangent,
+    circle_overlap_interval,
+    f64,
+    free_sweep,
+    mod2pi,
+    segment_circle_clearance,
+    turning_centres,
+)
+
+TOL_M = 1e-6
+"""Numerical slack, metres: tangent lines touch orbits exactly at the margin."""
+SWEEP_TOL_RAD = 1e-9
+ORBIT_SLACK_M = 1.0
+"""Orbits run this far outside the inflated circle, so a vehicle flying one with small
+tracking errors still starts at >= the margin and its replanned paths have slack."""
+
+
+def relaxed_margin(clearance_m: ArrayLike, margin_m: ArrayLike) -> F64:
+    """Clearance required from a zone by the pieces next to an end at `clearance_m` from it."""
+    c, m = f64(clearance_m), f64(margin_m)
+    return np.asarray(np.where(c >= m, m, np.maximum(0.5 * c, 2.0 * c - m)), dtype=np.float64)
+
+
+class OrbitGraph:
+    """The static zone-to-zone part of the tangent graph for one (r_min, margin).
+
+    Orbits u: zone u // 2, direction +1 (CCW) for even u, -1 (CW) for odd u.
+    Edges: the usable tangent lines between orbits of different zones.
+    Transitions (edge e -> edge f through a free arc of the orbit between them)
+    form the line graph that each query relaxes from its start.
+    """
+
+    def __init__(self, zones: F64, r_m: float, margin_m: float) -> None:
+        m_count = zones.shape[0]
+        self.zx, self.zy, self.zr = zones[:, 0], zones[:, 1], zones[:, 2]
+        self.inflated = self.zr + margin_m
+        u = np.arange(2 * m_count)
+        self.zone = u // 2
+        self.dir = np.where(u % 2 == 0, 1.0, -1.0)
+        self.cx, self.cy = self.zx[self.zone], self.zy[self.zone]
+        self.rho = np.maximum(self.inflated[self.zone], r_m) + ORBIT_SLACK_M
+        # Blocked arcs of each orbit: inside another zone's inflated circle.
+        bc, bh = circle_overlap_interval(
+            self.cx[:, None], self.cy[:, None], self.rho[:, None],
+            self.zx[None, :], self.zy[None, :], self.inflated[None, :] - TOL_M,
+        )  # fmt: skip
+        bh = np.where(self.zone[:, None] == np.arange(m_count)[None, :], 0.0, bh)
+        self.block_c, self.block_h = bc, bh
+        # Each orbit is cut open at the entry of one blocked arc (angle 0 if none), so a
+        # free stretch never wraps past the cut; positions are measured from the cut.
+        active = bh > SWEEP_TOL_RAD
+        first = np.argmax(active, axis=1) if m_count else np.zeros(0, dtype=np.intp)
+        has = active.any(axis=1) if m_count else np.zeros(0, dtype=bool)
+        rows = np.arange(u.size)
+        entry = bc[rows, first] - self.dir * (bh[rows, first] - SWEEP_TOL_RAD) if u.size else u
+        self.cut = np.where(has, mod2pi(entry), 0.0) if u.size else np.zeros(0)
+        self.cut_ext = free_sweep(self.cut, self.dir, bc, bh)
+        # Tangent edges between orbits of different zones.
+        src, dst = np.meshgrid(u, u, indexing="ij")
+        keep = self.zone[src] != self.zone[dst]
+        src, dst = src[keep], dst[keep]
+        psi, length, dep, arr = bitangent(
+            self.cx[src], self.cy[src], self.rho[src], self.dir[src],
+            self.cx[dst], self.cy[dst], self.rho[dst], self.dir[dst],
+        )  # fmt: skip
+        ok = np.isfinite(length)
+        if ok.any():
+            ax = self.cx[src] + self.rho[src] * np.cos(dep)
+            ay = self.cy[src] + self.rho[src] * np.sin(dep)
+            bx = self.cx[dst] + self.rho[dst] * np.cos(arr)
+            by = self.cy[dst] + self.rho[dst] * np.sin(arr)
+            cl = segment_circle_clearance(
+                ax[:, None], ay[:, None], bx[:, None], by[:, None],
+                self.zx[None, :], self.zy[None, :], self.inflated[None, :],
+            )  # fmt: skip
+            ok &= np.nan_to_num(cl, nan=-1.0).min(axis=1) >= -TOL_M
+        self.e_src, self.e_dst = src[ok], dst[ok]
+        self.e_psi, self.e_len = psi[ok], length[ok]
+        self.e_dep, self.e_arr = mod2pi(dep[ok]), mod2pi(arr[ok])
+        n_e = self.e_src.size
+        self.e_ext = free_sweep(
+            self.e_arr, self.dir[self.e_dst], self.block_c[self.e_dst], self.block_h[self.e_dst]
+        )
+        # Transitions e -> f (f leaves the orbit e arrives on) through a free arc.
+        ee, ff = np.nonzero(self.e_dst[:, None] == self.e_src[None, :])
+        sweep = mod2pi(self.dir[self.e_dst[ee]] * (self.e_dep[ff] - self.e_arr[ee]))
+        usable = sweep <= self.e_ext[ee] + SWEEP_TOL_RAD
+        ee, ff, sweep = ee[usable], ff[usable], sweep[usable]
+        order = np.argsort(ff, kind="stable")
+        self.t_src, self.t_dst = ee[order], ff[order]
+        self.t_w = (self.rho[self.e_dst[ee]] * sweep + self.e_len[ff])[order]
+        self.t_targets, self.t_starts = np.unique(self.t_dst, return_index=True)
+        # Incoming edges of each orbit, padded with -1.
+        n_u = u.size
+        counts = np.bincount(self.e_dst, minlength=n_u) if n_e else np.zeros(n_u, dtype=np.intp)
+        width = int(counts.max()) if n_u and n_e else 0
+        self.incoming = np.full((n_u, width), -1, dtype=np.intp)
+        by_dst = np.argsort(self.e_dst, kind="stable")
+        slot = np.arange(n_e) - np.repeat(np.cumsum(counts) - counts, counts)
+        self.incoming[self.e_dst[by_dst], slot] = by_dst
+
+    def relax(self, dist0: F64) -> F64:
+        """Shortest costs over the line graph from initial edge costs (one row per query).
+
+        Each query row becomes a source node joined to every edge f by dist0[f];
+        one multi-source Dijkstra (scipy) then gives every row's costs.
+        """
+        nv, n_e = dist0.shape
+        if n_e == 0 or nv == 0:
+            return dist0.copy()
+        qi, fi = np.nonzero(np.isfinite(dist0))
+        # csgraph drops explicit zeros; a 1e-300 floor keeps zero-length links and
+        # changes no sum of lengths in metres.
+        w = np.concatenate([self.t_w, dist0[qi, fi]])
+        rows = np.concatenate([self.t_src, n_e + qi])
+        cols = np.concatenate([self.t_dst, fi])
+        graph = csr_matrix((np.maximum(w, 1e-300), (rows, cols)), shape=(n_e + nv, n_e + nv))
+        out = dijkstra(graph, directed=True, indices=np.arange(n_e, n_e + nv))
+        return np.asarray(out[:, :n_e], dtype=np.float64)
+
+    def chain_to(self, dist0: F64, dist: F64, e_last: int) -> list[int]:
+        """The zone-zone edges of the relaxed route ending with e_last (one query row)."""
+        chain = [e_last]
+        e = e_last
+        for _ in range(self.e_src.size + 1):
+            if dist[e] == dist0[e]:
+                break
+            ts = np.flatnonzero(self.t_dst == e)
+            hit = ts[dist[self.t_src[ts]] + self.t_w[ts] == dist[e]]
+            e = int(self.t_src[hit[0]])
+            chain.append(e)
+        chain.reverse()
+        return chain
+
+
+@dataclass(frozen=True)
+class GraphChoice:
+    """How the best graph path to one goal was formed (for rebuilding its pieces)."""
+
+    start_circle: int
+    first_orbit: int
+    zz_edges: tuple[int, ...]
+    goal_circle: int
+    last_orbit: int
+
+
+@dataclass(frozen=True)
+class GoalLegs:
+    """The usable last legs (orbit u -> goal circle c -> goal pose) of one goal pose."""
+
+    u: NDArray[np.intp]
+    c: NDArray[np.intp]
+    dep: F64
+    """Departure angle on orbit u."""
+    cost: F64
+    """Tangent line + goal-circle arc, metres."""
+
+
+def start_side(gr: OrbitGraph, zones: F64, st: F64, r: float, ms: F64) -> tuple[F64, F64, F64]:
+    """(cost, arrival angle, free sweep) of start circle c -> orbit u, each (nv, 2, U)."""
+    z = zones
+    d = np.array([1.0, -1.0])[None, :, None]
+    scx, scy = turning_centres(
+        st[:, 0, None, None], st[:, 1, None, None], st[:, 2, None, None], r, d
+    )
+    _, length, dep, arr = bitangent(scx, scy, r, d, gr.cx, gr.cy, gr.rho, gr.dir)
+    phi_s = st[:, 2, None, None] - d * np.pi / 2
+    sweep = mod2pi(d * (dep - phi_s))
+    need = (z[:, 2] + ms)[:, None, None, :]
+    arc_cl = arc_circle_clearance(
+        scx[..., None], scy[..., None], r, phi_s[..., None], (d * sweep)[..., None],
+        z[:, 0], z[:, 1], need,
+    ).min(axis=-1)  # fmt: skip
+    ax, ay = scx + r * np.cos(dep), scy + r * np.sin(dep)
+    bx, by = gr.cx + gr.rho * np.cos(arr), gr.cy + gr.rho * np.sin(arr)
+    line_cl = segment_circle_clearance(
+        ax[..., None], ay[..., None], bx[..., None], by[..., None], z[:, 0], z[:, 1], need
+    ).min(axis=-1)
+    ok = np.isfinite(length) & (np.minimum(arc_cl, np.nan_to_num(line_cl, nan=-1)) >= -TOL_M)
+    cost = np.where(ok, r * sweep + np.nan_to_num(length, nan=0.0), np.inf)
+    arr = np.where(ok, mod2pi(np.nan_to_num(arr)), gr.cut)
+    ext = free_sweep(arr, gr.dir, gr.block_c, gr.block_h)
+    return cost, arr, ext
+
+
+def goal_legs(
+    gr: OrbitGraph, zones: F64, r: float, m: float, goals: F64, goal_th: F64, cg: F64
+) -> list[GoalLegs]:
+    """The usable last legs (orbit -> goal circle -> goal pose) of each goal pose."""
+    z = zones
+    d = np.array([1.0, -1.0])
+    gcx, gcy = turning_centres(
+        goals[:, None, 0], goals[:, None, 1], goal_th[:, None], r, d[None, :]
+    )  # (G, 2)
+    _, length, dep, arr = bitangent(
+        gr.cx[None, :, None], gr.cy[None, :, None], gr.rho[None, :, None],
+        gr.dir[None, :, None], gcx[:, None, :], gcy[:, None, :], r, d[None, None, :],
+    )  # fmt: skip  # (G, U, 2)
+    phi_g = goal_th[:, None, None] - d[None, None, :] * np.pi / 2
+    g_sweep = mod2pi(d[None, None, :] * (phi_g - arr))
+    need = (z[:, 2] + relaxed_margin(cg, m))[:, None, None, :]  # (G, 1, 1, M)
+    ax = gr.cx[None, :, None] + gr.rho[None, :, None] * np.cos(dep)
+    ay = gr.cy[None, :, None] + gr.rho[None, :, None] * np.sin(dep)
+    bx = gcx[:, None, :] + r * np.cos(arr)
+    by = gcy[:, None, :] + r * np.sin(arr)
+    line_cl = segment_circle_clearance(
+        ax[..., None], ay[..., None], bx[..., None], by[..., None], z[:, 0], z[:, 1], need
+    ).min(axis=-1)
+    arc_cl = arc_circle_clearance(
+        gcx[:, None, :, None], gcy[:, None, :, None], r, arr[..., None],
+        (d[None, None, :] * g_sweep)[..., None], z[:, 0], z[:, 1], need,
+    ).min(axis=-1)  # fmt: skip
+    ok = np.isfinite(length) & (np.minimum(np.nan_to_num(line_cl, nan=-1), arc_cl) >= -TOL_M)
+    cost = np.where(ok, np.nan_to_num(length, nan=0.0) + r * g_sweep, np.inf)
+    dep = mod2pi(np.nan_to_num(dep))
+    out = []
+    for i in range(goals.shape[0]):
+        uu, cc = np.nonzero(ok[i])
+        out.append(GoalLegs(uu, cc, dep[i, uu, cc], cost[i, uu, cc]))
+    return out
+
+
+def detour_costs(
+    gr: OrbitGraph,
+    zones: F64,
+    r: float,
+    s: F64,
+    g: F64,
+    gth_p: F64,
+    pi: NDArray[np.intp],
+    pk: NDArray[np.intp],
+    ms: F64,
+    legs_for: Callable[[NDArray[np.intp], F64], list[GoalLegs]],
+    want_path: bool,
+) -> tuple[F64, GraphChoice | None]:
+    """Start -> orbits -> goal costs for pairs sharing one (r, margin), shape (P,).
+
+    Pairs are (s[pi], goal g[pk] with heading gth_p); ms (N, M) are the starts'
+    required clearances; legs_for(goal indices, headings) gives the last legs.
+    With want_path, also how the best route of pair 0 was formed.
+    """
+    n_u = gr.rho.size
+    out = np.full(pi.size, np.inf)
+    n_e = gr.e_src.size
+    if n_u == 0:
+        return out, None
+    uavs, iv = np.unique(pi, return_inverse=True)
+    nv = uavs.size
+    st_cost, st_arr, st_ext = start_side(gr, zones, s[uavs], r, ms[uavs])
+    # First zone-zone edge f from the orbit it leaves, via either start circle.
+    dist0 = np.full((nv, n_e), np.inf)
+    first_from = np.zeros((nv, n_e), dtype=np.intp)
+    if n_e:
+        uf = gr.e_src
+        sw = mod2pi(gr.dir[uf] * (gr.e_dep - st_arr[:, :, uf]))  # (nv, 2, E)
+        c0 = np.where(
+            sw <= st_ext[:, :, uf] + SWEEP_TOL_RAD,
+            st_cost[:, :, uf] + gr.rho[uf] * sw + gr.e_len,
+            np.inf,
+        )
+        first_from = np.argmin(c0, axis=1)
+        dist0 = np.take_along_axis(c0, first_from[:, None, :], axis=1)[:, 0, :]
+    dist = gr.relax(dist0)
+    # Arrivals on each orbit: [start circle 0, start circle 1, incoming edges...].
+    inc = gr.incoming
+    inc_ok = inc >= 0
+    inc0 = np.maximum(inc, 0)
+    shape = (nv, *inc.shape)
+    a_cost = np.concatenate(
+        [st_cost.transpose(0, 2, 1), np.where(inc_ok, dist[:, inc0], np.inf)], axis=2
+    )  # (nv, U, A)
+    in_ang = np.broadcast_to(np.where(inc_ok, gr.e_arr[inc0], gr.cut[:, None]), shape)
+    in_ext = np.broadcast_to(np.where(inc_ok, gr.e_ext[inc0], gr.cut_ext[:, None]), shape)
+    a_ang = np.concatenate([st_arr.transpose(0, 2, 1), in_ang], axis=2)
+    a_ext = np.concatenate([st_ext.transpose(0, 2, 1), in_ext], axis=2)
+    n_a = a_cost.shape[2]
+    pos = mod2pi(gr.dir[:, None] * (a_ang - gr.cut[:, None]))
+    # Each arrival also appears one turn earlier, so a free orbit wraps round.
+    order = np.argsort(np.concatenate([pos - TWO_PI, pos], axis=2), axis=2, kind="stable")
+    pos2 = np.take_along_axis(np.concatenate([pos - TWO_PI, pos], axis=2), order, axis=2)
+    cost2 = np.take_along_axis(np.concatenate([a_cost, a_cost], axis=2), order, axis=2)
+    ext2 = np.take_along_axis(np.concatenate([a_ext, a_ext], axis=2), order, axis=2)
+    # eff_j: the cheapest way to be at arrival point j (arriving there or upstream).
+    eff = cost2.copy()
+    rho = gr.rho[None, :]
+    for j in range(1, 2 * n_a):
+        reach = pos2[:, :, j - 1] + ext2[:, :, j - 1] >= pos2[:, :, j] - SWEEP_TOL_RAD
+        via = eff[:, :, j - 1] + rho * (pos2[:, :, j] - pos2[:, :, j - 1])
+        eff[:, :, j] = np.where(reach & (via < eff[:, :, j]), via, eff[:, :, j])
+    # Last legs of every goal pose among these pairs (cached across calls).
+    pose_keys = np.stack([pk.astype(np.float64), gth_p], axis=1)
+    uniq, inv = np.unique(pose_keys, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    legs = legs_for(uniq[:, 0].astype(np.intp), uniq[:, 1])
+    cnt = np.array([lg.u.size for lg in legs], dtype=np.intp)
+    off = np.cumsum(cnt) - cnt
+    if cnt.sum() == 0:
+        return out, None
+    l_u = np.concatenate([lg.u for lg in legs])
+    l_c = np.concatenate([lg.c for lg in legs])
+    l_dep = np.concatenate([lg.dep for lg in legs])
+    l_cost = np.concatenate([lg.cost for lg in legs])
+    rep = cnt[inv]
+    pe_pair = np.repeat(np.arange(pi.size), rep)
+    pe_leg = np.repeat(off[inv], rep) + (
+        np.arange(int(rep.sum())) - np.repeat(np.cumsum(rep) - rep, rep)
+    )
+    u = l_u[pe_leg]
+    row = iv[pe_pair] * n_u + u
+    q = mod2pi(gr.dir[u] * (l_dep[pe_leg] - gr.cut[u]))
+    # Nearest arrival upstream of each departure, by one search over all rows.
+    width = 2 * n_a
+    flat_key = (np.arange(nv * n_u)[:, None] * 16.0 + pos2.reshape(nv * n_u, width)).ravel()
+    idx = np.searchsorted(flat_key, row * 16.0 + q, side="right") - 1
+    hit = (idx >= 0) & (idx // width == row)
+    idx = np.maximum(idx, 0)
+    p_pos = pos2.reshape(-1)[idx]
+    ok = hit & (p_pos + ext2.reshape(-1)[idx] >= q - SWEEP_TOL_RAD)
+    pe_cost = np.where(ok, eff.reshape(-1)[idx] + gr.rho[u] * (q - p_pos) + l_cost[pe_leg], np.inf)
+    has = rep > 0
+    starts = np.cumsum(rep) - rep
+    out[has] = np.minimum.reduceat(pe_cost, starts[has])
+    if not (want_path and np.isfinite(out[0])):
+        return out, None
+    # Rebuild the choice for the single pair (row 0).
+    best = int(np.argmin(pe_cost))
+    u_last, c_goal = int(u[best]), int(l_c[pe_leg[best]])
+    j = int(idx[best]) % width
+    cr, er = cost2[0, u_last], eff[0, u_last]
+    while er[j] != cr[j]:
+        j -= 1
+    a = int(order[0, u_last, j]) % n_a
+    if a < 2:
+        return out, GraphChoice(a, u_last, (), c_goal, u_last)
+    chain = gr.chain_to(dist0[0], dist[0], int(inc[u_last, a - 2]))
+    first = chain[0]
+    return out, GraphChoice(
+        int(first_from[0, first]), int(gr.e_src[first]), tuple(chain), c_goal, u_last
+    )
+
+
+def rebuild_pieces(
+    gr: OrbitGraph, start: F64, r: float, goal: F64, goal_th: float, ch: GraphChoice
+) -> tuple[Piece, ...]:
+    """The pieces of a graph route (the same geometry and lengths as `detour_costs`)."""
+    pieces: list[Piece] = []
+    d0 = 1.0 if ch.start_circle == 0 else -1.0
+    scx, scy = (float(v) for v in turning_centres(start[0], start[1], start[2], r, d0))
+    u0 = ch.first_orbit
+    psi, ln, dep, arr = (
+        float(v) for v in bitangent(scx, scy, r, d0, gr.cx[u0], gr.cy[u0], gr.rho[u0], gr.dir[u0])
+    )
+    sweep = float(mod2pi(d0 * (dep - (start[2] - d0 * np.pi / 2))))
+    pieces.append(Piece(float(start[0]), float(start[1]), float(start[2]), d0 / r, r * sweep))
+    pieces.append(Piece(scx + r * np.cos(dep), scy + r * np.sin(dep), psi, 0.0, ln))
+    u, a_ang = u0, float(mod2pi(arr))
+    for e in ch.zz_edges:
+        dep_e = float(gr.e_dep[e])
+        pieces.append(_orbit_arc(gr, u, a_ang, dep_e))
+        pieces.append(
+            Piece(
+                float(gr.cx[u] + gr.rho[u] * np.cos(dep_e)),
+                float(gr.cy[u] + gr.rho[u] * np.sin(dep_e)),
+                float(gr.e_psi[e]),
+                0.0,
+                float(gr.e_len[e]),
+            )
+        )
+        u, a_ang = int(gr.e_dst[e]), float(gr.e_arr[e])
+    dg = 1.0 if ch.goal_circle == 0 else -1.0
+    gcx, gcy = (float(v) for v in turning_centres(goal[0], goal[1], goal_th, r, dg))
+    psi, ln, dep, arr = (
+        float(v) for v in bitangent(gr.cx[u], gr.cy[u], gr.rho[u], gr.dir[u], gcx, gcy, r, dg)
+    )
+    pieces.append(_orbit_arc(gr, u, a_ang, float(mod2pi(dep))))
+    pieces.append(
+        Piece(
+            float(gr.cx[u] + gr.rho[u] * np.cos(dep)),
+            float(gr.cy[u] + gr.rho[u] * np.sin(dep)),
+            psi,
+            0.0,
+            ln,
+        )
+    )
+    g_sweep = float(mod2pi(dg * (goal_th - dg * np.pi / 2 - arr)))
+    pieces.append(Piece(gcx + r * np.cos(arr), gcy + r * np.sin(arr), psi, dg / r, r * g_sweep))
+    return tuple(p for p in pieces if p.length_m > 0.0) or (pieces[0],)
+
+
+def _orbit_arc(gr: OrbitGraph, u: int, from_ang: float, to_ang: float) -> Piece:
+    d = float(gr.dir[u])
+    rho = float(gr.rho[u])
+    sweep = float(mod2pi(d * (to_ang - from_ang)))
+    return Piece(
+        float(gr.cx[u] + rho * np.cos(from_ang)),
+        float(gr.cy[u] + rho * np.sin(from_ang)),
+        from_ang + d * np.pi / 2,
+        d / rho,
+        rho * sweep,
+    )
