@@ -22,13 +22,15 @@ the course to command now and the vehicle's progress along the path:
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_right
 from typing import Protocol
 
 import numpy as np
 
 from planner.dubins import PieceTable
 from planner.kinematics import ArduPlaneLike, IdealDubins
-from planner.units import wrap_pi
+from planner.units import TWO_PI
 
 DEFAULT_LOOKAHEAD_S = 0.1
 """The ideal vehicle's course response at the simulator's 0.1 s physics step."""
@@ -54,51 +56,82 @@ def recommended_lookahead_s(model: IdealDubins | ArduPlaneLike, dt_s: float) -> 
     return float(dt_s)
 
 
+_Row = tuple[float, float, float, float]
+"""(x0, y0, th0, kappa) of one piece."""
+
+
+def _scalar_rows(t: PieceTable) -> tuple[list[float], list[float], list[_Row]]:
+    """The table's piece starts, lengths and (x0, y0, th0, kappa) rows as plain floats."""
+    rows = list(zip(t.x0.tolist(), t.y0.tolist(), t.th0.tolist(), t.kappa.tolist(), strict=True))
+    return t.s0_m.tolist(), t.lengths.tolist(), rows
+
+
+def _pose(
+    s0: list[float], lengths: list[float], rows: list[_Row], total: float, s: float
+) -> tuple[float, float, float]:
+    """PieceTable.pose_at for one arc length in plain floats (same formulas as dubins.advance)."""
+    s = min(max(s, 0.0), total)
+    i = min(max(bisect_right(s0, s) - 1, 0), len(s0) - 1)
+    ds = min(max(s - s0[i], 0.0), lengths[i])
+    x, y, th, k = rows[i]
+    th1 = th + k * ds
+    wrapped = (th1 + math.pi) % TWO_PI - math.pi
+    if abs(k) < 1e-15:
+        return x + ds * math.cos(th), y + ds * math.sin(th), wrapped
+    return x + (math.sin(th1) - math.sin(th)) / k, y - (math.cos(th1) - math.cos(th)) / k, wrapped
+
+
 def project(
     path: Followable, x: float, y: float, progress_hint_m: float = 0.0, search_m: float = 300.0
 ) -> tuple[float, float]:
     """(progress_m, signed cross-track metres, left positive) of the nearest point.
 
-    Only pieces overlapping [hint - BACK_SEARCH_M, hint + search_m] are examined.
+    Only pieces overlapping [hint - BACK_SEARCH_M, hint + search_m] are examined
+    (usually one to three). Plain-float maths: this runs for every vehicle at
+    every physics step, where numpy's per-call cost would dominate.
     """
     t = path.table
+    s0, lengths, rows = _scalar_rows(t)
+    total = t.length_m
     lo = max(0.0, progress_hint_m - BACK_SEARCH_M)
-    hi = min(t.length_m, progress_hint_m + search_m)
-    i0 = int(t.piece_index(lo))
-    i1 = int(t.piece_index(hi))
-    idx = np.arange(i0, i1 + 1)
-    s0, ln, k = t.s0_m[idx], t.lengths[idx], t.kappa[idx]
-    x0, y0, th0 = t.x0[idx], t.y0[idx], t.th0[idx]
-    straight = np.abs(k) < 1e-15
-    # Straight pieces: clamp the along-track coordinate.
-    along = (x - x0) * np.cos(th0) + (y - y0) * np.sin(th0)
-    s_line = np.clip(along, 0.0, ln)
-    # Arcs: the polar angle of the point about the centre, clamped to the sweep.
-    ks = np.where(straight, 1.0, k)
-    sgn = np.sign(ks)
-    rho = 1.0 / np.abs(ks)
-    cx, cy = x0 - np.sin(th0) / ks, y0 + np.cos(th0) / ks
-    phi0 = th0 - sgn * np.pi / 2
-    rel = np.mod(sgn * (np.arctan2(y - cy, x - cx) - phi0), 2.0 * np.pi)
-    sweep = ln / rho
-    past_end = rel - sweep
-    before_start = 2.0 * np.pi - rel
-    s_arc = np.where(rel <= sweep, rel * rho, np.where(past_end < before_start, ln, 0.0))
-    s_loc = np.clip(np.where(straight, s_line, s_arc), lo - s0, hi - s0)
-    s_loc = np.clip(s_loc, 0.0, ln)
-    px, py, _ = t.pose_at(s0 + s_loc)
-    d2 = (px - x) ** 2 + (py - y) ** 2
-    best = int(np.argmin(d2))
-    s_best = float(s0[best] + s_loc[best])
-    _, _, th = t.pose_at(s_best)
-    e = -(x - float(px[best])) * np.sin(float(th)) + (y - float(py[best])) * np.cos(float(th))
-    return s_best, float(e)
+    hi = min(total, progress_hint_m + search_m)
+    last = len(s0) - 1
+    i0 = min(max(bisect_right(s0, lo) - 1, 0), last)
+    i1 = min(max(bisect_right(s0, hi) - 1, 0), last)
+    best_d2 = math.inf
+    s_best, bx, by = 0.0, 0.0, 0.0
+    for i in range(i0, i1 + 1):
+        x0, y0, th0, k = rows[i]
+        ln = lengths[i]
+        if abs(k) < 1e-15:
+            # Straight piece: clamp the along-track coordinate.
+            s_loc = min(max((x - x0) * math.cos(th0) + (y - y0) * math.sin(th0), 0.0), ln)
+        else:
+            # Arc: the polar angle of the point about the centre, clamped to the sweep.
+            sgn = 1.0 if k > 0.0 else -1.0
+            rho = 1.0 / abs(k)
+            cx, cy = x0 - math.sin(th0) / k, y0 + math.cos(th0) / k
+            rel = (sgn * (math.atan2(y - cy, x - cx) - (th0 - sgn * math.pi / 2))) % TWO_PI
+            sweep = ln / rho
+            if rel <= sweep:
+                s_loc = rel * rho
+            elif rel - sweep < TWO_PI - rel:
+                s_loc = ln
+            else:
+                s_loc = 0.0
+        s_loc = min(max(min(max(s_loc, lo - s0[i]), hi - s0[i]), 0.0), ln)
+        px, py, _ = _pose(s0, lengths, rows, total, s0[i] + s_loc)
+        d2 = (px - x) ** 2 + (py - y) ** 2
+        if d2 < best_d2:
+            best_d2, s_best, bx, by = d2, s0[i] + s_loc, px, py
+    _, _, th = _pose(s0, lengths, rows, total, s_best)
+    return s_best, -(x - bx) * math.sin(th) + (y - by) * math.cos(th)
 
 
 def _heading_ahead(path: Followable, s_m: float) -> float:
     t = path.table
-    _, _, th = t.pose_at(min(s_m, t.length_m))
-    return float(th)
+    s0, lengths, rows = _scalar_rows(t)
+    return _pose(s0, lengths, rows, t.length_m, min(s_m, t.length_m))[2]
 
 
 def course_command(
@@ -119,12 +152,11 @@ def course_command(
     """
     v = max(float(speed_mps), 0.0)
     window = search_m if search_m is not None else max(300.0, 20.0 * v)
-    s, e = project(path, x, y, progress_hint_m, window)
+    s, e = project(path, float(x), float(y), float(progress_hint_m), window)
     ff = _heading_ahead(path, s + v * max(lookahead_s, 0.0))
     ell = max(v * max(MIN_XTRACK_S, XTRACK_FACTOR * lookahead_s), 1.0)
-    course = float(wrap_pi(ff - np.arctan(e / ell)))
     del theta
-    return course, s
+    return (ff - math.atan(e / ell) + math.pi) % TWO_PI - math.pi, s
 
 
 def lookahead_point(path: Followable, progress_m: float, distance_m: float) -> tuple[float, float]:
