@@ -179,6 +179,9 @@ class GoalLegs:
     """Departure angle on orbit u."""
     cost: F64
     """Tangent line + goal-circle arc, metres."""
+    dep_x: F64
+    dep_y: F64
+    """The departure point, metres (for the straight-line lower bound)."""
 
 
 def start_side(gr: OrbitGraph, zones: F64, st: F64, r: float, ms: F64) -> tuple[F64, F64, F64]:
@@ -241,7 +244,7 @@ def goal_legs(
     out = []
     for i in range(goals.shape[0]):
         uu, cc = np.nonzero(ok[i])
-        out.append(GoalLegs(uu, cc, dep[i, uu, cc], cost[i, uu, cc]))
+        out.append(GoalLegs(uu, cc, dep[i, uu, cc], cost[i, uu, cc], ax[i, uu, cc], ay[i, uu, cc]))
     return out
 
 
@@ -325,32 +328,56 @@ def detour_costs(
     l_c = np.concatenate([lg.c for lg in legs])
     l_dep = np.concatenate([lg.dep for lg in legs])
     l_cost = np.concatenate([lg.cost for lg in legs])
+    l_x = np.concatenate([lg.dep_x for lg in legs])
+    l_y = np.concatenate([lg.dep_y for lg in legs])
     rep = cnt[inv]
     pe_pair = np.repeat(np.arange(pi.size), rep)
     pe_leg = np.repeat(off[inv], rep) + (
         np.arange(int(rep.sum())) - np.repeat(np.cumsum(rep) - rep, rep)
     )
-    u = l_u[pe_leg]
-    row = iv[pe_pair] * n_u + u
-    q = mod2pi(gr.dir[u] * (l_dep[pe_leg] - gr.cut[u]))
-    # Nearest arrival upstream of each departure, by one search over all rows.
     width = 2 * n_a
     flat_key = (np.arange(nv * n_u)[:, None] * 16.0 + pos2.reshape(nv * n_u, width)).ravel()
-    idx = np.searchsorted(flat_key, row * 16.0 + q, side="right") - 1
-    hit = (idx >= 0) & (idx // width == row)
-    idx = np.maximum(idx, 0)
-    p_pos = pos2.reshape(-1)[idx]
-    ok = hit & (p_pos + ext2.reshape(-1)[idx] >= q - SWEEP_TOL_RAD)
-    pe_cost = np.where(ok, eff.reshape(-1)[idx] + gr.rho[u] * (q - p_pos) + l_cost[pe_leg], np.inf)
+    flat_pos, flat_ext, flat_eff = pos2.reshape(-1), ext2.reshape(-1), eff.reshape(-1)
+
+    def evaluate(sel: NDArray[np.intp]) -> tuple[F64, NDArray[np.intp]]:
+        """Exact costs of the (pair, leg) entries sel, and their arrival-slot indices."""
+        leg = pe_leg[sel]
+        u = l_u[leg]
+        row = iv[pe_pair[sel]] * n_u + u
+        q = mod2pi(gr.dir[u] * (l_dep[leg] - gr.cut[u]))
+        # The nearest arrival upstream of each departure, by one search over all rows.
+        idx = np.searchsorted(flat_key, row * 16.0 + q, side="right") - 1
+        hit = (idx >= 0) & (idx // width == row)
+        idx = np.maximum(idx, 0)
+        p_pos = flat_pos[idx]
+        ok = hit & (p_pos + flat_ext[idx] >= q - SWEEP_TOL_RAD)
+        cost = np.where(ok, flat_eff[idx] + gr.rho[u] * (q - p_pos) + l_cost[leg], np.inf)
+        return cost, idx
+
+    # A leg costs at least the straight distance to its departure point plus its own
+    # cost. Evaluate each pair's most promising leg first, then only legs whose lower
+    # bound beats that: the minimum is unchanged, the work much smaller.
+    s_xy = s[pi]
+    lb = np.hypot(s_xy[pe_pair, 0] - l_x[pe_leg], s_xy[pe_pair, 1] - l_y[pe_leg]) + l_cost[pe_leg]
     has = rep > 0
-    starts = np.cumsum(rep) - rep
-    out[has] = np.minimum.reduceat(pe_cost, starts[has])
+    seg_start = (np.cumsum(rep) - rep)[has]
+    lb_min = np.full(pi.size, np.inf)
+    lb_min[has] = np.minimum.reduceat(lb, seg_start)
+    pe_cost = np.full(pe_pair.size, np.inf)
+    pe_idx = np.zeros(pe_pair.size, dtype=np.intp)
+    lead = np.flatnonzero(lb <= lb_min[pe_pair])
+    pe_cost[lead], pe_idx[lead] = evaluate(lead)
+    np.minimum.at(out, pe_pair[lead], pe_cost[lead])
+    rest = np.flatnonzero((lb > lb_min[pe_pair]) & (lb < out[pe_pair]))
+    if rest.size:
+        pe_cost[rest], pe_idx[rest] = evaluate(rest)
+        np.minimum.at(out, pe_pair[rest], pe_cost[rest])
     if not (want_path and np.isfinite(out[0])):
         return out, None
     # Rebuild the choice for the single pair (row 0).
     best = int(np.argmin(pe_cost))
-    u_last, c_goal = int(u[best]), int(l_c[pe_leg[best]])
-    j = int(idx[best]) % width
+    u_last, c_goal = int(l_u[pe_leg[best]]), int(l_c[pe_leg[best]])
+    j = int(pe_idx[best]) % width
     cr, er = cost2[0, u_last], eff[0, u_last]
     while er[j] != cr[j]:
         j -= 1
