@@ -25,6 +25,12 @@ def f64(a: ArrayLike) -> F64:
     return np.asarray(a, dtype=np.float64)
 
 
+def nan_to(a: ArrayLike, value: float) -> F64:
+    """NaNs replaced by value (a fast np.nan_to_num for the one case we need)."""
+    x = f64(a)
+    return np.asarray(np.where(np.isnan(x), value, x), dtype=np.float64)
+
+
 def mod2pi(angle_rad: ArrayLike) -> F64:
     """Wrap to [0, 2 pi), snapping values within ANGLE_EPS of 2 pi to 0."""
     a = f64(angle_rad)
@@ -174,7 +180,7 @@ def bitangent(
     # Internally tangent circles (l2 ~ 0 but slightly negative) still have a tangent.
     tol = 1e-12 * np.maximum(dist2, 1.0)
     length = np.where(l2 >= -tol, np.sqrt(np.maximum(l2, 0.0)), np.nan)
-    psi = np.arctan2(vy, vx) + np.arctan2(k, np.nan_to_num(length, nan=1.0))
+    psi = np.arctan2(vy, vx) + np.arctan2(k, nan_to(length, 1.0))
     phi1 = psi - f64(d1) * (np.pi / 2.0)
     phi2 = psi - f64(d2) * (np.pi / 2.0)
     return np.asarray(psi), np.asarray(length), np.asarray(phi1), np.asarray(phi2)

@@ -28,6 +28,7 @@ from planner.geometry import (
     f64,
     free_sweep,
     mod2pi,
+    nan_to,
     segment_circle_clearance,
     turning_centres,
 )
@@ -98,7 +99,7 @@ class OrbitGraph:
                 ax[:, None], ay[:, None], bx[:, None], by[:, None],
                 self.zx[None, :], self.zy[None, :], self.inflated[None, :],
             )  # fmt: skip
-            ok &= np.nan_to_num(cl, nan=-1.0).min(axis=1) >= -TOL_M
+            ok &= nan_to(cl, -1.0).min(axis=1) >= -TOL_M
         self.e_src, self.e_dst = src[ok], dst[ok]
         self.e_psi, self.e_len = psi[ok], length[ok]
         self.e_dep, self.e_arr = mod2pi(dep[ok]), mod2pi(arr[ok])
@@ -204,9 +205,9 @@ def start_side(gr: OrbitGraph, zones: F64, st: F64, r: float, ms: F64) -> tuple[
     line_cl = segment_circle_clearance(
         ax[..., None], ay[..., None], bx[..., None], by[..., None], z[:, 0], z[:, 1], need
     ).min(axis=-1)
-    ok = np.isfinite(length) & (np.minimum(arc_cl, np.nan_to_num(line_cl, nan=-1)) >= -TOL_M)
-    cost = np.where(ok, r * sweep + np.nan_to_num(length, nan=0.0), np.inf)
-    arr = np.where(ok, mod2pi(np.nan_to_num(arr)), gr.cut)
+    ok = np.isfinite(length) & (np.minimum(arc_cl, nan_to(line_cl, -1)) >= -TOL_M)
+    cost = np.where(ok, r * sweep + nan_to(length, 0.0), np.inf)
+    arr = np.where(ok, mod2pi(nan_to(arr, 0.0)), gr.cut)
     ext = free_sweep(arr, gr.dir, gr.block_c, gr.block_h)
     return cost, arr, ext
 
@@ -238,9 +239,9 @@ def goal_legs(
         gcx[:, None, :, None], gcy[:, None, :, None], r, arr[..., None],
         (d[None, None, :] * g_sweep)[..., None], z[:, 0], z[:, 1], need,
     ).min(axis=-1)  # fmt: skip
-    ok = np.isfinite(length) & (np.minimum(np.nan_to_num(line_cl, nan=-1), arc_cl) >= -TOL_M)
-    cost = np.where(ok, np.nan_to_num(length, nan=0.0) + r * g_sweep, np.inf)
-    dep = mod2pi(np.nan_to_num(dep))
+    ok = np.isfinite(length) & (np.minimum(nan_to(line_cl, -1), arc_cl) >= -TOL_M)
+    cost = np.where(ok, nan_to(length, 0.0) + r * g_sweep, np.inf)
+    dep = mod2pi(nan_to(dep, 0.0))
     out = []
     for i in range(goals.shape[0]):
         uu, cc = np.nonzero(ok[i])
