@@ -441,10 +441,10 @@ def _load_avg() -> float:
         return math.nan
 
 
-def fit_exponent(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
-    """Least-squares fit of log(median cycle ms) = log a + b log(N K)."""
+def fit_exponent(rows: Sequence[dict[str, Any]], key: str = "cycle_ms") -> dict[str, float]:
+    """Least-squares fit of log(median cycle ms) = log a + b log(N K) (`key`: wall or CPU)."""
     nk = np.array([r["uavs"] * r["targets"] for r in rows], dtype=np.float64)
-    ms = np.array([r["cycle_ms"]["median"] for r in rows], dtype=np.float64)
+    ms = np.array([r[key]["median"] for r in rows], dtype=np.float64)
     good = (nk > 0) & (ms > 0) & np.isfinite(ms)
     if good.sum() < 2 or np.unique(nk[good]).size < 2:
         return {"exponent": math.nan, "coefficient_ms": math.nan, "r2": math.nan, "points": 0}
@@ -503,6 +503,9 @@ def sweep(
         "scaling": {
             "sweep_n_1_50_k_20": fit_exponent(rows),
             "all_cases": fit_exponent(rows + big),
+            "sweep_n_1_50_k_20_cpu": fit_exponent(rows, "cycle_cpu_ms"),
+            "all_cases_cpu": fit_exponent(rows + big, "cycle_cpu_ms"),
+            "large_cases_cpu": fit_exponent(big[1:], "cycle_cpu_ms"),
         },
     }
 

@@ -126,6 +126,7 @@ def test_sweep_runs_every_case_and_checks_targets(monkeypatch: pytest.MonkeyPatc
     assert out["targets"][0]["met"] is True
     assert math.isfinite(out["scaling"]["sweep_n_1_50_k_20"]["exponent"])
     assert out["scaling"]["all_cases"]["points"] == 4
+    assert out["scaling"]["all_cases_cpu"]["points"] == 4
 
 
 def test_cli_prints_json_with_environment(capsys: pytest.CaptureFixture[str]) -> None:
