@@ -327,7 +327,9 @@ class AvoidanceMap:
             )
             graph_cost[sel] = cost
             choice = ch if want_path else None
-        direct, w_direct, segs = self._direct(s, r, g, gth_p, pi, pk, ds, dg, need_p, m, graph_cost)
+        direct, w_direct, segs = self._direct(
+            s, r, g, gth_p, pi, pk, ds, dg, need_p, m, graph_cost, word[pi, pk]
+        )
         out[pi, pk] = np.minimum(direct, graph_cost)
         found: SafePath | None = None
         if want_path and np.isfinite(out[0, 0]):
@@ -352,11 +354,13 @@ class AvoidanceMap:
         need_p: F64,
         m: F64,
         bound: F64,
+        first_word: NDArray[np.intp],
     ) -> tuple[F64, NDArray[np.intp], F64]:
         """Shortest safe Dubins word per pair (P,) if shorter than `bound`, else inf.
 
         Words are tried shortest first; a word no shorter than the bound (the
-        graph's cost) cannot win and is not checked.
+        graph's cost) cannot win and is not checked, nor is `first_word`, the word the
+        first pass already found unsafe.
         """
         z = self.zones
         segs = dubins_word_segments(
@@ -369,12 +373,18 @@ class AvoidanceMap:
         open_ = np.ones(pi.size, dtype=bool)
         for rank in range(len(WORDS)):
             q = np.flatnonzero(open_)
-            w = order[q, rank]
-            ln = lens[q, w]
-            live = ln < bound[q]
-            q, w, ln = q[live], w[live], ln[live]
             if q.size == 0:
                 break
+            w = order[q, rank]
+            ln = lens[q, w]
+            # Words are in length order: once one reaches the bound, none later wins.
+            open_[q[ln >= bound[q]]] = False
+            live = ln < bound[q]
+            if rank == 0:
+                live &= w != first_word[q]  # the first pass found that word unsafe
+            q, w, ln = q[live], w[live], ln[live]
+            if q.size == 0:
+                continue
             reach = ln[:, None] + 2.0 * (z[:, 2] + m[pi[q], None])
             qq, zz = np.nonzero(ds[pi[q]] + dg[pk[q]] <= reach)
             ok = np.ones(q.size, dtype=bool)
