@@ -6,7 +6,8 @@ ArduPlane-like model the mock flies), then the live loop — `uavplan-mock` at
 information of the mock's ground-truth trace (planner.metrics, the same
 accounting as the simulator) and of the GCS's own telemetry summary.
 
-    .venv/bin/python scripts/demo_fidelity.py [--speedup 20] [--out out/fidelity] [1 4 7]
+    .venv/bin/python scripts/demo_fidelity.py [--speedup 20] [--out out/fidelity]
+        [--ideal-radius] [1 4 7]
 
 Prints one JSON object per scenario and a final table; exit 1 if a process fails.
 """
@@ -75,7 +76,7 @@ def sim(scenario: Path, model: str, out: Path) -> dict[str, Any]:
     return dict(json.loads(path.read_text()))
 
 
-def live(scenario_path: Path, speedup: float, out: Path) -> dict[str, Any]:
+def live(scenario_path: Path, speedup: float, out: Path, ideal_radius: bool) -> dict[str, Any]:
     sc = load_scenario(scenario_path)
     n = len(sc.uavs)
     base = _free_base(10 * n)
@@ -84,7 +85,8 @@ def live(scenario_path: Path, speedup: float, out: Path) -> dict[str, Any]:
         "gcs": {"heartbeat_timeout_s": 3.0},
         "vehicles": [
             {"id": u.id, "connection": f"tcp:127.0.0.1:{base + 10 * i}", "speed_mps": u.speed_mps,
-             "max_bank_deg": u.max_bank_deg, "altitude_m": 100, "calibrate_turn": False}
+             "max_bank_deg": u.max_bank_deg, "altitude_m": 100, "calibrate_turn": False,
+             **({"effective_bank_deg": u.max_bank_deg} if ideal_radius else {})}
             for i, u in enumerate(sc.uavs)
         ],
     }  # fmt: skip
@@ -134,14 +136,20 @@ def main() -> int:
     ap.add_argument("scenarios", nargs="*", default=["1", "4", "7"])
     ap.add_argument("--speedup", type=float, default=20.0)
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "fidelity")
+    ap.add_argument(
+        "--ideal-radius",
+        action="store_true",
+        help="plan live with the ideal V^2/(g tan bank) radius, as uavplan-sim does, instead "
+        "of the ArduPlane effective radius (isolates the radius from the loop's own effects)",
+    )
     args = ap.parse_args()
     rows = []
     for n in args.scenarios:
         path = ROOT / "configs" / "scenarios" / f"scenario-{n}.yaml"
-        out = args.out / f"scenario-{n}"
+        out = args.out / (f"scenario-{n}" + ("-ideal-radius" if args.ideal_radius else ""))
         out.mkdir(parents=True, exist_ok=True)
         ideal, arduplane = sim(path, "ideal", out), sim(path, "arduplane", out)
-        lv = live(path, args.speedup, out)
+        lv = live(path, args.speedup, out, args.ideal_radius)
         row = {
             "scenario": f"scenario-{n}",
             "sim_ideal": ideal["mean_information"],

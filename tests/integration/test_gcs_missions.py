@@ -8,7 +8,8 @@ within its wall-time budget:
 - A: scenario 2 (scenario 1's geometry, 3 UAVs), 700 mission-s, UAV 3 killed at 350 s;
 - B: scenario 8 with its pop-ups moved to 150 s, a bad link (10 % loss, 50 ms real
   latency each way) and a 12 s link outage of UAV 2;
-- C: scenario 1, the GCS SIGKILLed mid-mission and restarted on the same --log-dir.
+- C: scenario 1, the GCS SIGKILLed mid-mission and restarted on the same --log-dir;
+  UAV 2 steered by DO_REPOSITION look-ahead points instead of course commands.
 """
 
 from __future__ import annotations
@@ -80,7 +81,10 @@ def wait_listening(ports: Sequence[int], timeout_s: float = 30.0) -> None:
                 time.sleep(0.05)
 
 
-def write_fleet(path: Path, scenario_path: Path, base_port: int, n: int) -> Path:
+def write_fleet(
+    path: Path, scenario_path: Path, base_port: int, n: int, reposition: Sequence[int] = ()
+) -> Path:
+    """A fleet file for the mock's n vehicles; ids in `reposition` steer by DO_REPOSITION."""
     fleet = {
         "mission": str(scenario_path),
         "gcs": {"system_id": 255, "heartbeat_timeout_s": HEARTBEAT_TIMEOUT_S},
@@ -93,6 +97,9 @@ def write_fleet(path: Path, scenario_path: Path, base_port: int, n: int) -> Path
                 "max_bank_deg": 30,
                 "altitude_m": 100,
                 "calibrate_turn": False,
+                "guidance": "reposition" if i + 1 in reposition else "heading",
+                # a look-ahead point well beyond the autopilot's loiter radius, or it orbits it
+                "lookahead_s": 20.0,
             }
             for i in range(n)
         ],
@@ -261,7 +268,7 @@ KILL_AT_S = 350.0
 @pytest.fixture(scope="module")
 def mission_a(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Mission]:
     tmp = tmp_path_factory.mktemp("gcs_a")
-    yield fly(tmp, SCENARIOS / "scenario-2.yaml", 700.0, 40.0, ["--kill", f"3@{KILL_AT_S}"])
+    yield fly(tmp, SCENARIOS / "scenario-2.yaml", 700.0, 30.0, ["--kill", f"3@{KILL_AT_S}"])
 
 
 def test_gcs_exits_zero_and_writes_the_summary_and_record(mission_a: Mission) -> None:
@@ -371,7 +378,8 @@ def test_vehicle_rejoins_the_plan_after_a_link_outage(mission_b: Mission) -> Non
 
 # ---- mission C: SIGKILL and restart ----------------------------------------------------
 
-END_C_S = 500.0
+RUN_ON_AFTER_RESTART_S = 250.0
+"""Mission-s the restarted GCS flies (its --duration is set from where the first stopped)."""
 
 
 def _ready_to_kill(db: Path) -> bool:
@@ -392,9 +400,10 @@ def mission_c(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, An
     runner = Fly(tmp)
     log_dir = tmp / "gcs"
     try:
-        base = runner.mock(sc_path, 40.0)
-        fleet = write_fleet(tmp / "fleet.yaml", sc_path, base, 2)
-        first = runner.gcs(fleet, END_C_S, log_dir)
+        base = runner.mock(sc_path, 30.0)
+        # UAV 2 is steered by look-ahead points (MAV_CMD_DO_REPOSITION), UAV 1 by course
+        fleet = write_fleet(tmp / "fleet.yaml", sc_path, base, 2, reposition=[2])
+        first = runner.gcs(fleet, 3000.0, log_dir)
         deadline = time.monotonic() + 60.0
         while not _ready_to_kill(log_dir / DB_NAME):
             assert first.poll() is None, runner.wait_gcs(first, 5.0)
@@ -407,7 +416,9 @@ def mission_c(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, An
             "targets": read_targets(log_dir / DB_NAME, 1),
             "visits": read_visits(log_dir / DB_NAME, 1),
         }
-        second = runner.gcs(fleet, END_C_S, log_dir)
+        # the user may give the resumed mission a new end; here: a fixed time after the kill
+        end_s = killed["mission"].elapsed_s + RUN_ON_AFTER_RESTART_S
+        second = runner.gcs(fleet, end_s, log_dir)
         out = runner.wait_gcs(second, 90.0)
     finally:
         runner.close()
@@ -454,7 +465,8 @@ def test_restart_loses_no_visit(mission_c: dict[str, Any]) -> None:
     t_start = next(e.t_s for e in events if e.kind == "start")
     t_resume = next(e.t_s for e in events if e.kind == "resume")
     t_kill = killed["mission"].elapsed_s
-    up = [(t_start + 5.0, t_kill - 5.0), (t_resume + 5.0, END_C_S - 5.0)]
+    t_end = read_missions(mission_c["db"])[0].elapsed_s
+    up = [(t_start + 5.0, t_kill - 5.0), (t_resume + 5.0, t_end - 5.0)]
     truth = ground_truth(mission_c["mission"])
     recorded = [(v.t_s, v.target_id) for v in after]
     for v in truth.visits:
@@ -463,3 +475,8 @@ def test_restart_loses_no_visit(mission_c: dict[str, Any]) -> None:
                 v,
                 recorded,
             )
+
+
+def test_reposition_guided_vehicle_visits_targets(mission_c: dict[str, Any]) -> None:
+    truth = ground_truth(mission_c["mission"])
+    assert len({v.target_id for v in truth.visits if v.uav_id == 2}) >= 2
