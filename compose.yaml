@@ -20,6 +20,7 @@ services:
       - "5770"
       - "5780"
   gcs:
+    build: .
     image: uavplan:latest
     depends_on:
       - mock
