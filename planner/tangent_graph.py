@@ -310,12 +310,14 @@ def detour_costs(
     cost2 = np.take_along_axis(np.concatenate([a_cost, a_cost], axis=2), order, axis=2)
     ext2 = np.take_along_axis(np.concatenate([a_ext, a_ext], axis=2), order, axis=2)
     # eff_j: the cheapest way to be at arrival point j (arriving there or upstream).
-    eff = cost2.copy()
-    rho = gr.rho[None, :]
+    # Step j-1 -> j costs rho * (pos_j - pos_{j-1}), or inf where a blocked arc lies between.
+    free = pos2[:, :, :-1] + ext2[:, :, :-1] >= pos2[:, :, 1:] - SWEEP_TOL_RAD
+    steps = gr.rho[None, :, None] * np.diff(pos2, axis=2) + np.where(free, 0.0, np.inf)
+    eff_t = np.moveaxis(cost2, 2, 0).copy()  # (2A, nv, U): contiguous slices for the scan
+    steps_t = np.moveaxis(steps, 2, 0).copy()
     for j in range(1, 2 * n_a):
-        reach = pos2[:, :, j - 1] + ext2[:, :, j - 1] >= pos2[:, :, j] - SWEEP_TOL_RAD
-        via = eff[:, :, j - 1] + rho * (pos2[:, :, j] - pos2[:, :, j - 1])
-        eff[:, :, j] = np.where(reach & (via < eff[:, :, j]), via, eff[:, :, j])
+        np.minimum(eff_t[j], eff_t[j - 1] + steps_t[j - 1], out=eff_t[j])
+    eff = np.ascontiguousarray(np.moveaxis(eff_t, 0, 2))
     # Last legs of every goal pose among these pairs (cached across calls).
     pose_keys = np.stack([pk.astype(np.float64), gth_p], axis=1)
     uniq, inv = np.unique(pose_keys, axis=0, return_inverse=True)
