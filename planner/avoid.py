@@ -307,9 +307,13 @@ class AvoidanceMap:
         need_p = z[:, 2] + np.minimum(ms[pi], relaxed_margin(cg[pk], m[pi, None]))  # (P, M)
         graph_cost = np.full(pi.size, np.inf)
         choice: GraphChoice | None = None
-        keys = np.stack([r[pi], m[pi]], axis=1)
-        for key in np.unique(keys, axis=0):
-            sel = np.flatnonzero((keys == key).all(axis=1))
+        # One tangent graph per (r_min, margin): group the UAVs (few rows), then the pairs.
+        ukeys, uav_group = np.unique(np.stack([r, m], axis=1), axis=0, return_inverse=True)
+        pair_group = uav_group.reshape(-1)[pi]
+        for gi, key in enumerate(ukeys):
+            sel = np.flatnonzero(pair_group == gi)
+            if sel.size == 0:
+                continue
             r_k, m_k = float(key[0]), float(key[1])
             gr = self.graph(r_k, m_k)
 

@@ -319,10 +319,13 @@ def detour_costs(
         np.minimum(eff_t[j], eff_t[j - 1] + steps_t[j - 1], out=eff_t[j])
     eff = np.ascontiguousarray(np.moveaxis(eff_t, 0, 2))
     # Last legs of every goal pose among these pairs (cached across calls).
-    pose_keys = np.stack([pk.astype(np.float64), gth_p], axis=1)
-    uniq, inv = np.unique(pose_keys, axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
-    legs = legs_for(uniq[:, 0].astype(np.intp), uniq[:, 1])
+    # Unique (goal, heading) poses, by a two-key sort (np.unique(axis=0) is slow).
+    by = np.lexsort((gth_p, pk))
+    new = np.ones(by.size, dtype=bool)
+    new[1:] = (pk[by][1:] != pk[by][:-1]) | (gth_p[by][1:] != gth_p[by][:-1])
+    inv = np.empty(by.size, dtype=np.intp)
+    inv[by] = np.cumsum(new) - 1
+    legs = legs_for(pk[by][new], gth_p[by][new])
     cnt = np.array([lg.u.size for lg in legs], dtype=np.intp)
     off = np.cumsum(cnt) - cnt
     if cnt.sum() == 0:
