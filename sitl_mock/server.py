@@ -147,6 +147,8 @@ class MockServer:
         self._servers: list[asyncio.Server] = []
         self._udp: list[asyncio.DatagramTransport] = []
         self._clients: set[asyncio.StreamWriter] = set()
+        self._udp_peers: list[tuple[VehicleLink, Any, _Sink]] = []
+        self._aux_tasks: list[asyncio.Task[None]] = []
         self._stop = asyncio.Event()
         self._tg: asyncio.TaskGroup | None = None
         self._clock_start = 0.0
@@ -200,6 +202,14 @@ class MockServer:
         self._tg = asyncio.TaskGroup()
         await self._tg.__aenter__()
         self._tg.create_task(self._simulate(), name="sitl_mock.simulate")
+        for link, proto, sink in self._udp_peers:
+            if sink.queue is not None:
+                self._aux_tasks.append(
+                    self._tg.create_task(
+                        sink.drain_delayed(), name=f"sitl_mock.udp.tx.{link.sysid}"
+                    )
+                )
+            proto.inbound = self._inbound_queue(self._tg, link, link.channels[1], self._aux_tasks)
         return self
 
     async def __aexit__(
@@ -210,6 +220,8 @@ class MockServer:
     ) -> None:
         self._stop.set()
         await self._close_sockets()
+        for task in self._aux_tasks:  # the UDP latency queues run until cancelled
+            task.cancel()
         if self._tg is not None:
             await self._tg.__aexit__(exc_type, exc, tb)
         if self._trace is not None:
@@ -350,7 +362,11 @@ class MockServer:
                 await writer.wait_closed()
 
     def _inbound_queue(
-        self, tg: asyncio.TaskGroup, link: VehicleLink, channel: Channel
+        self,
+        tg: asyncio.TaskGroup,
+        link: VehicleLink,
+        channel: Channel,
+        tasks: list[asyncio.Task[None]] | None = None,
     ) -> asyncio.Queue[tuple[float, list[Any]]] | None:
         """With --latency, received messages wait in a queue until their due time."""
         latency = self.config.faults.latency_s
@@ -368,7 +384,9 @@ class MockServer:
                     link.receive(msg, channel)
                 link.flush()
 
-        tg.create_task(deliver(), name=f"sitl_mock.rx.{link.sysid}")
+        task = tg.create_task(deliver(), name=f"sitl_mock.rx.{link.sysid}")
+        if tasks is not None:
+            tasks.append(task)
         return queue
 
     def _feed(
@@ -404,19 +422,31 @@ class MockServer:
         class _Proto(asyncio.DatagramProtocol):
             def __init__(self) -> None:
                 self.parser = make_parser(link.sysid, server.config.signing_key)
+                self.inbound: asyncio.Queue[tuple[float, list[Any]]] | None = None
 
             def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
-                self.parser = server._feed(link, channel, self.parser, data, None)
+                self.parser = server._feed(link, channel, self.parser, data, self.inbound)
 
             def error_received(self, exc: Exception) -> None:
                 link.counters["udp_errors"] += 1
 
-        transport, _ = await loop.create_datagram_endpoint(_Proto, remote_addr=self.config.udp_out)
+        # Unconnected socket: ICMP "port unreachable" while the GCS is not up yet must
+        # not close the transport (SITL's --out keeps sending too).
+        gcs = self.config.udp_out
+        transport, proto = await loop.create_datagram_endpoint(
+            _Proto, local_addr=(self.config.bind_host, 0)
+        )
         self._udp.append(transport)
         sink = _Sink(
-            transport.sendto, lambda: 0, self._loss_model(), 0.0, link.counters, datagrams=True
+            lambda data: transport.sendto(data, gcs),
+            lambda: 0,
+            self._loss_model(),
+            self.config.faults.latency_s,
+            link.counters,
+            datagrams=True,
         )
         channel.sinks.append(sink)
+        self._udp_peers.append((link, proto, sink))
 
 
 class _ClientGone(Exception):

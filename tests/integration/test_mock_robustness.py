@@ -146,12 +146,17 @@ def test_clients_share_a_vehicle_and_can_reconnect(mock, mav_client) -> None:
 def test_udp_out_streams_every_vehicle_to_a_gcs_port_and_takes_commands_back(mock) -> None:
     import socket
 
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    # The GCS is not up yet when the mock starts sending (as with SITL's --out).
+    udp = ["--udp-out", f"127.0.0.1:{port}"]
+    proc = mock(["--vehicles", "2", "--speedup", "5", "--latency", "20", *udp])
+    time.sleep(0.5)
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    gcs.bind(("127.0.0.1", 0))
+    gcs.bind(("127.0.0.1", port))
     gcs.settimeout(0.2)
     try:
-        port = gcs.getsockname()[1]
-        mock(["--vehicles", "2", "--speedup", "5", "--udp-out", f"127.0.0.1:{port}"])
         parser = mav.MAVLink(None, srcSystem=255, srcComponent=190)
         peers: dict[int, tuple[str, int]] = {}
         deadline = time.monotonic() + 15
@@ -176,5 +181,6 @@ def test_udp_out_streams_every_vehicle_to_a_gcs_port_and_takes_commands_back(moc
                 continue
             acks += [m for m in parser.parse_buffer(data) or [] if m.get_type() == "COMMAND_ACK"]
         assert acks and acks[0].get_srcSystem() == 2 and acks[0].result == 0
+        assert proc.stop() == 0  # and it shuts down cleanly with its latency queues
     finally:
         gcs.close()
