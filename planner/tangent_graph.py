@@ -363,15 +363,18 @@ def detour_costs(
     # A leg costs at least the straight distance to its departure point plus its own
     # cost. Evaluate each pair's most promising leg first, then only legs whose lower
     # bound beats that: the minimum is unchanged, the work much smaller.
+    # It also costs at least the cheapest arrival on its orbit (inf: orbit unreachable).
     s_xy = s[pi]
-    lb = np.hypot(s_xy[pe_pair, 0] - l_x[pe_leg], s_xy[pe_pair, 1] - l_y[pe_leg]) + l_cost[pe_leg]
+    row_min = eff.min(axis=2).reshape(-1)
+    straight = np.hypot(s_xy[pe_pair, 0] - l_x[pe_leg], s_xy[pe_pair, 1] - l_y[pe_leg])
+    lb = np.maximum(straight, row_min[iv[pe_pair] * n_u + l_u[pe_leg]]) + l_cost[pe_leg]
     has = rep > 0
     seg_start = (np.cumsum(rep) - rep)[has]
     lb_min = np.full(pi.size, np.inf)
     lb_min[has] = np.minimum.reduceat(lb, seg_start)
     pe_cost = np.full(pe_pair.size, np.inf)
     pe_idx = np.zeros(pe_pair.size, dtype=np.intp)
-    lead = np.flatnonzero(lb <= lb_min[pe_pair])
+    lead = np.flatnonzero((lb <= lb_min[pe_pair]) & np.isfinite(lb))
     pe_cost[lead], pe_idx[lead] = evaluate(lead)
     np.minimum.at(out, pe_pair[lead], pe_cost[lead])
     rest = np.flatnonzero((lb > lb_min[pe_pair]) & (lb < out[pe_pair]))
