@@ -87,7 +87,15 @@ def table(report: dict[str, Any]) -> str:
             out.append(f"| {name} | {f['exponent']} | {f['coefficient_ms']} | {f['r2']} |")
     if report.get("sweep"):
         out += ["", "### Sweep: N = 1..50 UAVs, 20 targets, 6 zones (paper Figure 32)", ""]
-        out += [head, rule] + [_row(r) for r in report["sweep"]]
+        out.append("| N | reps | median ms | p95 | max | CPU median ms | etas median ms |")
+        out.append("|---|---|---|---|---|---|---|")
+        for r in report["sweep"]:
+            c = r["cycle_ms"]
+            cpu = r.get("cycle_cpu_ms", {}).get("median", float("nan"))
+            out.append(
+                f"| {r['uavs']} | {r['repetitions']} | {c['median']:.3f} | {c['p95']:.3f} | "
+                f"{c['max']:.3f} | {cpu:.3f} | {r['stages_ms']['etas']['median']:.3f} |"
+            )
     env = report.get("environment", {})
     if env:
         out += ["", "Machine: " + ", ".join(f"{k} {v}" for k, v in env.items())]

@@ -195,5 +195,5 @@ def test_markdown_table_lists_every_case_and_the_fit(
     report = {"environment": bench.environment(), **bench.sweep(reps=2)}
     md = mod.table(report)
     assert "| 2x4x1 |" in md and "**no**" in md  # an impossible target is reported missed
-    assert "| 1x3x1 |" in md and "| 2x3x1 |" in md
+    assert "\n| 1 | 2 |" in md and "\n| 2 | 2 |" in md  # sweep rows: N, repetitions
     assert "sweep_n_1_50_k_20" in md and "Machine:" in md
