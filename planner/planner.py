@@ -69,8 +69,10 @@ class PlannerConfig:
     """Eq 15 penalty for changing a vehicle's assignment, eq-14 units (range 2)."""
     revisit_penalty: str = "auto"
     """Eq 15: ETA := max ETA for a target the same vehicle visited less than tau_j ago.
-    'always', 'off', or 'auto' = only while there are fewer vehicles than targets (N < K;
-    with N >= K it would push every vehicle off its own target, against scenario 3)."""
+    'always', 'off', or 'auto': for 'paper' and 'gain' only while there are fewer vehicles
+    than targets (N < K; with N >= K it would push every vehicle off its own target, against
+    scenario 3); never for 'rate', whose gain-per-second already values a quick return at
+    what it adds (measured: it raises mean information, docstring of planner.planner)."""
     backup_rounds: bool = True
     """N > K: place the extra vehicles in further re-priced rounds (else they loiter)."""
     eta_floor_s: float = 1.0
@@ -381,7 +383,9 @@ class Planner:
         cols = {int(j): c for c, j in enumerate(snap.tid)}
         self._locks = [lk for lk in self._locks if lk.until_s > t]
 
-        revisit = cfg.revisit_penalty == "always" or (cfg.revisit_penalty == "auto" and n < k)
+        revisit = cfg.revisit_penalty == "always" or (
+            cfg.revisit_penalty == "auto" and n < k and cfg.objective in ("paper", "gain")
+        )
 
         def rmat(t_eval: float, t_last: F64, sel: I64 | None = None) -> F64:
             e = eta if sel is None else eta[sel]

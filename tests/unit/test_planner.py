@@ -184,12 +184,15 @@ def test_revisit_penalty_auto_applies_only_with_fewer_uavs_than_targets() -> Non
     inside = world([uav(1, 5000, 5000, math.pi / 2)], ts, t=0.0)
     out = world([uav(1, 5000, 5400, -math.pi / 2)], ts, t=60.0)
     got = {}
-    for mode in ("auto", "off"):
-        p = planner(objective="rate", revisit_penalty=mode, rules=RuleSet(rule1=False, rule4=False))
+    for obj, mode in (("gain", "auto"), ("rate", "always"), ("rate", "auto")):
+        p = planner(objective=obj, revisit_penalty=mode, rules=RuleSet(rule1=False, rule4=False))
         p.step(inside)
-        got[mode] = targets_of(p.step(out))[1]
-    # N = 1 < K = 2: 'auto' applies eq 15 and sends it on; 'off' lets it turn back.
-    assert got == {"auto": 2, "off": 1}
+        got[obj, mode] = targets_of(p.step(out))[1]
+    # N = 1 < K = 2: 'auto' applies eq 15 to 'gain' and sends it on, as 'always' does for
+    # 'rate'; 'auto' never applies it to 'rate', which turns back to the near target.
+    assert got[("gain", "auto")] == 2
+    assert got[("rate", "always")] == 2
+    assert got[("rate", "auto")] == 1
 
 
 def test_extra_uavs_loiter_when_backup_rounds_are_off() -> None:
