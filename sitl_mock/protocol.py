@@ -257,7 +257,7 @@ class VehicleLink:
                 self.counters["unknown"] += 1
                 if mtype not in self._warned:
                     self._warned.add(mtype)
-                    log.info("vehicle %d: ignoring unhandled message type %s", self.sysid, mtype)
+                    log.warning("vehicle %d: ignoring unhandled message type %s", self.sysid, mtype)
             return
         try:
             handler(msg, channel)

@@ -161,8 +161,11 @@ class MockServer:
         table.set("SYSID_THISMAV", index + 1)
         table.set("ROLL_LIMIT_DEG", spawn.max_bank_deg)
         table.set("AIRSPEED_CRUISE", spawn.speed_mps)
+        # Keep the cruise speed inside [AIRSPEED_MIN, AIRSPEED_MAX], as a real setup would.
         if spawn.speed_mps > table["AIRSPEED_MAX"]:
             table.set("AIRSPEED_MAX", spawn.speed_mps + 5.0)
+        if spawn.speed_mps < table["AIRSPEED_MIN"]:
+            table.set("AIRSPEED_MIN", max(spawn.speed_mps - 2.0, 1.0))
         table.set("SIM_SPEEDUP", self.config.speedup)
         return table
 
