@@ -107,12 +107,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--physics-step", type=float, default=0.05, help="physics step, sim s")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds")
     f = p.add_argument_group("faults")
-    f.add_argument("--kill", action="append", default=[], metavar="ID@T", help="silent from T")
     f.add_argument(
-        "--outage", action="append", default=[], metavar="ID@T1-T2", help="silent T1..T2"
+        "--kill",
+        action="append",
+        default=[],
+        metavar="ID@T",
+        help="UAV ID (scenario id, or 1..N) is lost at simulated time T: silent, frozen",
     )
-    f.add_argument("--loss", type=float, default=0.0, metavar="P", help="drop fraction P out")
-    f.add_argument("--latency", type=float, default=0.0, metavar="MS", help="one-way delay, ms")
+    f.add_argument(
+        "--outage",
+        action="append",
+        default=[],
+        metavar="ID@T1-T2",
+        help="UAV ID's link is down from T1 to T2 (simulated s), then back",
+    )
+    f.add_argument(
+        "--loss", type=float, default=0.0, metavar="P", help="drop this fraction of packets sent"
+    )
+    f.add_argument(
+        "--latency", type=float, default=0.0, metavar="MS", help="one-way link delay, real ms"
+    )
     f.add_argument("--seed", type=int, default=0, help="random seed of the loss model")
     p.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex digits")
     p.add_argument(
