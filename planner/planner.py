@@ -46,6 +46,7 @@ from planner.reward import (
     greedy_scores,
     reward_matrix,
 )
+from planner.units import min_turn_radius_m
 from planner.world import Region, World
 
 F64 = NDArray[np.float64]
@@ -450,35 +451,43 @@ class Planner:
     def _snapshot(world: World) -> _Snapshot:
         vs = world.alive_vehicles()
         ts = world.active_targets()
-        f = np.float64
-
-        def va(name: str) -> F64:
-            return np.fromiter((getattr(v, name) for v in vs), dtype=f, count=len(vs))
-
-        def ta(name: str) -> F64:
-            return np.fromiter((getattr(x, name) for x in ts), dtype=f, count=len(ts))
-
-        t_last = np.fromiter(
-            (math.nan if x.last_visit_s is None else x.last_visit_s for x in ts),
-            dtype=f,
-            count=len(ts),
-        )
+        nan = math.nan
+        # One pass per kind; R_min is computed in one vectorised call, not per vehicle.
+        va = np.array(
+            [(v.id, v.x_m, v.y_m, v.theta_rad, v.speed_mps, v.max_bank_deg) for v in vs],
+            dtype=np.float64,
+        ).reshape(-1, 6)
+        tr = [v.turn_radius_m for v in vs]
+        rmin = min_turn_radius_m(va[:, 4], va[:, 5]) if vs else np.zeros(0)
+        if any(r is not None for r in tr):
+            rmin = np.array([rm if r is None else r for r, rm in zip(tr, rmin, strict=True)])
+        ta = np.array(
+            [
+                (
+                    x.id, x.x_m, x.y_m, x.radius_m, x.info, x.tau_s,
+                    nan if x.last_visit_s is None else x.last_visit_s,
+                    x.appears_s, x.speed_mps, x.theta_rad,
+                )
+                for x in ts
+            ],
+            dtype=np.float64,
+        ).reshape(-1, 10)  # fmt: skip
         return _Snapshot(
-            vid=np.fromiter((v.id for v in vs), dtype=np.int64, count=len(vs)),
-            x=va("x_m"),
-            y=va("y_m"),
-            th=va("theta_rad"),
-            v=va("speed_mps"),
-            rmin=np.fromiter((v.r_min_m for v in vs), dtype=f, count=len(vs)),
-            tid=np.fromiter((x.id for x in ts), dtype=np.int64, count=len(ts)),
-            txy=np.stack([ta("x_m"), ta("y_m")], axis=1).reshape(-1, 2),
-            trad=ta("radius_m"),
-            info=ta("info"),
-            tau=ta("tau_s"),
-            t_last=t_last,
-            appears=ta("appears_s"),
-            tvx=ta("speed_mps") * np.cos(ta("theta_rad")),
-            tvy=ta("speed_mps") * np.sin(ta("theta_rad")),
+            vid=va[:, 0].astype(np.int64),
+            x=va[:, 1].copy(),
+            y=va[:, 2].copy(),
+            th=va[:, 3].copy(),
+            v=va[:, 4].copy(),
+            rmin=np.asarray(rmin, dtype=np.float64),
+            tid=ta[:, 0].astype(np.int64),
+            txy=ta[:, 1:3].copy(),
+            trad=ta[:, 3].copy(),
+            info=ta[:, 4].copy(),
+            tau=ta[:, 5].copy(),
+            t_last=ta[:, 6].copy(),
+            appears=ta[:, 7].copy(),
+            tvx=ta[:, 8] * np.cos(ta[:, 9]),
+            tvy=ta[:, 8] * np.sin(ta[:, 9]),
             zones=world.zone_array,
         )
 
