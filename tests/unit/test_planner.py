@@ -308,6 +308,41 @@ def test_rule2_keeps_the_target_when_the_longer_horizon_disagrees() -> None:
     assert targets_of(on.step(world(vs, visited, t=10.0))) == {1: 1}
 
 
+class FlipOracle(DubinsOracle):
+    """ETAs that make two vehicles swap their two targets at every call (a ping-pong)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls = 0
+
+    def lengths(self, starts, r_min, goals_xy, goal_th, zones):  # type: ignore[no-untyped-def]
+        self.calls += 1
+        near, far = 1000.0, 3000.0
+        a = np.array([[near, far], [far, near]])
+        return a if self.calls % 2 else a[::-1].copy()
+
+
+def test_rule3_breaks_a_ping_pong_between_two_uavs() -> None:
+    vs = [uav(1, 1000, 1000), uav(2, 1000, 2000)]
+    ts = [tgt(1, 5000, 1000), tgt(2, 5000, 2000)]
+    rules = {"rule1": False, "rule2": False, "rule4": False}
+    seqs: dict[bool, list[dict[int, int | None]]] = {}
+    for on in (True, False):
+        p = planner(oracle=FlipOracle(), switch_penalty=0.0, rules=RuleSet(rule3=on, **rules))
+        seqs[on] = []
+        for t in range(7):
+            res = p.step(world(vs, ts, t=float(t)))
+            seqs[on].append(targets_of(res))
+            if on and t == 3:
+                assert "pingpong 1,2" in res.events
+    # Without rule 3 the vehicles swap at every step; with it, after three swaps running
+    # each is locked to one of the two targets.
+    assert all(seqs[False][t] != seqs[False][t + 1] for t in range(6))
+    assert seqs[True][:4] == seqs[False][:4]
+    assert all(s == seqs[True][3] for s in seqs[True][3:])
+    assert sorted(seqs[True][3].values()) == [1, 2]
+
+
 # --- moving targets ----------------------------------------------------------------
 
 
