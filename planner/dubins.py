@@ -266,6 +266,26 @@ class PieceTable:
         self.kappa = f64([p.kappa_per_m for p in pieces])
         self.lengths = lengths
 
+    @cached_property
+    def float_rows(
+        self,
+    ) -> tuple[list[float], list[float], list[tuple[float, float, float, float]]]:
+        """(piece starts, lengths, (x0, y0, th0, kappa) per piece) as plain floats, built once.
+
+        For scalar callers at every physics step (planner.guidance), where numpy's
+        per-call cost would dominate.
+        """
+        rows = list(
+            zip(
+                self.x0.tolist(),
+                self.y0.tolist(),
+                self.th0.tolist(),
+                self.kappa.tolist(),
+                strict=True,
+            )
+        )
+        return self.s0_m.tolist(), self.lengths.tolist(), rows
+
     def piece_index(self, s_m: ArrayLike) -> NDArray[np.intp]:
         """Index of the piece that contains arc length s (clamped to the path)."""
         idx = np.searchsorted(self.s0_m, f64(s_m), side="right") - 1
