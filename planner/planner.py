@@ -21,6 +21,21 @@ emitted.
 
 The planner is stateful across calls (assignments, visits, rule memory) but
 deterministic; timings use the injected clock (STYLE 5).
+
+Defaults, measured (benchmarks/results_table.py, ideal vehicle, full scenario
+durations, mean_information): objective 'rate' 1.688 / 2.512 / 3.833 / 4.204
+/ 3.931 on scenarios 1 / 2 / 3 / 4 / 5-tau100, against 'greedy' 1.688 / 1.804
+/ 3.833 / 4.280 / 4.102, 'gain' 1.399 / 1.599 / 2.270 / 3.843 / 3.261 and
+'paper' (eq 8 as printed) 1.487 / 2.158 / 0.585 / 3.702 / 2.729; over all 11
+scenario files 'rate' averages 3.280. 'gain' is the one that reproduces the
+paper's rotations (scenario 1: one UAV serves {1, 2}, the other {3, 4}).
+With 'rate' and the revisit penalty off, rules 1 and 4 cost information in
+closed loop (scenario 3, 1500 s: 4.10 without holds, 3.79 with; ArduPlane-like
+model 4.31 vs 3.77): a 300 m target is wider than two R_min, so a vehicle can
+circle through it without help, and a held straight run-out only lengthens the
+loop. They stay on by default because they are the paper's (and keep
+vehicles leaving and re-entering targets); switch them off per scenario with
+`planner: {rule1: false, rule4: false}`.
 """
 
 from __future__ import annotations
@@ -63,9 +78,10 @@ REVISIT_MODES = ("auto", "always", "off")
 class PlannerConfig:
     """Planner settings; scenario files override them with `planner:` (from_overrides)."""
 
-    objective: str = "gain"
+    objective: str = "rate"
     """Reward: 'paper' (eq 8 as printed), 'gain' (information added on arrival), 'rate'
-    (information added per second of flight) or 'greedy' (uncoordinated baseline)."""
+    (information added per second of flight) or 'greedy' (uncoordinated baseline).
+    Default 'rate': the highest mean information over the paper's scenarios (module doc)."""
     switch_penalty: float = 0.1
     """Eq 15 penalty for changing a vehicle's assignment, eq-14 units (range 2)."""
     revisit_penalty: str = "auto"
