@@ -62,8 +62,7 @@ _Row = tuple[float, float, float, float]
 
 def _scalar_rows(t: PieceTable) -> tuple[list[float], list[float], list[_Row]]:
     """The table's piece starts, lengths and (x0, y0, th0, kappa) rows as plain floats."""
-    rows = list(zip(t.x0.tolist(), t.y0.tolist(), t.th0.tolist(), t.kappa.tolist(), strict=True))
-    return t.s0_m.tolist(), t.lengths.tolist(), rows
+    return t.float_rows
 
 
 def _pose(
