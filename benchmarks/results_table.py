@@ -101,6 +101,7 @@ def main() -> int:
     p.add_argument("--json", default=None, help="write all rows as a JSON list here")
     p.add_argument("--markdown", default=None, help="write the Markdown tables here")
     p.add_argument("--from-json", nargs="+", default=None, help="only re-render these row files")
+    p.add_argument("--files", nargs="+", default=None, help="these scenario files, in this order")
     args = p.parse_args()
     objectives = args.objectives.split(",")
     models = args.models.split(",")
@@ -110,7 +111,11 @@ def main() -> int:
             rows_in += json.loads(Path(f).read_text())
         print(markdown(rows_in, objectives, models))
         return 0
-    files = sorted(Path(args.scenarios).glob("scenario-*.yaml"))
+    files = (
+        [Path(f) for f in args.files]
+        if args.files
+        else sorted(Path(args.scenarios).glob("scenario-*.yaml"))
+    )
     jobs = [(str(f), o, m, args.duration) for m in models for f in files for o in objectives]
     rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
