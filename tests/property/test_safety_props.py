@@ -1,7 +1,7 @@
 """The closed-loop safety property: no UAV ever enters a forbidden zone.
 
 Hypothesis builds random missions (several zones, overlapping zones, targets
-near zones, pop-ups, losses), runs them through the real planner, guidance and
+near zones, pop-ups, losses, any objective), runs them through the real planner, guidance and
 vehicle physics (`planner.sim`, ideal and ArduPlane-like models), and checks the
 UAVs' clearance from every zone at every physics step.
 
@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 
 from planner import sim
 from planner.planner import Planner, PlannerConfig
+from planner.reward import OBJECTIVES
 from planner.scenario import Scenario, parse_scenario
 from planner.units import min_turn_radius_m
 
@@ -35,7 +36,7 @@ def _clear(x: float, y: float, zones: list[dict[str, float]], gap: float) -> boo
 
 
 @st.composite
-def missions(draw: st.DrawFn) -> tuple[Scenario, float]:
+def missions(draw: st.DrawFn) -> tuple[Scenario, float, str]:
     n_zones = draw(st.integers(2, 5))
     zones: list[dict[str, float]] = []
     for zid in range(1, n_zones + 1):
@@ -109,33 +110,34 @@ def missions(draw: st.DrawFn) -> tuple[Scenario, float]:
         "events": events,
     }
     duration = draw(st.sampled_from([20.0, 30.0]))
-    return parse_scenario(yaml.safe_dump(doc)), duration
+    objective = draw(st.sampled_from(OBJECTIVES))
+    return parse_scenario(yaml.safe_dump(doc)), duration, objective
 
 
-def _assert_never_inside(scenario: Scenario, model: str, duration: float) -> None:
+def _assert_never_inside(scenario: Scenario, model: str, duration: float, objective: str) -> None:
     result = sim.run(
         scenario,
-        planner=Planner(PlannerConfig(objective="gain")),
+        planner=Planner(PlannerConfig(objective=objective)),
         vehicle_model=model,
         duration_s=duration,
-        objective="gain",
+        objective=objective,
     )
     h = result.history
     worst = float(np.min(h.clearance_m))
     k = int(np.argmin(h.clearance_m))
     assert worst >= 0.0, (
-        f"{model}: a UAV is {-worst:.1f} m inside a forbidden zone at t = {h.t_s[k]:.1f} s"
+        f"{model}/{objective}: a UAV is {-worst:.1f} m inside a zone at t = {h.t_s[k]:.1f} s"
     )
     assert result.summary["fr_violation_s"] == 0.0
 
 
 @settings(max_examples=120, suppress_health_check=[HealthCheck.too_slow], deadline=None)
 @given(missions())
-def test_no_uav_enters_a_forbidden_zone_ideal(case: tuple[Scenario, float]) -> None:
-    _assert_never_inside(case[0], "ideal", case[1])
+def test_no_uav_enters_a_forbidden_zone_ideal(case: tuple[Scenario, float, str]) -> None:
+    _assert_never_inside(case[0], "ideal", case[1], case[2])
 
 
 @settings(max_examples=80, suppress_health_check=[HealthCheck.too_slow], deadline=None)
 @given(missions())
-def test_no_uav_enters_a_forbidden_zone_arduplane(case: tuple[Scenario, float]) -> None:
-    _assert_never_inside(case[0], "arduplane", case[1])
+def test_no_uav_enters_a_forbidden_zone_arduplane(case: tuple[Scenario, float, str]) -> None:
+    _assert_never_inside(case[0], "arduplane", case[1], case[2])
