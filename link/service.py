@@ -574,9 +574,9 @@ class GcsService:
         record.finish(status, summary)
         out = self.options.log_dir / SUMMARY_NAME
         out.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        self.summary = summary
         if self.options.figures:
             self._figures()
-        self.summary = summary
         self._say(f"uavplan-gcs: mission {status} at t={now:.0f} s; summary in {out}")
         return summary
 
@@ -611,6 +611,19 @@ class GcsService:
         try:
             from link.gcs_figures import draw_figures
 
-            draw_figures(self.options.log_dir / TRACE_NAME, self.scenario, self.options.log_dir)
+            assert self.record is not None
+            labels = {"lost": "lost UAV {v}", "rejoined": "UAV {v} back", "popup": "pop-up {t}"}
+            events = [
+                (e.t_s, labels[e.kind].format(v=e.vehicle_id, t=e.target_id))
+                for e in self.record.events()
+                if e.kind in labels
+            ]
+            draw_figures(
+                self.options.log_dir / TRACE_NAME,
+                self.scenario,
+                self.options.log_dir,
+                events=events,
+                summary=self.summary,
+            )
         except Exception:
             log.exception("figures could not be drawn")

@@ -5,11 +5,14 @@ planner.metrics), or on the GCS's mission record where the behaviour is the
 GCS's own (events, resume). Missions are combined so the whole file stays
 within its wall-time budget:
 
-- A: scenario 2 (scenario 1's geometry, 3 UAVs), 700 mission-s, UAV 3 killed at 350 s;
+- A: scenario 2 (scenario 1's geometry, 3 UAVs), 900 mission-s, UAV 3 killed at 350 s;
 - B: scenario 8 with its pop-ups moved to 150 s, a bad link (10 % loss, 50 ms real
   latency each way) and a 12 s link outage of UAV 2;
 - C: scenario 1, the GCS SIGKILLed mid-mission and restarted on the same --log-dir;
   UAV 2 steered by DO_REPOSITION look-ahead points instead of course commands.
+
+All three pin the 'gain' objective: the planner's default ('rate') may let a UAV camp on
+one target when that pays more, and these checks need UAVs that cycle through targets.
 """
 
 from __future__ import annotations
@@ -40,6 +43,9 @@ ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 SCENARIOS = ROOT / "configs" / "scenarios"
 HEARTBEAT_TIMEOUT_S = 3.0
+CYCLE = {"objective": "gain"}
+"""An objective that cycles the UAVs through every target, so visits and take-overs show
+(the planner's default, 'rate', lets a UAV camp on one target when that pays more)."""
 SUMMARY_KEYS = {
     "scenario", "duration_s", "objective", "mean_information", "final_information",
     "fr_violation_s", "min_fr_clearance_m", "visits", "visit_sequence", "plan_time_ms",
@@ -263,12 +269,15 @@ def assigned_targets(db: Path, vehicle_id: int, t_from: float, t_to: float) -> s
 # ---- mission A: baseline + kill --------------------------------------------------------
 
 KILL_AT_S = 350.0
+END_A_S = 900.0
+"""Long enough after the kill for the others to cross the region to the lost UAV's targets."""
 
 
 @pytest.fixture(scope="module")
 def mission_a(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Mission]:
     tmp = tmp_path_factory.mktemp("gcs_a")
-    yield fly(tmp, SCENARIOS / "scenario-2.yaml", 700.0, 30.0, ["--kill", f"3@{KILL_AT_S}"])
+    sc = derived_scenario(SCENARIOS / "scenario-2.yaml", tmp / "scenario-2.yaml", planner=CYCLE)
+    yield fly(tmp, sc, END_A_S, 30.0, ["--kill", f"3@{KILL_AT_S}"])
 
 
 def test_gcs_exits_zero_and_writes_the_summary_and_record(mission_a: Mission) -> None:
@@ -277,10 +286,10 @@ def test_gcs_exits_zero_and_writes_the_summary_and_record(mission_a: Mission) ->
     assert set(summary) == SUMMARY_KEYS
     assert summary["scenario"] == "scenario-2"
     [m] = read_missions(mission_a.db)
-    assert m.status == "finished" and m.elapsed_s >= 690.0
+    assert m.status == "finished" and m.elapsed_s >= END_A_S - 10.0
     t_start = next(e.t_s for e in read_events(mission_a.db, m.id) if e.kind == "start")
     # one plan per planning period (some skipped when a loaded machine lags the 40x clock)
-    assert summary["replans"] >= 0.7 * (700.0 - t_start)
+    assert summary["replans"] >= 0.7 * (END_A_S - t_start)
     assert (mission_a.log_dir / "paths.png").stat().st_size > 10_000
     assert "alive 3/3" in mission_a.gcs_out  # progress lines
 
@@ -335,7 +344,10 @@ OUTAGE = (250.0, 262.0)
 def mission_b(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Mission]:
     tmp = tmp_path_factory.mktemp("gcs_b")
     sc = derived_scenario(
-        SCENARIOS / "scenario-8.yaml", tmp / "scenario-8-early.yaml", popup_at=POPUP_AT_S
+        SCENARIOS / "scenario-8.yaml",
+        tmp / "scenario-8-early.yaml",
+        popup_at=POPUP_AT_S,
+        planner=CYCLE,
     )
     args = ["--loss", "0.1", "--latency", "50", "--seed", "7",
             "--outage", f"2@{OUTAGE[0]:g}-{OUTAGE[1]:g}"]  # fmt: skip
@@ -396,7 +408,9 @@ def _ready_to_kill(db: Path) -> bool:
 @pytest.fixture(scope="module")
 def mission_c(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     tmp = tmp_path_factory.mktemp("gcs_c")
-    sc_path = SCENARIOS / "scenario-1.yaml"
+    sc_path = derived_scenario(
+        SCENARIOS / "scenario-1.yaml", tmp / "scenario-1.yaml", planner=CYCLE
+    )
     runner = Fly(tmp)
     log_dir = tmp / "gcs"
     try:
