@@ -50,6 +50,7 @@ import numpy as np
 from link.autopilots import make_strategy
 from link.autopilots.base import AutopilotStrategy, Guidance, StartupReport
 from link.config import Fleet, VehicleConfig
+from link.connection import MavConnection
 from link.errors import LinkError
 from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSample
 from link.geo import GeoFrame
@@ -118,8 +119,9 @@ class GcsOptions:
     """Mission seconds between console progress lines."""
     guidance_per_step: int = 5
     """Guidance updates per planning period."""
-    startup_timeout_s: float = 120.0
-    """Host seconds to bring every vehicle into guided flight."""
+    startup_timeout_s: float = 600.0
+    """Host seconds to bring every vehicle into guided flight (a real take-off is slow; the
+    strategy's own per-step budgets usually fail first, naming the step)."""
     figures: bool = True
     course_response_s: float = ArduPlaneLike.course_time_constant_s
     """Feed-forward of the path follower: the autopilot's course response time, seconds
@@ -180,8 +182,8 @@ class GcsService:
         self._follow: dict[int, _Follow] = {}
         self._wakeup = asyncio.Event()
         self._heard: dict[int, float] = {}
-        self._objective = ""
         """Mission time of each vehicle's latest timestamped message."""
+        self._objective = ""
         self.summary: dict[str, Any] | None = None
         self._planner = planner
         self._follower = follower
@@ -209,7 +211,7 @@ class GcsService:
                 )
                 tlog = TlogWriter(log_dir / f"vehicle-{vc.id}.tlog", wall=self._wall)
                 self._stack.callback(tlog.close)
-                self._tap(v, tlog)
+                self._tap(self.hub.connections[vc.connection], v, tlog)
                 self._tlogs[vc.id] = tlog
                 self._vehicles[vc.id] = v
                 self._follow[vc.id] = _Follow()
@@ -226,9 +228,8 @@ class GcsService:
     ) -> None:
         await self._stack.__aexit__(et, e, tb)
 
-    def _tap(self, v: Vehicle, tlog: TlogWriter) -> None:
-        """Copy every frame to and from `v` into its .tlog."""
-        conn = v._conn  # the MavConnection the hub attached it to
+    def _tap(self, conn: MavConnection, v: Vehicle, tlog: TlogWriter) -> None:
+        """Copy every frame to and from `v` into its .tlog (and wake the loop on positions)."""
         handle = v.handle_message
 
         def incoming(msg: Any) -> None:
@@ -313,17 +314,24 @@ class GcsService:
                 f"{reports[vid].planner_turn_radius_m:.0f} m"
             )
 
-        async with asyncio.timeout(self.options.startup_timeout_s), asyncio.TaskGroup() as tg:
-            tasks = [tg.create_task(one(vid), name=f"startup-{vid}") for vid in self._vehicles]
+        try:
+            async with asyncio.timeout(self.options.startup_timeout_s), asyncio.TaskGroup() as tg:
+                tasks = [tg.create_task(one(v), name=f"startup-{v}") for v in self._vehicles]
 
-            async def watch_stop() -> None:
-                await stop.wait()
-                for t in tasks:
-                    t.cancel()
+                async def watch_stop() -> None:
+                    await stop.wait()
+                    for t in tasks:
+                        t.cancel()
 
-            watcher = tg.create_task(watch_stop(), name="startup-stop")
-            await asyncio.wait(tasks)
-            watcher.cancel()
+                watcher = tg.create_task(watch_stop(), name="startup-stop")
+                await asyncio.wait(tasks)
+                watcher.cancel()
+        except TimeoutError:
+            late = sorted(set(self._vehicles) - set(reports))
+            raise LinkError(
+                f"vehicles {late} not in guided flight within "
+                f"{self.options.startup_timeout_s:g} s of start-up"
+            ) from None
         return {
             vid: all(st.step != "on-ground" for st in rep.steps) for vid, rep in reports.items()
         }
