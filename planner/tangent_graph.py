@@ -47,6 +47,10 @@ def relaxed_margin(clearance_m: ArrayLike, margin_m: ArrayLike) -> F64:
     return np.asarray(np.where(c >= m, m, np.maximum(0.5 * c, 2.0 * c - m)), dtype=np.float64)
 
 
+RELAX_IN_PLACE_MAX = 20_000
+"""Queries x transitions up to which `relax` sweeps in numpy rather than building a graph."""
+
+
 class OrbitGraph:
     """The static zone-to-zone part of the tangent graph for one (r_min, margin).
 
@@ -129,11 +133,16 @@ class OrbitGraph:
         """Shortest costs over the line graph from initial edge costs (one row per query).
 
         Each query row becomes a source node joined to every edge f by dist0[f];
-        one multi-source Dijkstra (scipy) then gives every row's costs.
+        one multi-source Dijkstra (scipy) then gives every row's costs. Small
+        problems (a few zones) are relaxed in place instead: building the sparse
+        matrix would cost more than the whole relaxation. Both reach the same
+        fixpoint (sums accumulate in path order either way).
         """
         nv, n_e = dist0.shape
         if n_e == 0 or nv == 0:
             return dist0.copy()
+        if nv * self.t_src.size <= RELAX_IN_PLACE_MAX:
+            return self._relax_in_place(dist0)
         qi, fi = np.nonzero(np.isfinite(dist0))
         # csgraph drops explicit zeros; a 1e-300 floor keeps zero-length links and
         # changes no sum of lengths in metres.
@@ -143,6 +152,21 @@ class OrbitGraph:
         graph = csr_matrix((np.maximum(w, 1e-300), (rows, cols)), shape=(n_e + nv, n_e + nv))
         out = dijkstra(graph, directed=True, indices=np.arange(n_e, n_e + nv))
         return np.asarray(out[:, :n_e], dtype=np.float64)
+
+    def _relax_in_place(self, dist0: F64) -> F64:
+        """Bellman-Ford sweeps over all transitions at once until nothing improves."""
+        dist = dist0.copy()
+        if self.t_src.size == 0:
+            return dist
+        for _ in range(self.e_src.size + 1):
+            cand = dist[:, self.t_src] + self.t_w
+            red = np.minimum.reduceat(cand, self.t_starts, axis=1)
+            cur = dist[:, self.t_targets]
+            better = red < cur
+            if not better.any():
+                break
+            dist[:, self.t_targets] = np.where(better, red, cur)
+        return dist
 
     def chain_to(self, dist0: F64, dist: F64, e_last: int) -> list[int]:
         """The zone-zone edges of the relaxed route ending with e_last (one query row)."""
