@@ -793,9 +793,12 @@ class Planner:
         v = float(snap.v[i])
         if m.track is not None and m.path_key is not None and m.path_key[0] == tid:
             _, kx, ky, kth = m.path_key
+            # The old path still serves while its end is well inside the target's disk (a
+            # moving target drifts a few metres per period) and the exit heading is within
+            # ~3 degrees; otherwise every moving target would cost a new path each period.
             same_goal = (
-                math.hypot(kx - gx, ky - gy) <= 0.05 * r
-                and abs(math.remainder(kth - gth, 2 * math.pi)) < 1e-6
+                math.hypot(kx - gx, ky - gy) <= max(0.05 * r, 0.25 * float(snap.trad[c]))
+                and abs(math.remainder(kth - gth, 2 * math.pi)) < 0.05
             )
             # Reuse only while the vehicle is within R_min / 4 of where the path expects it.
             if same_goal and m.track.on_track(t, float(snap.x[i]), float(snap.y[i]), v, 0.25 * r):
