@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import signal
 import socket
+import sqlite3
 import subprocess
 import sys
 import time
@@ -112,7 +113,10 @@ def test_compose_services_fly_on_loopback_and_stop_cleanly(tmp_path: Path) -> No
         procs.append(gcs)
         deadline = time.monotonic() + 60.0
         while True:
-            ms = read_missions(data / DB_NAME) if (data / DB_NAME).exists() else []
+            try:  # the GCS may be creating the database right now
+                ms = read_missions(data / DB_NAME) if (data / DB_NAME).exists() else []
+            except sqlite3.Error:
+                ms = []
             if ms and ms[-1].elapsed_s >= 60.0:
                 break
             assert gcs.poll() is None, out_path.read_text()
