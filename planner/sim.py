@@ -12,6 +12,12 @@ The loop has no random element: a run is a pure function of the scenario, the
 planner configuration and the vehicle model (`seed` is recorded for callers
 that add noise; the planning times in the summary are the only wall-clock
 measurements). Physics runs at `physics_dt_s` <= 0.1 s, a divisor of `step_s`.
+
+With a non-ideal vehicle model the planner is told the radius that model
+really turns at (`effective_turn_radius_m`, Vehicle.turn_radius_m), as the GCS
+does for real ArduPlane: planning an ArduPlane-like vehicle with the ideal
+R_min = V^2 / (g tan(max_bank)) makes it fall outside its planned arcs, and the
+closed-loop property test found it entering zones that way.
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ from planner.kinematics import Batch, VehicleModel, make_model
 from planner.metrics import MissionMetrics, TargetSample, UavSample, Visit
 from planner.motion import advance_targets
 from planner.scenario import Scenario
-from planner.units import theta_to_compass_deg
+from planner.units import min_turn_radius_m, theta_to_compass_deg, wrap_pi
 from planner.world import Target, Vehicle, World
 
 F64 = NDArray[np.float64]
@@ -118,6 +124,30 @@ def _default_follower(model: VehicleModel, dt_s: float) -> Follower:
     return follow
 
 
+def effective_turn_radius_m(
+    vehicle_model: str, vehicle: Vehicle, turn_deg: float = 90.0, dt_s: float = 0.02
+) -> float:
+    """The radius `vehicle_model` really turns at: a `turn_deg` course change from level flight.
+
+    The larger of the advance (distance along the old course) and the transfer
+    (along the new one) until the course is within 5 deg of the new one, never
+    less than the ideal R_min (for which both equal R_min). Same definition as
+    `link.turning`, which the GCS uses for real vehicles.
+    """
+    model = make_model(vehicle_model, math.radians(vehicle.max_bank_deg))
+    v = vehicle.speed_mps
+    batch = Batch(np.zeros(1), np.zeros(1), np.array([math.pi / 2]), np.array([v]), np.zeros(1))
+    goal = math.pi / 2 - math.radians(turn_deg)
+    cmd, spd = np.array([goal]), np.array([v])
+    for _ in range(int(600.0 / dt_s)):
+        batch = model.step_arrays(batch, cmd, spd, dt_s)
+        if abs(float(wrap_pi(batch.theta_rad[0] - goal))) <= math.radians(5.0):
+            break
+    # Heading north, turning right by turn_deg: advance along y, transfer along x.
+    advance, transfer = float(batch.y_m[0]), float(batch.x_m[0])
+    return max(advance, transfer, float(min_turn_radius_m(v, vehicle.max_bank_deg)))
+
+
 def physics_step_s(step_s: float, requested_s: float) -> float:
     """The largest dt <= requested (and <= 0.1 s) that divides the planning period."""
     dt = min(requested_s, MAX_PHYSICS_DT_S)
@@ -145,6 +175,13 @@ class _Fleet:
         for b in sorted(set(banks.tolist())):
             idx = np.flatnonzero(banks == b)
             self.groups.append((make_model(vehicle_model, math.radians(b)), idx))
+        if vehicle_model != "ideal":
+            # Plan with the radius the model really turns at, as the GCS does for real
+            # ArduPlane (link.turning): the ideal R_min is a turn it cannot fly.
+            self.vehicles = [
+                replace(v, turn_radius_m=effective_turn_radius_m(vehicle_model, v))
+                for v in self.vehicles
+            ]
 
     def step(self, course_cmd: F64, dt_s: float) -> None:
         for model, idx in self.groups:

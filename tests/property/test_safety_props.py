@@ -5,6 +5,11 @@ near zones, pop-ups, losses, any objective), runs them through the real planner,
 vehicle physics (`planner.sim`, ideal and ArduPlane-like models), and checks the
 UAVs' clearance from every zone at every physics step.
 
+With the ArduPlane-like model the planner plans with the radius that model
+really turns at (planner.sim.effective_turn_radius_m); with the ideal R_min it
+cannot follow its paths, and this property found UAVs entering zones
+(scripts/repro_zone_entry.py replays that mission).
+
 Starts are generated recoverable: a UAV begins at least `START_CLEARANCE_RMIN`
 turn radii clear of every zone (a vehicle already committed into a zone is no
 planner's fault). Missions are short (20-30 s, a 2 km square) and small to keep the suite fast;
@@ -36,7 +41,9 @@ def _clear(x: float, y: float, zones: list[dict[str, float]], gap: float) -> boo
 
 
 @st.composite
-def missions(draw: st.DrawFn) -> tuple[Scenario, float, str]:
+def missions(
+    draw: st.DrawFn, objectives: tuple[str, ...] = OBJECTIVES
+) -> tuple[Scenario, float, str]:
     n_zones = draw(st.integers(2, 5))
     zones: list[dict[str, float]] = []
     for zid in range(1, n_zones + 1):
@@ -110,7 +117,7 @@ def missions(draw: st.DrawFn) -> tuple[Scenario, float, str]:
         "events": events,
     }
     duration = draw(st.sampled_from([20.0, 30.0]))
-    objective = draw(st.sampled_from(OBJECTIVES))
+    objective = draw(st.sampled_from(objectives))
     return parse_scenario(yaml.safe_dump(doc)), duration, objective
 
 

@@ -242,3 +242,29 @@ def test_cli_unknown_planner_key_exits_2(
     scen.write_text(SCEN + "planner: {objektive: gain}\n")
     code, _, err = run_main([str(scen), "--duration", "2"], capsys)
     assert code == 2 and err.count("\n") == 1 and f"{scen}: planner" in err and "objektive" in err
+
+
+def test_arduplane_runs_plan_with_the_radius_the_model_really_turns_at() -> None:
+    from planner.world import Vehicle
+
+    v = Vehicle(1, 0.0, 0.0, 0.0, 25.0, 30.0)
+    assert sim.effective_turn_radius_m("ideal", v) == pytest.approx(v.r_min_m)
+    # The ArduPlane-like model needs ~1.6x R_min for a 90 deg turn (roll-in, course loop).
+    r_ardu = sim.effective_turn_radius_m("arduplane", v)
+    assert 1.3 * v.r_min_m < r_ardu < 2.5 * v.r_min_m
+    seen: dict[str, set[float | None]] = {}
+    for model in ("ideal", "arduplane"):
+        standin = NearestStandIn()
+        radii: set[float | None] = set()
+        orig = standin.step
+
+        def spy(world: World, orig: Any = orig, radii: set[float | None] = radii) -> Plan:
+            radii.update(v.turn_radius_m for v in world.vehicles)
+            return orig(world)
+
+        standin.step = spy  # type: ignore[method-assign]
+        sim.run(parse_scenario(SCEN), planner=standin, vehicle_model=model, duration_s=2.0)
+        seen[model] = radii
+    assert seen["ideal"] == {None}
+    (r_seen,) = seen["arduplane"]
+    assert r_seen == pytest.approx(r_ardu)

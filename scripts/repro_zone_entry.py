@@ -1,0 +1,80 @@
+"""Reproduce the one closed-loop zone entry found: ArduPlane-like model + `paper` objective.
+
+    .venv/bin/python scripts/repro_zone_entry.py [ideal|arduplane] [paper|gain|rate|greedy]
+
+Found by tests/property/test_safety_props.py (hypothesis). Three UAVs start
+together at the origin (25 m/s, 40 deg bank, R_min = 76 m), 424 m from the
+centre of a 150 m zone. With the ideal vehicle, or any other objective, every
+UAV stays >= 77 m clear; with `arduplane` + `paper`, UAV 2 is 49 m inside zone 1
+at t = 15.2 s. The script prints the worst clearance and, per planning step,
+each UAV's decision, pose, zone clearance and the planned path's clearance.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+
+from planner import sim
+from planner.planner import Planner, PlannerConfig
+from planner.scenario import parse_scenario
+from planner.world import World
+
+MISSION = """
+name: repro-zone-entry
+duration_s: 20
+region: {x_min: 0, y_min: 0, x_max: 2000, y_max: 2000}
+uavs:
+  - {id: 1, x: 0, y: 0, heading_deg: 58, speed_mps: 25, max_bank_deg: 40}
+  - {id: 2, x: 0, y: 0, heading_deg: 0, speed_mps: 25, max_bank_deg: 40}
+  - {id: 3, x: 0, y: 0, heading_deg: 0, speed_mps: 25, max_bank_deg: 40}
+targets:
+  - {id: 1, x: 501, y: 61, radius_m: 80}
+  - {id: 2, x: 0, y: 0, radius_m: 80, appears_s: 1}
+  - {id: 3, x: 0, y: 504, radius_m: 80}
+forbidden:
+  - {id: 1, x: 300, y: 300, radius_m: 150}
+  - {id: 2, x: 354.6088886105207, y: 1583.6012108068942, radius_m: 225.9835430438671}
+"""
+
+
+class Recorder:
+    """Wraps the real planner and keeps every (world, result) for printing."""
+
+    def __init__(self, objective: str) -> None:
+        self.planner = Planner(PlannerConfig(objective=objective))
+        self.log: list[tuple[World, object]] = []
+
+    def step(self, world: World):  # type: ignore[no-untyped-def]
+        result = self.planner.step(world)
+        self.log.append((world, result))
+        return result
+
+
+def main() -> int:
+    model = sys.argv[1] if len(sys.argv) > 1 else "arduplane"
+    objective = sys.argv[2] if len(sys.argv) > 2 else "paper"
+    scenario = parse_scenario(MISSION)
+    rec = Recorder(objective)
+    result = sim.run(scenario, planner=rec, vehicle_model=model, objective=objective)
+    h = result.history
+    k = int(np.argmin(h.clearance_m))
+    print(f"{model}/{objective}: worst clearance {h.clearance_m[k]:.1f} m at t = {h.t_s[k]:.1f} s")
+    zones = np.array([(z.x_m, z.y_m, z.radius_m) for z in scenario.forbidden])
+    for world, res in rec.log:
+        for d in res.decisions:  # type: ignore[attr-defined]
+            v = next(v for v in world.vehicles if v.id == d.vehicle_id)
+            clear = min(math.hypot(v.x_m - z[0], v.y_m - z[1]) - z[2] for z in zones)
+            path_clear = "-" if d.path is None else f"{d.path.min_clearance_m(zones):6.1f}"
+            print(
+                f"t={world.t_s:5.1f} uav {d.vehicle_id} target={d.target_id} mode={d.mode:8s} "
+                f"heading={math.degrees(v.theta_rad):7.1f} zone clearance={clear:6.1f} "
+                f"path clearance={path_clear} course={math.degrees(d.course_rad):7.1f}"
+            )
+    return 0 if h.clearance_m[k] >= 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
