@@ -1,19 +1,23 @@
-"""Reproduce the one closed-loop zone entry found: ArduPlane-like model + `paper` objective.
+"""Replay the closed-loop zone entry the safety property found (ArduPlane-like vehicle).
 
-    .venv/bin/python scripts/repro_zone_entry.py [ideal|arduplane] [paper|gain|rate|greedy]
+    .venv/bin/python scripts/repro_zone_entry.py [ideal|arduplane] [OBJECTIVE] [--ideal-radius]
 
 Found by tests/property/test_safety_props.py (hypothesis). Three UAVs start
-together at the origin (25 m/s, 40 deg bank, R_min = 76 m), 424 m from the
-centre of a 150 m zone. With the ideal vehicle, or any other objective, every
-UAV stays >= 77 m clear; with `arduplane` + `paper`, UAV 2 is 49 m inside zone 1
-at t = 15.2 s. The script prints the worst clearance and, per planning step,
-each UAV's decision, pose, zone clearance and the planned path's clearance.
+together at the origin (25 m/s, 40 deg bank, ideal R_min = 76 m), 424 m from
+the centre of a 150 m zone. With `--ideal-radius` the planner is told the ideal
+R_min although the vehicle is ArduPlane-like (the simulator's behaviour before
+commit 2f56076): `arduplane paper --ideal-radius` puts UAV 2 49 m inside zone 1
+at t = 15.2 s. Without the flag the simulator plans with the radius the model
+really turns at (169 m) and every UAV stays clear. Prints the worst clearance
+and, per planning step, each UAV's decision, zone clearance and planned path's
+clearance. Exit status 1 if a UAV entered a zone.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+from dataclasses import replace
 
 import numpy as np
 
@@ -43,21 +47,26 @@ forbidden:
 class Recorder:
     """Wraps the real planner and keeps every (world, result) for printing."""
 
-    def __init__(self, objective: str) -> None:
+    def __init__(self, objective: str, ideal_radius: bool) -> None:
         self.planner = Planner(PlannerConfig(objective=objective))
+        self.ideal_radius = ideal_radius
         self.log: list[tuple[World, object]] = []
 
     def step(self, world: World):  # type: ignore[no-untyped-def]
+        if self.ideal_radius:
+            vehicles = tuple(replace(v, turn_radius_m=None) for v in world.vehicles)
+            world = replace(world, vehicles=vehicles)
         result = self.planner.step(world)
         self.log.append((world, result))
         return result
 
 
 def main() -> int:
-    model = sys.argv[1] if len(sys.argv) > 1 else "arduplane"
-    objective = sys.argv[2] if len(sys.argv) > 2 else "paper"
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    model = args[0] if args else "arduplane"
+    objective = args[1] if len(args) > 1 else "paper"
     scenario = parse_scenario(MISSION)
-    rec = Recorder(objective)
+    rec = Recorder(objective, "--ideal-radius" in sys.argv)
     result = sim.run(scenario, planner=rec, vehicle_model=model, objective=objective)
     h = result.history
     k = int(np.argmin(h.clearance_m))
