@@ -58,6 +58,7 @@ from link.hub import LinkHub
 from link.missionlog import MissionLog, TlogWriter
 from link.vehicle import EventKind, Vehicle, VehicleEvent
 from planner.kinematics import ArduPlaneLike
+from planner.loiter import LoiterCircle, exit_loiter_circle
 from planner.metrics import summary_from_trace
 from planner.scenario import Scenario
 from planner.units import compass_deg_to_theta, theta_to_compass_deg
@@ -67,6 +68,8 @@ log = logging.getLogger(__name__)
 
 TRACE_NAME = "trace.jsonl"
 SUMMARY_NAME = "summary.json"
+EXIT_LOITER_MARGIN_FRACTION = 0.3
+"""End-of-mission loiter circles keep this fraction of the turn radius from every zone."""
 
 
 class PlannerLike(Protocol):
@@ -589,10 +592,22 @@ class GcsService:
         return summary
 
     async def _exit_vehicles(self) -> None:
+        zones = np.array(
+            [(z.x_m, z.y_m, z.radius_m) for z in self.scenario.forbidden], dtype=np.float64
+        ).reshape(-1, 3)
+
+        def exit_circle(vid: int) -> LoiterCircle | None:
+            s = self._vehicles[vid].state
+            if not (math.isfinite(s.x_m) and math.isfinite(s.course_deg)):
+                return None
+            r = self._strategies[vid].planner_turn_radius_m
+            pose = (s.x_m, s.y_m, float(compass_deg_to_theta(s.course_deg)))
+            return exit_loiter_circle(pose, r, zones, margin_m=EXIT_LOITER_MARGIN_FRACTION * r)
+
         async def one(vid: int) -> None:
             try:
                 async with asyncio.timeout(10.0):
-                    await self._strategies[vid].shutdown()
+                    await self._strategies[vid].shutdown(exit_circle(vid))
             except (LinkError, TimeoutError) as exc:
                 log.warning("vehicle %d: end-of-mission mode not confirmed: %s", vid, exc)
 

@@ -47,6 +47,7 @@ from link.config import OnExit
 from link.errors import CommandUnsupported, LinkError, ParamError, StartupError
 from link.turning import TrackPoint, turn_radius_from_track
 from link.vehicle import VehicleState
+from planner.loiter import LoiterCircle
 from planner.units import G_MPS2
 
 log = logging.getLogger(__name__)
@@ -413,7 +414,7 @@ class ArduPlaneStrategy(AutopilotStrategy):
                 if v.state.mode != PlaneMode.GUIDED:
                     self._left_guided.set()
 
-    async def shutdown(self) -> None:
+    async def shutdown(self, loiter: LoiterCircle | None = None) -> None:
         self._want_guided = False
         mode = PlaneMode.RTL if self.config.on_exit is OnExit.RTL else PlaneMode.LOITER
         if not self.in_control:
@@ -423,5 +424,40 @@ class ArduPlaneStrategy(AutopilotStrategy):
                 mode_name(self.vehicle.state.mode),
             )
             return
+        if mode == PlaneMode.LOITER and loiter is not None:
+            # LOITER mode would circle the point where it is entered, which can overlap a
+            # zone; a guided DO_REPOSITION holds the circle we chose (param3 radius,
+            # param4 != 0 counter-clockwise, as ArduPlane reads them).
+            try:
+                await self._reposition_loiter(loiter)
+            except LinkError as exc:
+                log.warning(
+                    "vehicle %d: zone-clear loiter refused (%s); falling back to LOITER",
+                    self.vehicle.system_id,
+                    exc,
+                )
+            else:
+                log.info(
+                    "vehicle %d: mission over, loitering r=%.0f m %s around (%.0f, %.0f)",
+                    self.vehicle.system_id,
+                    loiter.radius_m,
+                    "CCW" if loiter.ccw else "CW",
+                    loiter.x_m,
+                    loiter.y_m,
+                )
+                return
         await self.vehicle.commands.set_mode(int(mode))
         log.info("vehicle %d: mission over, %s", self.vehicle.system_id, mode.name)
+
+    async def _reposition_loiter(self, loiter: LoiterCircle) -> None:
+        if self.vehicle.state.mode != PlaneMode.GUIDED:
+            await self.vehicle.commands.set_mode(int(PlaneMode.GUIDED))
+        lat_e7, lon_e7 = self.vehicle.frame.to_int_e7(loiter.x_m, loiter.y_m)
+        await self.vehicle.commands.command_int(
+            MavCmd.DO_REPOSITION,
+            (-1.0, 0.0, loiter.radius_m, 1.0 if loiter.ccw else 0.0),
+            frame=_FRAME_GLOBAL_RELATIVE_ALT,
+            x=lat_e7,
+            y=lon_e7,
+            z=self.config.altitude_m,
+        )

@@ -40,6 +40,7 @@ from link.errors import LinkError
 from link.tasks import TaskScope
 from link.turning import TurnMeasurement
 from link.vehicle import Vehicle
+from planner.loiter import LoiterCircle
 
 log = logging.getLogger(__name__)
 
@@ -197,5 +198,10 @@ class AutopilotStrategy(ABC):
         """Runs for the strategy's lifetime: keep (or yield) control after start()."""
 
     @abstractmethod
-    async def shutdown(self) -> None:
-        """End of mission: hand the vehicle to its configured exit mode."""
+    async def shutdown(self, loiter: LoiterCircle | None = None) -> None:
+        """End of mission: hand the vehicle to its configured exit mode.
+
+        `loiter`, when given, is a zone-clear circle tangent to the vehicle's path
+        (planner.loiter): a loiter exit holds that circle rather than circling
+        wherever the vehicle happens to be.
+        """

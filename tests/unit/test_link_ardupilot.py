@@ -128,3 +128,24 @@ async def test_shutdown_sends_the_configured_exit_mode() -> None:
         (cmd,) = commands(conn)
         assert cmd.command == MavCmd.DO_SET_MODE and cmd.param2 == mode
         assert cmd.param1 == dialect.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
+
+async def test_loiter_exit_holds_the_given_zone_clear_circle_not_loiter_mode() -> None:
+    from planner.loiter import LoiterCircle
+
+    conn, ap = setup({}, on_exit="loiter")
+    await ap.shutdown(LoiterCircle(1000.0, 2180.0, 180.0, ccw=True))
+    cmds = commands(conn)
+    assert all(c.command != MavCmd.DO_SET_MODE or c.param2 != 12 for c in cmds)  # no LOITER
+    (rep,) = [c for c in cmds if c.command == MavCmd.DO_REPOSITION]
+    assert rep.param3 == 180.0 and rep.param4 == 1.0  # radius, counter-clockwise
+    lat, lon = FRAME.to_geodetic(1000.0, 2180.0)
+    assert abs(rep.x - round(float(lat) * 1e7)) <= 1 and abs(rep.y - round(float(lon) * 1e7)) <= 1
+
+
+async def test_loiter_exit_falls_back_to_loiter_mode_when_the_reposition_is_refused() -> None:
+    from planner.loiter import LoiterCircle
+
+    conn, ap = setup({MavCmd.DO_REPOSITION: MavResult.DENIED}, on_exit="loiter")
+    await ap.shutdown(LoiterCircle(1000.0, 2180.0, 180.0, ccw=False))
+    assert commands(conn)[-1].command == MavCmd.DO_SET_MODE and commands(conn)[-1].param2 == 12

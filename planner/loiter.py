@@ -1,0 +1,57 @@
+"""End-of-mission loiter circles that stay clear of the forbidden zones.
+
+An autopilot's own LOITER mode circles the point where it was entered, so a
+vehicle handed over next to a zone can drift into it while it rolls onto the
+circle. The ground station instead hands each vehicle a circle tangent to its
+current path, chosen by `planner.avoid.safe_loiter`, that keeps a margin from
+every zone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from planner.avoid import safe_loiter
+
+
+@dataclass(frozen=True)
+class LoiterCircle:
+    """A circle a vehicle can hold: centre, radius and direction (local metres)."""
+
+    x_m: float
+    y_m: float
+    radius_m: float
+    ccw: bool
+    """True = counter-clockwise (a left turn)."""
+
+
+def exit_loiter_circle(
+    pose: ArrayLike, r_min: float, zones: ArrayLike, margin_m: float
+) -> LoiterCircle | None:
+    """A loiter circle tangent to `pose` (x, y, theta) keeping `margin_m` from every zone.
+
+    `zones` is the (M, 3) array of true zones; they are grown by the margin, and
+    failing that the plain zones are tried. None when no clear circle exists
+    within `safe_loiter`'s reach.
+    """
+    z = np.asarray(zones, dtype=np.float64).reshape(-1, 3)
+    for grow in (margin_m, 0.0):
+        inflated = z.copy()
+        inflated[:, 2] += grow
+        path = safe_loiter(pose, r_min, inflated)
+        if path is None:
+            continue
+        circle = path.pieces[-1]
+        kappa = float(getattr(circle, "kappa_per_m", 0.0))
+        if kappa == 0.0:
+            continue
+        d = 1.0 if kappa > 0 else -1.0
+        r = 1.0 / abs(kappa)
+        th = float(circle.theta_rad)  # type: ignore[union-attr]
+        cx = float(circle.x_m) - d * r * np.sin(th)  # type: ignore[union-attr]
+        cy = float(circle.y_m) + d * r * np.cos(th)  # type: ignore[union-attr]
+        return LoiterCircle(float(cx), float(cy), r, d > 0)
+    return None
