@@ -58,7 +58,7 @@ from link.hub import LinkHub
 from link.missionlog import MissionLog, TlogWriter
 from link.vehicle import EventKind, Vehicle, VehicleEvent
 from planner.kinematics import ArduPlaneLike
-from planner.loiter import LoiterCircle, exit_loiter_circle
+from planner.loiter import LoiterCircle, exit_loiter_circle, loiter_mode_is_clear
 from planner.metrics import summary_from_trace
 from planner.scenario import Scenario
 from planner.units import compass_deg_to_theta, theta_to_compass_deg
@@ -601,8 +601,11 @@ class GcsService:
             if not (math.isfinite(s.x_m) and math.isfinite(s.course_deg)):
                 return None
             r = self._strategies[vid].planner_turn_radius_m
+            margin = EXIT_LOITER_MARGIN_FRACTION * r
+            if loiter_mode_is_clear(s.x_m, s.y_m, r, zones, margin):
+                return None  # the autopilot's own LOITER here stays clear of every zone
             pose = (s.x_m, s.y_m, float(compass_deg_to_theta(s.course_deg)))
-            return exit_loiter_circle(pose, r, zones, margin_m=EXIT_LOITER_MARGIN_FRACTION * r)
+            return exit_loiter_circle(pose, r, zones, margin_m=margin)
 
         async def one(vid: int) -> None:
             try:

@@ -1,10 +1,11 @@
 """End-of-mission loiter circles that stay clear of the forbidden zones.
 
-An autopilot's own LOITER mode circles the point where it was entered, so a
-vehicle handed over next to a zone can drift into it while it rolls onto the
-circle. The ground station instead hands each vehicle a circle tangent to its
-current path, chosen by `planner.avoid.safe_loiter`, that keeps a margin from
-every zone.
+An autopilot's own LOITER mode circles the point where it was entered: the
+vehicle flies out from that point to the loiter radius and around, sweeping a
+disk of about twice its turn radius. Far from the zones that is fine
+(`loiter_mode_is_clear`). Next to a zone the ground station instead hands the
+vehicle a circle tangent to its current path, chosen by
+`planner.avoid.safe_loiter`, that keeps a margin from every zone.
 """
 
 from __future__ import annotations
@@ -55,3 +56,19 @@ def exit_loiter_circle(
         cy = float(circle.y_m) + d * r * np.cos(th)  # type: ignore[union-attr]
         return LoiterCircle(float(cx), float(cy), r, d > 0)
     return None
+
+
+def loiter_mode_is_clear(
+    x_m: float, y_m: float, r_turn_m: float, zones: ArrayLike, margin_m: float
+) -> bool:
+    """True when loitering around (x, y) itself keeps `margin_m` from every zone.
+
+    Entering LOITER at (x, y), a vehicle that turns no tighter than `r_turn_m`
+    stays within 2 r_turn_m of that point (it rolls out onto the circle from its
+    centre), so the point needs a clearance of 2 r_turn_m + margin.
+    """
+    z = np.asarray(zones, dtype=np.float64).reshape(-1, 3)
+    if not z.shape[0]:
+        return True
+    clearance = np.hypot(z[:, 0] - x_m, z[:, 1] - y_m) - z[:, 2]
+    return bool(clearance.min() > 2.0 * r_turn_m + margin_m)

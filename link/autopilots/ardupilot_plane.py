@@ -437,8 +437,9 @@ class ArduPlaneStrategy(AutopilotStrategy):
                     exc,
                 )
             else:
-                log.info(
-                    "vehicle %d: mission over, loitering r=%.0f m %s around (%.0f, %.0f)",
+                log.warning(
+                    "vehicle %d: mission over, loitering r=%.0f m %s around (%.0f, %.0f) in "
+                    "GUIDED: LOITER mode here would come too close to a forbidden zone",
                     self.vehicle.system_id,
                     loiter.radius_m,
                     "CCW" if loiter.ccw else "CW",

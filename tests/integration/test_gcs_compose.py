@@ -28,6 +28,7 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 PLANE_LOITER = 12
+PLANE_GUIDED = 15
 
 
 def _free_base(span: int) -> int:
@@ -141,4 +142,10 @@ def test_compose_services_fly_on_loopback_and_stop_cleanly(tmp_path: Path) -> No
     assert summary == m.summary
     assert summary["scenario"] == "scenario-2"
     last = json.loads(truth.read_text(encoding="utf-8").splitlines()[-1])
-    assert [u["mode"] for u in last["uavs"]] == [PLANE_LOITER] * 3
+    # Told to loiter: LOITER mode, or (next to a zone) a zone-clear circle held in GUIDED,
+    # which the GCS says it did.
+    log = out_path.read_text()
+    for u in last["uavs"]:
+        assert u["mode"] == PLANE_LOITER or (
+            u["mode"] == PLANE_GUIDED and f"vehicle {u['id']}: mission over, loitering" in log
+        ), (u, log)

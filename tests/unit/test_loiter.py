@@ -42,3 +42,12 @@ def test_returned_circle_keeps_the_margin_or_at_least_clears_every_zone(
     # circle counts by its distance to the circle too).
     clearance = np.abs(centre_d - c.radius_m) - zones[:, 2]
     assert np.all(clearance > 0.0)
+
+
+def test_loiter_mode_is_clear_only_two_turn_radii_plus_margin_from_every_zone() -> None:
+    from planner.loiter import loiter_mode_is_clear
+
+    zones = np.array([[1000.0, 0.0, 200.0]])  # edge 800 m east of the origin
+    assert loiter_mode_is_clear(0.0, 0.0, 350.0, zones, 50.0)  # needs 750 m
+    assert not loiter_mode_is_clear(0.0, 0.0, 380.0, zones, 50.0)  # needs 810 m
+    assert loiter_mode_is_clear(0.0, 0.0, 1e6, np.empty((0, 3)), 50.0)
