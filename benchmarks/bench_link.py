@@ -25,7 +25,6 @@ import os
 import random
 import re
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -39,6 +38,7 @@ from link.connection import MavConnection
 from link.geo import GeoFrame, Origin
 from link.hub import LinkHub
 from link.vehicle import Vehicle
+from sitl_mock.ports import free_base_port
 
 HOME = Origin(39.9, 32.8, 900.0)
 MOCK = Path(sys.executable).with_name("uavplan-mock")
@@ -97,22 +97,6 @@ def bench_parse_dispatch(reps: int) -> dict[str, Any]:
             "max": round(max(rates)),
         },
     }
-
-
-def free_base_port(span: int) -> int:
-    for _ in range(200):
-        base = random.randint(20000, 60000 - span)
-        ok = True
-        for p in range(base, base + span, 10):
-            with socket.socket() as s:
-                try:
-                    s.bind(("127.0.0.1", p))
-                except OSError:
-                    ok = False
-                    break
-        if ok:
-            return base
-    raise RuntimeError("no free ports")
 
 
 def start_mock(n: int) -> tuple[subprocess.Popen[bytes], int]:

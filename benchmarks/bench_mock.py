@@ -19,7 +19,6 @@ import argparse
 import asyncio
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -27,24 +26,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from sitl_mock.ports import free_base_port
+
 MOCK = Path(sys.executable).with_name("uavplan-mock")
-
-
-def _free_base(span: int) -> int:
-    for _ in range(200):
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            base = s.getsockname()[1]
-        if base + span >= 65535:
-            continue
-        try:
-            for port in range(base, base + span, 10):
-                with socket.socket() as t:
-                    t.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        return base
-    raise RuntimeError("no free port block")
 
 
 async def _drain(port: int, stop: asyncio.Event, counts: list[int]) -> None:
@@ -67,7 +51,7 @@ async def _drain(port: int, stop: asyncio.Event, counts: list[int]) -> None:
 
 
 async def _run_once(n: int, speedup: float, duration_s: float) -> dict[str, float]:
-    base = _free_base(10 * n)
+    base = free_base_port(10 * n)
     with tempfile.TemporaryDirectory() as tmp:
         stats_path = Path(tmp) / "stats.json"
         cmd = [str(MOCK), "--vehicles", str(n), "--airborne", "--speedup", str(speedup)]

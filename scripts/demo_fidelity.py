@@ -28,26 +28,10 @@ import yaml
 from planner.metrics import MissionMetrics, TargetSample, UavSample, read_trace
 from planner.motion import advance_targets
 from planner.scenario import Scenario, load_scenario
+from sitl_mock.ports import free_base_port
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-
-
-def _free_base(span: int) -> int:
-    for _ in range(200):
-        with socket.socket() as probe:
-            probe.bind(("127.0.0.1", 0))
-            base = probe.getsockname()[1]
-        if base + span >= 65535:
-            continue
-        try:
-            for port in range(base, base + span, 10):
-                with socket.socket() as s:
-                    s.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        return base
-    raise RuntimeError("no free loopback ports")
 
 
 def truth_summary(trace: Path, sc: Scenario) -> dict[str, Any]:
@@ -79,7 +63,7 @@ def sim(scenario: Path, model: str, out: Path) -> dict[str, Any]:
 def live(scenario_path: Path, speedup: float, out: Path, ideal_radius: bool) -> dict[str, Any]:
     sc = load_scenario(scenario_path)
     n = len(sc.uavs)
-    base = _free_base(10 * n)
+    base = free_base_port(10 * n)
     fleet = {
         "mission": str(scenario_path.resolve()),
         "gcs": {"heartbeat_timeout_s": 3.0},

@@ -22,6 +22,7 @@ import pytest
 import yaml
 
 from link.missionlog import DB_NAME, read_missions
+from sitl_mock.ports import free_base_port
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -29,23 +30,6 @@ ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 PLANE_LOITER = 12
 PLANE_GUIDED = 15
-
-
-def _free_base(span: int) -> int:
-    for _ in range(200):
-        with socket.socket() as probe:
-            probe.bind(("127.0.0.1", 0))
-            base = probe.getsockname()[1]
-        if base + span >= 65535:
-            continue
-        try:
-            for port in range(base, base + span, 10):
-                with socket.socket() as s:
-                    s.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        return base
-    raise RuntimeError("no free ports")
 
 
 def _argv(service: dict[str, object]) -> list[str]:
@@ -78,7 +62,7 @@ def test_compose_services_fly_on_loopback_and_stop_cleanly(tmp_path: Path) -> No
     assert mock_argv[0] == "uavplan-mock" and gcs_argv[0] == "uavplan-gcs"
 
     # fleet.compose.yaml with the compose host name and ports moved to loopback
-    base = _free_base(30)
+    base = free_base_port(30)
     fleet = yaml.safe_load((ROOT / "configs" / "fleet.compose.yaml").read_text(encoding="utf-8"))
     fleet["mission"] = str((ROOT / "configs" / fleet["mission"]).resolve())
     for i, v in enumerate(fleet["vehicles"]):

@@ -36,6 +36,7 @@ from link.missionlog import DB_NAME, read_events, read_missions, read_targets, r
 from planner.metrics import MissionMetrics, TargetSample, UavSample, Visit, read_trace
 from planner.motion import advance_targets
 from planner.scenario import Scenario, load_scenario
+from sitl_mock.ports import free_base_port
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -54,24 +55,6 @@ SUMMARY_KEYS = {
 
 
 # ---- processes -------------------------------------------------------------------------
-
-
-def free_base_port(span: int) -> int:
-    """A base port with `span` free loopback ports above it."""
-    for _ in range(200):
-        with socket.socket() as probe:
-            probe.bind(("127.0.0.1", 0))
-            base = probe.getsockname()[1]
-        if base + span >= 65535:
-            continue
-        try:
-            for port in range(base, base + span, 10):
-                with socket.socket() as s:
-                    s.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        return base
-    raise RuntimeError("no free block of loopback ports")
 
 
 def wait_listening(ports: Sequence[int], timeout_s: float = 30.0) -> None:

@@ -1,0 +1,31 @@
+"""Picking loopback ports for `uavplan-mock` (vehicle i listens on base + 10 i)."""
+
+from __future__ import annotations
+
+import socket
+
+from sitl_mock.errors import MockError
+
+
+def free_base_port(span: int, host: str = "127.0.0.1", stride: int = 10) -> int:
+    """A base port whose ports base, base + stride, ... below base + span were free just now.
+
+    For tests, benchmarks and scripts that start mock vehicles on loopback. There is
+    an unavoidable race between this check and the mock binding the ports; callers
+    start the mock at once.
+    """
+    for _ in range(200):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+            probe.bind((host, 0))
+            base = int(probe.getsockname()[1])
+        if base + span >= 65535:
+            continue
+        try:
+            for port in range(base, base + span, stride):
+                with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+                    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                    s.bind((host, port))
+        except OSError:
+            continue
+        return base
+    raise MockError(f"no free block of {span} ports on {host}")
