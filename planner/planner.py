@@ -204,7 +204,7 @@ class PlanResult:
 
 
 class PathOracle(Protocol):
-    """The safe-path services of planner.avoid (P1) the planner needs (a seam for tests)."""
+    """The safe-path services of planner.avoid the planner needs (a seam for tests)."""
 
     def lengths(self, starts: F64, r_min: F64, goals_xy: F64, goal_th: F64, zones: F64) -> F64: ...
     def path(
