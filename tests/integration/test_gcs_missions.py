@@ -334,7 +334,9 @@ def mission_b(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Mission]:
     )
     args = ["--loss", "0.1", "--latency", "50", "--seed", "7",
             "--outage", f"2@{OUTAGE[0]:g}-{OUTAGE[1]:g}"]  # fmt: skip
-    yield fly(tmp, sc, 450.0, 20.0, args)
+    # 600 s: after the outage a rejoined vehicle may be sent to the far side of the central
+    # zone (a ~5 km detour, ~210 mission-s) before its next visit.
+    yield fly(tmp, sc, 600.0, 20.0, args)
 
 
 def test_bad_link_mission_has_zero_zone_entries(mission_b: Mission) -> None:
