@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from planner.avoid import safe_loiter
+from planner.dubins import Piece
 
 
 @dataclass(frozen=True)
@@ -45,15 +46,13 @@ def exit_loiter_circle(
         path = safe_loiter(pose, r_min, inflated)
         if path is None:
             continue
-        circle = path.pieces[-1]
-        kappa = float(getattr(circle, "kappa_per_m", 0.0))
-        if kappa == 0.0:
+        circle = path.pieces[-1]  # safe_loiter always ends on a full turning circle
+        if not isinstance(circle, Piece) or circle.kappa_per_m == 0.0:
             continue
-        d = 1.0 if kappa > 0 else -1.0
-        r = 1.0 / abs(kappa)
-        th = float(circle.theta_rad)  # type: ignore[union-attr]
-        cx = float(circle.x_m) - d * r * np.sin(th)  # type: ignore[union-attr]
-        cy = float(circle.y_m) + d * r * np.cos(th)  # type: ignore[union-attr]
+        d = 1.0 if circle.kappa_per_m > 0 else -1.0
+        r = 1.0 / abs(circle.kappa_per_m)
+        cx = circle.x_m - d * r * np.sin(circle.theta_rad)
+        cy = circle.y_m + d * r * np.cos(circle.theta_rad)
         return LoiterCircle(float(cx), float(cy), r, d > 0)
     return None
 
