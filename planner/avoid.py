@@ -62,6 +62,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from planner import _compiled
 from planner.dubins import (
     WORDS,
     DubinsPath,
@@ -201,11 +202,17 @@ class AvoidanceMap:
     """
 
     GOAL_CACHE_MAX = 50_000
+    FLAT_CACHE_MAX = 256
 
     def __init__(self, zones: ArrayLike) -> None:
         self.zones = _zones_array(zones)
         self._graphs: dict[tuple[float, float], OrbitGraph] = {}
         self._goal_cache: dict[tuple[float, ...], GoalLegs] = {}
+        self._kernel_graphs: dict[tuple[float, float], tuple[F64, ...]] = {}
+        self._flat_cache: dict[
+            tuple[float, float, bytes],
+            tuple[NDArray[np.intp], NDArray[np.intp], F64, F64, F64, F64],
+        ] = {}
 
     def graph(self, r_m: float, margin_m: float) -> OrbitGraph:
         key = (float(r_m), float(margin_m))
@@ -265,6 +272,9 @@ class AvoidanceMap:
         if (r <= 0).any() or (m < 0).any():
             raise ValueError("r_min must be > 0 and margin_m >= 0")
         z = self.zones
+        if not want_path and z.shape[0] and _compiled.ENABLED:
+            s, g, gth = (np.ascontiguousarray(a) for a in (s, g, gth))
+            return self._solve_compiled(s, r, m, g, gth), None
         gx, gy = g[None, :, 0], g[None, :, 1]
         length, word, seg = dubins_shortest(
             s[:, 0:1], s[:, 1:2], s[:, 2:3], gx, gy, gth, r[:, None]
@@ -344,6 +354,84 @@ class AvoidanceMap:
                 pieces = rebuild_pieces(gr, s[0], float(r[0]), g[0], float(gth_p[0]), choice)
                 found = SafePath(pieces)
         return out, found
+
+    def _solve_compiled(self, s: F64, r: F64, m: F64, g: F64, gth: F64) -> F64:
+        """`lengths` by the numba kernels of planner._compiled (same results as numpy)."""
+        z = self.zones
+        out, unsafe, word, ds, dg, cs, cg = _compiled.first_pass(s, r, m, g, gth, z)
+        pi, pk = np.nonzero(unsafe)
+        if pi.size == 0:
+            return np.asarray(out)
+        ukeys, uav_group = np.unique(np.stack([r, m], axis=1), axis=0, return_inverse=True)
+        pair_group = uav_group.reshape(-1)[pi]
+        for gi, key in enumerate(ukeys):
+            sel = np.flatnonzero(pair_group == gi) if ukeys.shape[0] > 1 else np.arange(pi.size)
+            if sel.size == 0:
+                continue
+            r_k, m_k = float(key[0]), float(key[1])
+            gr = self.graph(r_k, m_k)
+            arrays = self._kernel_graph(gr, r_k, m_k)
+            si, sk = pi[sel], pk[sel]
+            sth = np.ascontiguousarray(gth[si, sk])
+            uavs, pv = np.unique(si, return_inverse=True)
+            by = np.lexsort((sth, sk))
+            new = np.ones(by.size, dtype=bool)
+            new[1:] = (sk[by][1:] != sk[by][:-1]) | (sth[by][1:] != sth[by][:-1])
+            ppose = np.empty(by.size, dtype=np.intp)
+            ppose[by] = np.cumsum(new) - 1
+            leg_table = self._flat_legs(gr, r_k, m_k, g, sk[by][new], sth[by][new], cg)
+            cost = _compiled.detour_group(
+                s, r_k, m_k, g, z, uavs, pv.reshape(-1), sk, sth, ppose,
+                word[si, sk], ds, dg, cs, cg, *arrays, *leg_table,
+            )  # fmt: skip
+            out[si, sk] = cost
+        return np.asarray(out)
+
+    def _flat_legs(
+        self, gr: OrbitGraph, r: float, m: float, g: F64, ks: NDArray[np.intp], ths: F64, cg: F64
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp], F64, F64, F64, F64]:
+        """The last legs of the goal poses (g[ks], ths) as flat arrays with offsets (cached).
+
+        The set of goal poses of the unsafe pairs rarely changes between cycles, so
+        its flat table is kept whole (keyed by the exact poses) as well as per pose.
+        """
+        key = (r, m, np.stack([g[ks, 0], g[ks, 1], ths]).tobytes())
+        table = self._flat_cache.get(key)
+        if table is None:
+            legs = self._goal_legs(gr, r, m, g, ks, ths, cg)
+            cnt = np.array([lg.u.size for lg in legs], dtype=np.intp)
+            leg_off = np.concatenate([[0], np.cumsum(cnt)]).astype(np.intp)
+            table = (
+                leg_off,
+                np.concatenate([lg.u for lg in legs]).astype(np.intp),
+                np.concatenate([lg.dep for lg in legs]),
+                np.concatenate([lg.cost for lg in legs]),
+                np.concatenate([lg.dep_x for lg in legs]),
+                np.concatenate([lg.dep_y for lg in legs]),
+            )
+            if len(self._flat_cache) >= self.FLAT_CACHE_MAX:
+                self._flat_cache.clear()
+            self._flat_cache[key] = table
+        return table
+
+    def _kernel_graph(self, gr: OrbitGraph, r_m: float, margin_m: float) -> tuple[F64, ...]:
+        """The static graph as the flat arrays `_compiled.detour_group` takes (cached)."""
+        key = (r_m, margin_m)
+        arrays = self._kernel_graphs.get(key)
+        if arrays is None:
+            by_src = np.argsort(gr.t_src, kind="stable")
+            t_off = np.searchsorted(gr.t_src[by_src], np.arange(gr.e_src.size + 1))
+            arrays = tuple(
+                np.ascontiguousarray(a)
+                for a in (
+                    gr.cx, gr.cy, gr.rho, gr.dir, gr.cut, gr.cut_ext, gr.block_c, gr.block_h,
+                    gr.e_src.astype(np.intp), gr.e_dep, gr.e_len, gr.e_arr, gr.e_ext,
+                    gr.incoming.astype(np.intp), t_off.astype(np.intp),
+                    gr.t_dst[by_src].astype(np.intp), gr.t_w[by_src],
+                )
+            )  # fmt: skip
+            self._kernel_graphs[key] = arrays
+        return arrays
 
     def _direct(
         self,

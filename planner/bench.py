@@ -404,8 +404,10 @@ def run_case(
 
 
 def environment() -> dict[str, Any]:
-    """Python / numpy / scipy versions and the machine."""
+    """Python / numpy / scipy versions, the ETA backend (numba or numpy) and the machine."""
     import scipy
+
+    from planner import _compiled
 
     cpu = platform.processor() or platform.machine()
     try:
@@ -425,6 +427,7 @@ def environment() -> dict[str, Any]:
         "python": platform.python_version(),
         "numpy": np.__version__,
         "scipy": scipy.__version__,
+        "eta_backend": _compiled.BACKEND,
         "cpu": cpu,
         "cores": cores,
         "platform": platform.platform(),
