@@ -34,25 +34,31 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
 
-def assign(r: F64) -> I64:
+def assign(r: F64, *, validate: bool = True) -> I64:
     """(N,) column assigned to each row of reward matrix `r` (N, K), -1 for none.
 
     Maximises sum r_ij x_ij over matchings, never using a -inf entry.
+    `validate=False` skips the entry checks (float, 2-D, no NaN, no +inf) for a
+    matrix the caller built itself (the planner, several times a step).
     """
-    m = validate_matrix("reward", r)
-    if (m == np.inf).any():
-        raise MatrixError("reward: contains +inf")
+    if validate:
+        m = validate_matrix("reward", r)
+        if (m == np.inf).any():
+            raise MatrixError("reward: contains +inf")
+    else:
+        m = r
     n, k = m.shape
     out = np.full(n, -1, dtype=np.int64)
     if n == 0 or k == 0:
         return out
     feasible = np.isfinite(m)
-    if not feasible.any():
-        return out
     vals = m[feasible]
-    spread = float(vals.max() - vals.min()) + float(np.abs(vals).max()) + 1.0
+    if vals.size == 0:
+        return out
+    lo, hi = float(vals.min()), float(vals.max())
+    spread = (hi - lo) + max(abs(lo), abs(hi)) + 1.0
     # One infeasible pair must cost more than any difference in feasible totals.
-    sentinel = float(vals.min()) - spread * (min(n, k) + 1)
+    sentinel = lo - spread * (min(n, k) + 1)
     work = np.where(feasible, m, sentinel)
     rows, cols = linear_sum_assignment(work, maximize=True)
     ok = feasible[rows, cols]

@@ -49,6 +49,16 @@ def next_targets(order: I64, taken: NDArray[np.bool_]) -> I64:
     return np.asarray(order[np.arange(k), first], dtype=np.int64)
 
 
+def next_headings(targets_xy: F64, order: I64, taken: NDArray[np.bool_]) -> F64:
+    """(K,) heading at each target towards `next_targets(order, taken)`, radians.
+
+    Needs K >= 2 (every target has a next one); it is `exit_headings` for every vehicle.
+    """
+    xy = np.asarray(targets_xy, dtype=np.float64).reshape(-1, 2)
+    nxt = next_targets(order, taken)
+    return np.asarray(np.arctan2(xy[nxt, 1] - xy[:, 1], xy[nxt, 0] - xy[:, 0]), dtype=np.float64)
+
+
 def exit_headings(targets_xy: F64, order: I64, taken: NDArray[np.bool_], vehicles_xy: F64) -> F64:
     """(N, K) goal headings at each target for each vehicle, radians.
 

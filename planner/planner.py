@@ -53,16 +53,15 @@ from numpy.typing import NDArray
 from planner import rules as R
 from planner.assign import assign, assign_rounds
 from planner.errors import PlannerError
-from planner.exits import distance_order, exit_headings
+from planner.exits import distance_order, exit_headings, next_headings
 from planner.reward import (
     OBJECTIVES,
+    RewardModel,
     eta_max_s,
     greedy_choice,
     greedy_scores,
-    reward_matrix,
 )
-from planner.units import min_turn_radius_m
-from planner.world import Region, World
+from planner.world import Region, Snapshot, World, WorldArrays
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -322,30 +321,14 @@ class _Memory:
     """(target id, goal x, goal y, goal heading) the path was built for."""
 
 
-@dataclass(frozen=True)
-class _Snapshot:
-    """The arrays of one step (alive vehicles x active targets)."""
-
-    vid: I64
-    x: F64
-    y: F64
-    th: F64
-    v: F64
-    rmin: F64
-    tid: I64
-    txy: F64
-    trad: F64
-    info: F64
-    tau: F64
-    t_last: F64
-    appears: F64
-    tvx: F64
-    tvy: F64
-    zones: F64
-
-
 class Planner:
-    """Stateful online planner; `step(world)` every planning period and on events."""
+    """Stateful online planner; `step(world)` every planning period and on events.
+
+    What does not change between periods is kept, keyed on what it depends on:
+    the target columns and R_min (planner.world.WorldArrays), the id -> row and
+    column maps, the target distance order and the exit headings (the order
+    and which targets are taken), the visit-matrix indices.
+    """
 
     def __init__(
         self,
@@ -358,15 +341,27 @@ class Planner:
         self._oracle_given = oracle
         self._oracle: PathOracle | None = oracle
         self._clock = clock
+        self._arrays = WorldArrays()
         self._mem: dict[int, _Memory] = {}
+        self._fleet_key: tuple[int, ...] | None = None
+        self._targets_seen: int | None = None
         self._known_targets: set[int] | None = None
+        self._rows_key: tuple[int, ...] | None = None
+        self._rows: dict[int, int] = {}
+        self._cols_key: tuple[int, ...] | None = None
+        self._cols: dict[int, int] = {}
         self._vrow: dict[int, int] = {}
         self._tcol: dict[int, int] = {}
         self._visit_mat = np.full((0, 0), np.nan)
-        self._index_key: tuple[bytes, bytes] | None = None
+        self._index_key: tuple[tuple[int, ...], tuple[int, ...]] | None = None
         self._index: tuple[I64, I64] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+        self._index_is_identity = True
+        self._order_version: int | None = None
         self._order_key: bytes | None = None
         self._order: I64 = np.zeros((0, 0), dtype=np.int64)
+        self._order_gen = 0
+        self._heading_key: tuple[int, bytes, int] | None = None
+        self._heading: F64 = np.zeros((0, 0))
         self._pingpong = R.EMPTY_PINGPONG
         self._locks: list[R.Lock] = []
 
@@ -382,47 +377,22 @@ class Planner:
         clock = self._clock
         marks = [clock()]
         events: list[str] = []
-        snap = self._snapshot(world)
+        snap = self._arrays.snapshot(world)
         t = float(world.t_s)
         self._track_fleet(snap, events)
-        inside = self._track_visits(snap, t, events)
+        self._track_visits(snap, t, events)
+        prev_col = self._prev_cols(snap)
         marks.append(clock())
 
-        eta, goal_th, goals = self._etas(snap, world.region)
+        eta, goal_th, goals = self._etas(snap, world.region, prev_col)
         marks.append(clock())
 
         n, k = eta.shape
         cfg = self.config
-        prev_col = self._prev_cols(snap)
-        recent = self._recent_matrix(snap, t)
-        emax = eta_max_s(world.region.width_m, world.region.height_m, snap.v)
-        rows = {int(v): i for i, v in enumerate(snap.vid)}
-        cols = {int(j): c for c, j in enumerate(snap.tid)}
-        self._locks = [lk for lk in self._locks if lk.until_s > t]
-
-        revisit = cfg.revisit_penalty == "always" or (
-            cfg.revisit_penalty == "auto" and n < k and cfg.objective in ("paper", "gain")
-        )
-
-        def rmat(t_eval: float, t_last: F64, sel: I64 | None = None) -> F64:
-            e = eta if sel is None else eta[sel]
-            return reward_matrix(
-                cfg.objective,
-                e,
-                info=snap.info,
-                tau_s=snap.tau,
-                t_last_s=t_last,
-                appears_s=snap.appears,
-                t_s=t_eval,
-                eta_max=emax if sel is None else emax[sel],
-                prev_col=prev_col if sel is None else prev_col[sel],
-                recent=recent if sel is None else recent[sel],
-                switch_weight=cfg.switch_penalty,
-                revisit=revisit,
-                eta_floor_s=cfg.eta_floor_s,
-            )
-
+        if self._locks:
+            self._locks = [lk for lk in self._locks if lk.until_s > t]
         greedy = cfg.objective == "greedy"
+        model: RewardModel | None = None
         rew = np.zeros((n, k))
         if k and n:
             if greedy:
@@ -435,7 +405,23 @@ class Planner:
                     eta_floor_s=cfg.eta_floor_s,
                 )
             else:
-                rew = R.apply_locks(rmat(t, snap.t_last), rows, cols, self._locks)
+                revisit = cfg.revisit_penalty == "always" or (
+                    cfg.revisit_penalty == "auto" and n < k and cfg.objective in ("paper", "gain")
+                )
+                model = RewardModel(
+                    cfg.objective,
+                    eta,
+                    info=snap.info,
+                    tau_s=snap.tau,
+                    appears_s=snap.appears,
+                    eta_max=eta_max_s(world.region.width_m, world.region.height_m, snap.v),
+                    prev_col=prev_col,
+                    recent=self._recent_matrix(snap, t) if revisit else None,
+                    switch_weight=cfg.switch_penalty,
+                    revisit=revisit,
+                    eta_floor_s=cfg.eta_floor_s,
+                )
+                rew = self._locked(model.matrix(t, snap.t_last), snap)
         marks.append(clock())
 
         if not (k and n):
@@ -443,15 +429,15 @@ class Planner:
         elif greedy:
             choice = greedy_choice(rew)
         else:
-            choice = assign(rew)
+            choice = assign(rew, validate=False)
         marks.append(clock())
 
-        if k and n and not greedy:
-            choice = self._rule2(choice, prev_col, rew, rmat, t, rows, cols, snap.t_last)
+        if model is not None:
+            choice = self._rule2(choice, prev_col, rew, model, t, snap)
             choice = self._rule3(choice, prev_col, rew, snap, t, events)
             if cfg.backup_rounds and (choice < 0).any():
-                choice = self._backups(choice, eta, snap, t, rmat)
-        hold = self._holds(choice, snap, t, inside)
+                choice = self._backups(choice, eta, snap, t, model)
+        hold = self._holds(choice, snap, t)
         marks.append(clock())
 
         decisions = self._decide(choice, hold, goal_th, goals, snap, t)
@@ -463,92 +449,52 @@ class Planner:
 
     # -- world ---------------------------------------------------------------------------
 
-    @staticmethod
-    def _snapshot(world: World) -> _Snapshot:
-        vs = world.alive_vehicles()
-        ts = world.active_targets()
-        nan = math.nan
-        # One pass per kind; R_min is computed in one vectorised call, not per vehicle.
-        va = np.array(
-            [(v.id, v.x_m, v.y_m, v.theta_rad, v.speed_mps, v.max_bank_deg) for v in vs],
-            dtype=np.float64,
-        ).reshape(-1, 6)
-        tr = [v.turn_radius_m for v in vs]
-        rmin = min_turn_radius_m(va[:, 4], va[:, 5]) if vs else np.zeros(0)
-        if any(r is not None for r in tr):
-            rmin = np.array([rm if r is None else r for r, rm in zip(tr, rmin, strict=True)])
-        ta = np.array(
-            [
-                (
-                    x.id, x.x_m, x.y_m, x.radius_m, x.info, x.tau_s,
-                    nan if x.last_visit_s is None else x.last_visit_s,
-                    x.appears_s, x.speed_mps, x.theta_rad,
-                )
-                for x in ts
-            ],
-            dtype=np.float64,
-        ).reshape(-1, 10)  # fmt: skip
-        return _Snapshot(
-            vid=va[:, 0].astype(np.int64),
-            x=va[:, 1].copy(),
-            y=va[:, 2].copy(),
-            th=va[:, 3].copy(),
-            v=va[:, 4].copy(),
-            rmin=np.asarray(rmin, dtype=np.float64),
-            tid=ta[:, 0].astype(np.int64),
-            txy=ta[:, 1:3].copy(),
-            trad=ta[:, 3].copy(),
-            info=ta[:, 4].copy(),
-            tau=ta[:, 5].copy(),
-            t_last=ta[:, 6].copy(),
-            appears=ta[:, 7].copy(),
-            tvx=ta[:, 8] * np.cos(ta[:, 9]),
-            tvy=ta[:, 8] * np.sin(ta[:, 9]),
-            zones=world.zone_array,
-        )
+    def _track_fleet(self, snap: Snapshot, events: list[str]) -> None:
+        if snap.vids != self._fleet_key:
+            alive = set(snap.vids)
+            for vid in sorted(set(self._mem) - alive):
+                events.append(f"lost {vid}")
+                del self._mem[vid]
+                self._locks = [lk for lk in self._locks if lk.vehicle_id != vid]
+            for vid in alive:
+                self._mem.setdefault(vid, _Memory())
+            self._fleet_key = snap.vids
+        if snap.targets_version != self._targets_seen:
+            active = set(snap.tids)
+            if self._known_targets is not None:
+                events.extend(f"popup {j}" for j in sorted(active - self._known_targets))
+            self._known_targets = (
+                active if self._known_targets is None else self._known_targets | active
+            )
+            self._targets_seen = snap.targets_version
 
-    def _track_fleet(self, snap: _Snapshot, events: list[str]) -> None:
-        alive = {int(v) for v in snap.vid}
-        for vid in sorted(set(self._mem) - alive):
-            events.append(f"lost {vid}")
-            del self._mem[vid]
-            self._locks = [lk for lk in self._locks if lk.vehicle_id != vid]
-        for vid in alive:
-            self._mem.setdefault(vid, _Memory())
-        active = {int(j) for j in snap.tid}
-        if self._known_targets is not None:
-            events.extend(f"popup {j}" for j in sorted(active - self._known_targets))
-        self._known_targets = (
-            active if self._known_targets is None else self._known_targets | active
-        )
-
-    def _track_visits(self, snap: _Snapshot, t: float, events: list[str]) -> NDArray[np.bool_]:
+    def _track_visits(self, snap: Snapshot, t: float, events: list[str]) -> None:
         """Who is inside which target now; updates exits, per-vehicle visit times, t_last."""
-        n, k = snap.vid.size, snap.tid.size
+        n, k = len(snap.vids), len(snap.tids)
         if n == 0 or k == 0:
-            for vid in snap.vid:
-                m = self._mem[int(vid)]
+            for vid in snap.vids:
+                m = self._mem[vid]
                 if m.inside >= 0:
                     m.inside, m.exit_s = -1, t
-            return np.zeros((n, k), dtype=bool)
+            return
         d = np.hypot(snap.x[:, None] - snap.txy[None, :, 0], snap.y[:, None] - snap.txy[None, :, 1])
         inside = d <= snap.trad[None, :]
-        # A visit refreshes the target now (the world's last_visit_s may lag a step).
-        seen = inside.any(axis=0)
-        snap.t_last[seen] = t
-        self._store_visits(snap, inside, t)
-        any_in = np.asarray(inside.any(axis=1), dtype=bool)
-        first = np.argmax(inside, axis=1)
-        for i, vid in enumerate(snap.vid.tolist()):
+        ii, jj = np.nonzero(inside)
+        first: dict[int, int] = {}
+        if ii.size:
+            # A visit refreshes the target now (the world's last_visit_s may lag a step).
+            snap.t_last[jj] = t
+            rows, cols = self._indices(snap)
+            self._visit_mat[rows[ii], cols[jj]] = t
+            for i, j in zip(ii.tolist(), jj.tolist(), strict=True):
+                first.setdefault(i, j)  # row-major: the first is the lowest column
+        tcol = self._col_map(snap)
+        for i, vid in enumerate(snap.vids):
             m = self._mem[vid]
             now = -1
-            if any_in[i]:
-                col_assigned = self._tcol_of(snap, m.target)
-                now = (
-                    m.target
-                    if col_assigned is not None and inside[i, col_assigned]
-                    else int(snap.tid[first[i]])
-                )
+            if i in first:
+                c = tcol.get(m.target) if m.target >= 0 else None
+                now = m.target if c is not None and inside[i, c] else snap.tids[first[i]]
             if now != m.inside:
                 if m.inside >= 0:
                     m.recent, m.exit_s = m.inside, t
@@ -561,23 +507,29 @@ class Planner:
                         if not (lk.vehicle_id == vid and lk.target_id == now)
                     ]
                 m.inside = now
-        return inside
 
-    @staticmethod
-    def _tcol_of(snap: _Snapshot, target_id: int) -> int | None:
-        if target_id < 0:
-            return None
-        hit = np.flatnonzero(snap.tid == target_id)
-        return int(hit[0]) if hit.size else None
+    def _row_map(self, snap: Snapshot) -> dict[int, int]:
+        """Vehicle id -> row (cached while the fleet is the same)."""
+        if snap.vids != self._rows_key:
+            self._rows = {v: i for i, v in enumerate(snap.vids)}
+            self._rows_key = snap.vids
+        return self._rows
 
-    def _indices(self, snap: _Snapshot) -> tuple[I64, I64]:
+    def _col_map(self, snap: Snapshot) -> dict[int, int]:
+        """Target id -> column (cached while the active targets are the same)."""
+        if snap.tids != self._cols_key:
+            self._cols = {j: c for c, j in enumerate(snap.tids)}
+            self._cols_key = snap.tids
+        return self._cols
+
+    def _indices(self, snap: Snapshot) -> tuple[I64, I64]:
         """Rows/cols of the persistent per-vehicle visit matrix for this snapshot (cached)."""
-        key = (snap.vid.tobytes(), snap.tid.tobytes())
+        key = (snap.vids, snap.tids)
         if key == self._index_key:
             return self._index
-        for vid in snap.vid.tolist():
+        for vid in snap.vids:
             self._vrow.setdefault(vid, len(self._vrow))
-        for tid in snap.tid.tolist():
+        for tid in snap.tids:
             self._tcol.setdefault(tid, len(self._tcol))
         r, c = len(self._vrow), len(self._tcol)
         if self._visit_mat.shape != (r, c):
@@ -585,48 +537,55 @@ class Planner:
             a, b = self._visit_mat.shape
             grown[:a, :b] = self._visit_mat
             self._visit_mat = grown
-        rows = np.fromiter((self._vrow[v] for v in snap.vid.tolist()), np.int64, snap.vid.size)
-        cols = np.fromiter((self._tcol[j] for j in snap.tid.tolist()), np.int64, snap.tid.size)
+        rows = np.array([self._vrow[v] for v in snap.vids], dtype=np.int64)
+        cols = np.array([self._tcol[j] for j in snap.tids], dtype=np.int64)
         self._index_key, self._index = key, (rows, cols)
+        self._index_is_identity = bool(
+            (r, c) == (rows.size, cols.size)
+            and (rows == np.arange(r)).all()
+            and (cols == np.arange(c)).all()
+        )
         return rows, cols
 
-    def _store_visits(self, snap: _Snapshot, inside: NDArray[np.bool_], t: float) -> None:
-        rows, cols = self._indices(snap)
-        ii, jj = np.nonzero(inside)
-        self._visit_mat[rows[ii], cols[jj]] = t
-
-    def _recent_matrix(self, snap: _Snapshot, t: float) -> NDArray[np.bool_]:
+    def _recent_matrix(self, snap: Snapshot, t: float) -> NDArray[np.bool_]:
         """(N, K) True where the same vehicle visited the target less than tau_j ago."""
         rows, cols = self._indices(snap)
-        vt = self._visit_mat[np.ix_(rows, cols)]
+        vt = self._visit_mat if self._index_is_identity else self._visit_mat[np.ix_(rows, cols)]
         with np.errstate(invalid="ignore"):
             return np.asarray((t - vt) < snap.tau[None, :])
 
-    def _prev_cols(self, snap: _Snapshot) -> I64:
-        col = {int(j): c for c, j in enumerate(snap.tid)}
-        return np.fromiter(
-            (col.get(self._mem[v].target, -1) for v in snap.vid.tolist()), np.int64, snap.vid.size
-        )
+    def _prev_cols(self, snap: Snapshot) -> I64:
+        """(N,) column of each vehicle's current assignment, -1 none."""
+        col = self._col_map(snap)
+        mem = self._mem
+        return np.array([col.get(mem[v].target, -1) for v in snap.vids], dtype=np.int64)
+
+    def _locked(self, r: F64, snap: Snapshot) -> F64:
+        """Rule 3's locks applied to a reward matrix (the matrix itself when there are none)."""
+        if not self._locks:
+            return r
+        return R.apply_locks(r, self._row_map(snap), self._col_map(snap), self._locks)
 
     # -- ETAs ----------------------------------------------------------------------------
 
-    def _etas(self, snap: _Snapshot, region: Region) -> tuple[F64, F64, F64]:
+    def _etas(self, snap: Snapshot, region: Region, prev: I64) -> tuple[F64, F64, F64]:
         """(ETA (N, K) s, goal headings (N, K), goals (K, 2)): where each target is aimed at."""
-        n, k = snap.vid.size, snap.tid.size
+        n, k = len(snap.vids), len(snap.tids)
         if n == 0 or k == 0:
             return np.zeros((n, k)), np.zeros((n, k)), snap.txy
-        key = snap.txy.tobytes()
-        if key != self._order_key:
-            self._order = distance_order(snap.txy)
-            self._order_key = key
+        if snap.targets_version != self._order_version:
+            key = snap.txy.tobytes()
+            if key != self._order_key:
+                self._order = distance_order(snap.txy)
+                self._order_key = key
+                self._order_gen += 1
+            self._order_version = snap.targets_version
         taken = np.zeros(k, dtype=bool)
-        prev = self._prev_cols(snap)
         taken[prev[prev >= 0]] = True
-        vxy = np.stack([snap.x, snap.y], axis=1)
-        starts = np.stack([snap.x, snap.y, snap.th], axis=1)
+        vxy = snap.starts[:, :2]
         speed = np.maximum(snap.v, 1e-9)[:, None]
-        goal_th = exit_headings(snap.txy, self._order, taken, vxy)
-        eta = self.oracle.lengths(starts, snap.rmin, snap.txy, goal_th, snap.zones) / speed
+        goal_th = self._exit_headings(snap, taken)
+        eta = self.oracle.lengths(snap.starts, snap.rmin, snap.txy, goal_th, snap.zones) / speed
         goals = snap.txy
         moving = (snap.tvx != 0.0) | (snap.tvy != 0.0)
         if self.config.intercept and moving.any():
@@ -634,7 +593,7 @@ class Planner:
             lead = np.where(moving & np.isfinite(first), first, 0.0)
             pred = predict_positions(snap.txy, snap.tvx, snap.tvy, lead, region)
             th2 = exit_headings(pred, self._order, taken, vxy)
-            eta2 = self.oracle.lengths(starts, snap.rmin, pred, th2, snap.zones) / speed
+            eta2 = self.oracle.lengths(snap.starts, snap.rmin, pred, th2, snap.zones) / speed
             # Keep the current position where the predicted point cannot be reached at all.
             use = (lead > 0.0) & np.isfinite(eta2).any(axis=0)
             eta = np.where(use[None, :], eta2, eta)
@@ -642,53 +601,59 @@ class Planner:
             goals = np.where(use[:, None], pred, snap.txy)
         return np.asarray(eta, dtype=np.float64), goal_th, goals
 
+    def _exit_headings(self, snap: Snapshot, taken: NDArray[np.bool_]) -> F64:
+        """`exit_headings` for the current targets, kept while the order and `taken` hold.
+
+        With two targets or more the heading at a target does not depend on the vehicle.
+        """
+        n = len(snap.vids)
+        if len(snap.tids) < 2:
+            return exit_headings(snap.txy, self._order, taken, snap.starts[:, :2])
+        key = (self._order_gen, taken.tobytes(), n)
+        if key != self._heading_key:
+            th = next_headings(snap.txy, self._order, taken)
+            self._heading = np.repeat(th[None, :], n, axis=0)
+            self._heading_key = key
+        return self._heading
+
     # -- rules -----------------------------------------------------------------------------
 
     def _rule2(
-        self,
-        choice: I64,
-        prev_col: I64,
-        rew: F64,
-        rmat: Callable[[float, F64], F64],
-        t: float,
-        rows: Mapping[int, int],
-        cols: Mapping[int, int],
-        t_last: F64,
+        self, choice: I64, prev_col: I64, rew: F64, model: RewardModel, t: float, snap: Snapshot
     ) -> I64:
         rs = self.config.rules
         if not rs.rule2:
             return choice
-        n = choice.size
-        ok_prev = prev_col >= 0
-        keepable = np.zeros(n, dtype=bool)
-        keepable[ok_prev] = np.isfinite(rew[np.flatnonzero(ok_prev), prev_col[ok_prev]])
-        prev = np.where(keepable, prev_col, -1)
-        if not ((prev >= 0) & (choice != prev)).any():
+        # A vehicle can keep its current target only where that pair is still feasible.
+        prev = [
+            p if p >= 0 and math.isfinite(rew[i, p]) else -1
+            for i, p in enumerate(prev_col.tolist())
+        ]
+        if all(p < 0 or c == p for p, c in zip(prev, choice.tolist(), strict=True)):
             return choice
-        long_r = R.apply_locks(rmat(t + rs.horizon_s, t_last), rows, cols, self._locks)
-        long = assign(long_r)
-        return R.rule2_confirm(prev, choice, long)
+        long = assign(
+            self._locked(model.matrix(t + rs.horizon_s, snap.t_last), snap), validate=False
+        )
+        return R.rule2_confirm(np.array(prev, dtype=np.int64), choice, long)
 
     def _rule3(
         self,
         choice: I64,
         prev_col: I64,
         rew: F64,
-        snap: _Snapshot,
+        snap: Snapshot,
         t: float,
         events: list[str],
     ) -> I64:
         rs = self.config.rules
         if not rs.rule3:
             return choice
-        ids = snap.vid.tolist()
-        tids = snap.tid.tolist()
-        prev_map = {
-            v: (tids[c] if c >= 0 else -1) for v, c in zip(ids, prev_col.tolist(), strict=True)
-        }
-        new_map = {
-            v: (tids[c] if c >= 0 else -1) for v, c in zip(ids, choice.tolist(), strict=True)
-        }
+        prev_l, new_l = prev_col.tolist(), choice.tolist()
+        if prev_l == new_l:
+            return choice  # nothing changed: no swap, every count survives
+        ids, tids = snap.vids, snap.tids
+        prev_map = {v: (tids[c] if c >= 0 else -1) for v, c in zip(ids, prev_l, strict=True)}
+        new_map = {v: (tids[c] if c >= 0 else -1) for v, c in zip(ids, new_l, strict=True)}
         self._pingpong, hits = R.rule3_update(self._pingpong, prev_map, new_map, rs.pingpong_swaps)
         out = choice.copy()
         for (a, b), tg in hits:
@@ -704,93 +669,134 @@ class Planner:
             events.append(f"pingpong {a},{b}")
         return out
 
-    def _backups(
-        self, choice: I64, eta: F64, snap: _Snapshot, t: float, rmat: Callable[..., F64]
-    ) -> I64:
+    def _backups(self, choice: I64, eta: F64, snap: Snapshot, t: float, model: RewardModel) -> I64:
         """N > K: further rounds for unassigned vehicles, targets re-priced after their cover."""
 
         def backup(free: I64, current: I64) -> F64:
-            k = snap.tid.size
+            k = len(snap.tids)
             cover = np.full(k, np.inf)
             got = np.flatnonzero(current >= 0)
             np.minimum.at(cover, current[got], eta[got, current[got]])
             t_last = np.where(np.isfinite(cover), t + cover, snap.t_last)
-            return rmat(t, t_last, free)
+            return model.select(free).matrix(t, t_last)
 
-        return assign_rounds(_fixed(choice, snap.tid.size), backup)
+        return assign_rounds(_fixed(choice, len(snap.tids)), backup)
 
-    def _holds(self, choice: I64, snap: _Snapshot, t: float, inside: NDArray[np.bool_]) -> F64:
+    def _holds(self, choice: I64, snap: Snapshot, t: float) -> F64:
+        """(N,) seconds of heading hold due under rules 1 and 4 (0 = none)."""
         rs = self.config.rules
         n = choice.size
         hold = np.zeros(n)
         if n == 0 or not (rs.rule1 or rs.rule4):
             return hold
-        tids = snap.tid
-        assigned = np.where(choice >= 0, tids[np.maximum(choice, 0)] if tids.size else -1, -1)
-        mems = [self._mem[v] for v in snap.vid.tolist()]
-        recent = np.fromiter((m.recent for m in mems), np.int64, n)
-        in_recent = np.fromiter((m.inside >= 0 and m.inside == m.recent for m in mems), bool, n)
-        since = np.fromiter((t - m.exit_s for m in mems), np.float64, n)
+        # Both rules hold only a vehicle assigned to the target it is in or last left.
+        tids, mem = snap.tids, self._mem
+        cand = [
+            i
+            for i, (vid, c) in enumerate(zip(snap.vids, choice.tolist(), strict=True))
+            if c >= 0 and tids[c] >= 0 and mem[vid].recent == tids[c]
+        ]
+        if not cand:
+            return hold
+        idx = np.array(cand, dtype=np.int64)
+        mems = [mem[snap.vids[i]] for i in cand]
+        assigned = np.array([m.recent for m in mems], dtype=np.int64)
+        in_recent = np.array([m.inside >= 0 and m.inside == m.recent for m in mems], dtype=bool)
+        since = np.array([t - m.exit_s for m in mems], dtype=np.float64)
+        sub = np.zeros(idx.size)
         if rs.rule1:
-            hold = np.maximum(
-                hold,
+            sub = np.maximum(
+                sub,
                 R.rule1_hold_s(
-                    assigned, recent, in_recent, since, snap.v, snap.rmin, rs.hold_turn_radii
+                    assigned,
+                    assigned,
+                    in_recent,
+                    since,
+                    snap.v[idx],
+                    snap.rmin[idx],
+                    rs.hold_turn_radii,
                 ),
             )
         if rs.rule4:
-            hold = np.maximum(
-                hold, R.rule4_hold_s(assigned, recent, in_recent, since, rs.reentry_s)
+            sub = np.maximum(
+                sub, R.rule4_hold_s(assigned, assigned, in_recent, since, rs.reentry_s)
             )
+        hold[idx] = sub
         return hold
 
     # -- decisions --------------------------------------------------------------------------
 
     def _decide(
-        self, choice: I64, hold: F64, goal_th: F64, goals: F64, snap: _Snapshot, t: float
+        self, choice: I64, hold: F64, goal_th: F64, goals: F64, snap: Snapshot, t: float
     ) -> tuple[Decision, ...]:
         n = choice.size
-        held = np.array([self._mem[v].hold_course for v in snap.vid.tolist()], dtype=object)
-        course_hold = np.fromiter(
-            (snap.th[i] if held[i] is None else float(held[i]) for i in range(n)), np.float64, n
-        )
-        safe = np.zeros(n, dtype=bool)
-        h = np.flatnonzero((hold > 0.0) & (choice >= 0))
-        if h.size:
-            safe[h] = R.hold_is_safe(
-                snap.x[h], snap.y[h], course_hold[h], snap.v[h], hold[h], snap.rmin[h], snap.zones
+        mems = [self._mem[v] for v in snap.vids]
+        cl, hl = choice.tolist(), hold.tolist()
+        xs, ys, ths = snap.x.tolist(), snap.y.tolist(), snap.th.tolist()
+        vs, rs = snap.v.tolist(), snap.rmin.tolist()
+        course_hold = [
+            ths[i] if m.hold_course is None else float(m.hold_course) for i, m in enumerate(mems)
+        ]
+        safe = [False] * n
+        h = [i for i in range(n) if hl[i] > 0.0 and cl[i] >= 0]
+        if h:
+            hi = np.array(h, dtype=np.int64)
+            ok = R.hold_is_safe(
+                snap.x[hi],
+                snap.y[hi],
+                np.array([course_hold[i] for i in h], dtype=np.float64),
+                snap.v[hi],
+                hold[hi],
+                snap.rmin[hi],
+                snap.zones,
             )
+            for i, s in zip(h, ok.tolist(), strict=True):
+                safe[i] = s
+        # The goal (x, y, heading) at each vehicle's chosen column, in one gather.
+        gxy: list[list[float]] = []
+        gth: list[float] = []
+        if n and len(snap.tids):
+            c0 = np.maximum(choice, 0)
+            gxy = goals[c0].tolist()
+            gth = goal_th[np.arange(n), c0].tolist()
         out: list[Decision] = []
-        for i, vid in enumerate(snap.vid.tolist()):
-            m = self._mem[vid]
-            c = int(choice[i])
-            tid = int(snap.tid[c]) if c >= 0 else -1
-            if c >= 0 and hold[i] > 0.0 and safe[i]:
-                m.hold_course = float(course_hold[i])
+        for i, vid in enumerate(snap.vids):
+            m = mems[i]
+            c = cl[i]
+            tid = snap.tids[c] if c >= 0 else -1
+            if c >= 0 and hl[i] > 0.0 and safe[i]:
+                m.hold_course = course_hold[i]
                 m.target = tid
-                out.append(Decision(vid, tid, None, float(course_hold[i]), "hold"))
+                out.append(Decision(vid, tid, None, course_hold[i], "hold"))
                 continue
             m.hold_course = None
+            pose = (xs[i], ys[i], ths[i])
             if c >= 0:
-                path = self._target_path(m, i, c, goal_th, goals, snap, t)
+                goal = (gxy[i][0], gxy[i][1], gth[i])
+                path = self._target_path(m, pose, vs[i], rs[i], tid, goal, snap, c, t)
                 if path is not None and m.track is not None:
                     m.target = tid
-                    course = m.track.course(t, float(snap.v[i]))
+                    course = m.track.course(t, vs[i])
                     out.append(Decision(vid, tid, path, course, "target"))
                     continue
             m.target = -1
-            out.append(self._fallback(m, i, snap, t))
+            out.append(self._fallback(m, vid, pose, vs[i], rs[i], snap.zones, t))
         return tuple(out)
 
     def _target_path(
-        self, m: _Memory, i: int, c: int, goal_th: F64, goals: F64, snap: _Snapshot, t: float
+        self,
+        m: _Memory,
+        pose: tuple[float, float, float],
+        v: float,
+        r: float,
+        tid: int,
+        goal: tuple[float, float, float],
+        snap: Snapshot,
+        c: int,
+        t: float,
     ) -> Any:
-        """The safe path to target column c: the previous one if still right, else a new one."""
-        gx, gy = float(goals[c, 0]), float(goals[c, 1])
-        gth = float(goal_th[i, c])
-        tid = int(snap.tid[c])
-        r = float(snap.rmin[i])
-        v = float(snap.v[i])
+        """The safe path to target `tid` (column c): the previous one if still right, else new."""
+        gx, gy, gth = goal
         if m.track is not None and m.path_key is not None and m.path_key[0] == tid:
             _, kx, ky, kth = m.path_key
             # The old path still serves while its end is well inside the target's disk (a
@@ -801,31 +807,36 @@ class Planner:
                 and abs(math.remainder(kth - gth, 2 * math.pi)) < 0.05
             )
             # Reuse only while the vehicle is within R_min / 4 of where the path expects it.
-            if same_goal and m.track.on_track(t, float(snap.x[i]), float(snap.y[i]), v, 0.25 * r):
+            if same_goal and m.track.on_track(t, pose[0], pose[1], v, 0.25 * r):
                 return m.track.path
-        pose = (float(snap.x[i]), float(snap.y[i]), float(snap.th[i]))
         path = self.oracle.path(pose, r, (gx, gy), gth, snap.zones)
         if path is None or not _clear(path, snap.zones):
             return None
         m.track, m.path_key = _Track.of(path, t, v), (tid, gx, gy, gth)
         return path
 
-    def _fallback(self, m: _Memory, i: int, snap: _Snapshot, t: float) -> Decision:
+    def _fallback(
+        self,
+        m: _Memory,
+        vid: int,
+        pose: tuple[float, float, float],
+        v: float,
+        r_min: float,
+        zones: F64,
+        t: float,
+    ) -> Decision:
         """No target path: safe loiter, else the previous safe path, else escape."""
-        vid = int(snap.vid[i])
-        pose = (float(snap.x[i]), float(snap.y[i]), float(snap.th[i]))
-        v = float(snap.v[i])
-        tol = 0.25 * float(snap.rmin[i])
+        tol = 0.25 * r_min
         tr = m.track
         if tr is not None and m.path_key is None and tr.on_track(t, pose[0], pose[1], v, tol):
             return Decision(vid, None, tr.path, tr.course(t, v), "loiter")  # keep circling
-        loiter = self.oracle.loiter(pose, float(snap.rmin[i]), snap.zones)
+        loiter = self.oracle.loiter(pose, r_min, zones)
         if loiter is not None:
             m.track, m.path_key = _Track.of(loiter, t, v), None
             return Decision(vid, None, loiter, m.track.course(t, v), "loiter")
         if tr is not None and tr.remaining(t, v):
             return Decision(vid, None, tr.path, tr.course(t, v), "previous")
-        return Decision(vid, None, None, _escape_course(pose, snap.zones), "escape")
+        return Decision(vid, None, None, _escape_course(pose, zones), "escape")
 
 
 def predict_positions(xy: F64, vx: F64, vy: F64, lead_s: F64, region: Region) -> F64:

@@ -53,7 +53,7 @@ to fly from one corner of the region to the opposite one along its boundary,
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -198,6 +198,127 @@ def switch_penalty(prev_col: I64, k: int, weight: float) -> F64:
     return np.asarray(np.where(change, weight, 0.0), dtype=np.float64)
 
 
+class RewardModel:
+    """The assignment matrix R of eq 15 (maximise) for one ETA matrix, at any t and t_last.
+
+    The planner prices the same ETAs several times a step (now, rule 2's longer
+    horizon, backup rounds with re-priced targets): the inputs are validated and
+    everything that depends only on the ETAs and the penalties (the feasible
+    mask, the revisit term, the divisor or the alpha cost, the switch penalty)
+    is computed once here; `matrix` evaluates the rest. Arguments are those of
+    `reward_matrix`; `recent` may be None when `revisit` is False.
+    """
+
+    def __init__(
+        self,
+        objective: str,
+        eta: F64,
+        *,
+        info: F64,
+        tau_s: F64,
+        appears_s: F64,
+        eta_max: F64,
+        prev_col: I64,
+        recent: B | None,
+        switch_weight: float,
+        revisit: bool = True,
+        eta_floor_s: float = 1.0,
+    ) -> None:
+        if objective not in ("paper", "gain", "rate"):
+            raise MatrixError(
+                f"objective {objective!r} has no reward matrix (use paper, gain or rate)"
+            )
+        e = validate_eta(eta)
+        n, k = e.shape
+        self.objective = objective
+        self.info = _vector("info", info, k)
+        self.tau = _vector("tau_s", tau_s, k)
+        if (self.tau <= 0).any():
+            raise MatrixError("tau_s: time constants must be positive")
+        self.appears = _vector("appears_s", appears_s, k)
+        emax = _vector("eta_max", eta_max, n)
+        rec = None if recent is None else np.asarray(recent, dtype=bool)
+        if rec is not None and rec.shape != (n, k):
+            raise MatrixError(f"recent: expected shape {(n, k)}, got {rec.shape}")
+        if rec is None and revisit:
+            raise MatrixError("recent: needed for the revisit penalty")
+        self._args: dict[str, Any] = {
+            "eta": e, "eta_max": emax, "prev_col": np.asarray(prev_col), "recent": recent,
+            "switch_weight": switch_weight, "revisit": revisit, "eta_floor_s": eta_floor_s,
+        }  # fmt: skip
+        e_rev = revisit_eta(e, rec) if rec is not None and revisit else e
+        self.finite = np.isfinite(e)
+        self.eta0 = np.where(self.finite, e, 0.0)
+        """ETA with 0 for the infeasible pairs (eq 7 is evaluated on it)."""
+        self._neg_info = -self.info[None, :]
+        if objective == "paper":
+            self._paper_eta = np.where(self.finite, e_rev, 0.0)
+            self._cost = alpha(self.info, emax) * self._paper_eta
+        elif objective == "gain":
+            self._cost = alpha(self.info, emax) * np.where(self.finite, e_rev, 0.0)
+        else:
+            self._cost = np.maximum(np.where(self.finite, e_rev, 0.0), eta_floor_s)
+        self.penalty = switch_penalty(prev_col, k, switch_weight)
+
+    def matrix(self, t_s: float, t_last_s: F64) -> F64:
+        """R at time t_s with last visits `t_last_s` (K,) (NaN = never)."""
+        t_last = _vector("t_last_s", t_last_s, self.info.size)
+        if self.objective == "paper":
+            t_lv = np.where(np.isnan(t_last), self.appears, t_last)
+            expo = np.minimum(
+                -(t_s - t_lv[None, :] - self._paper_eta) / self.tau[None, :], _EXP_CAP
+            )
+            ri = np.maximum(self.info[None, :] * np.exp(expo) - self._cost, 0.0)
+        else:
+            gain = self._gain(t_last, t_s)
+            rate = self.objective == "rate"
+            ri = gain / self._cost if rate else np.maximum(gain - self._cost, 0.0)
+        return _normalized_minus(ri, self.finite, self.penalty)
+
+    def select(self, rows: I64) -> RewardModel:
+        """The model of the vehicles `rows` only (eq 14 and the revisit term over them)."""
+        return RewardModel(
+            self.objective,
+            self._args["eta"][rows],
+            info=self.info,
+            tau_s=self.tau,
+            appears_s=self.appears,
+            eta_max=self._args["eta_max"][rows],
+            prev_col=self._args["prev_col"][rows],
+            recent=None if self._args["recent"] is None else self._args["recent"][rows],
+            switch_weight=self._args["switch_weight"],
+            revisit=self._args["revisit"],
+            eta_floor_s=self._args["eta_floor_s"],
+        )
+
+    def _gain(self, t_last: F64, t_s: float) -> F64:
+        """`info_gain` (eq 7 on arrival) with this model's constants."""
+        never = np.isnan(t_last)
+        has_never = bool(never.any())
+        age = t_s + self.eta0 - (np.where(never, 0.0, t_last) if has_never else t_last)[None, :]
+        g = self._neg_info * np.expm1(-np.maximum(age, 0.0) / self.tau[None, :])
+        if has_never:
+            g = np.where(never[None, :], self.info[None, :], g)
+        return np.asarray(g, dtype=np.float64)
+
+
+def _normalized_minus(ri: F64, finite: B, penalty: F64) -> F64:
+    """normalize(where(finite, ri, NEVER)) - penalty, in fewer passes (same arithmetic)."""
+    ok = finite & np.isfinite(ri)
+    vals = ri[ok]
+    if vals.size == 0:
+        return np.asarray(np.where(finite, ri, NEVER) - penalty, dtype=np.float64)
+    lo = float(vals.min())
+    hi = float(vals.max())
+    span = hi - lo
+    out = np.where(ok, ri, lo)
+    out -= lo
+    out *= 2.0 / span if span > 0.0 else 0.0
+    out -= 1.0 if span > 0.0 else 0.0
+    out -= penalty
+    return np.asarray(np.where(ok, out, NEVER), dtype=np.float64)
+
+
 def reward_matrix(
     objective: str,
     eta: F64,
@@ -219,32 +340,22 @@ def reward_matrix(
     `t_last_s` (K,) is NaN for a never-visited target; `recent` (N, K) marks
     targets the same vehicle visited less than tau_j ago; `prev_col` (N,) the
     current assignment column (-1 none). Infeasible pairs come out as NEVER.
+    One evaluation of `RewardModel`.
     """
-    e = validate_eta(eta)
-    n, k = e.shape
-    info_ = _vector("info", info, k)
-    tau = _vector("tau_s", tau_s, k)
-    if (tau <= 0).any():
-        raise MatrixError("tau_s: time constants must be positive")
-    t_last = _vector("t_last_s", t_last_s, k)
-    appears = _vector("appears_s", appears_s, k)
-    emax = _vector("eta_max", eta_max, n)
-    rec = np.asarray(recent, dtype=bool)
-    if rec.shape != (n, k):
-        raise MatrixError(f"recent: expected shape {(n, k)}, got {rec.shape}")
-    a = alpha(info_, emax)
-    e_rev = revisit_eta(e, rec) if revisit else e
-    if objective == "paper":
-        t_lv = np.where(np.isnan(t_last), appears, t_last)
-        ri = paper_ri(e_rev, info_, tau, t_lv, t_s, a)
-    elif objective == "gain":
-        ri = gain_ri(e, info_, tau, t_last, t_s, a, e_rev)
-    elif objective == "rate":
-        ri = rate_ri(e, info_, tau, t_last, t_s, e_rev, eta_floor_s)
-    else:
-        raise MatrixError(f"objective {objective!r} has no reward matrix (use paper, gain or rate)")
-    r = normalize(ri) - switch_penalty(prev_col, k, switch_weight)
-    return np.asarray(r, dtype=np.float64)
+    model = RewardModel(
+        objective,
+        eta,
+        info=info,
+        tau_s=tau_s,
+        appears_s=appears_s,
+        eta_max=eta_max,
+        prev_col=prev_col,
+        recent=recent,
+        switch_weight=switch_weight,
+        revisit=revisit,
+        eta_floor_s=eta_floor_s,
+    )
+    return model.matrix(t_s, t_last_s)
 
 
 def greedy_scores(

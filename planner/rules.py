@@ -36,7 +36,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.errors import PlannerError
-from planner.geometry import segment_point_distance, turning_centres
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -102,7 +101,8 @@ def rule1_hold_s(
     """
     dur = hold_turn_radii * r_min_m / np.maximum(speed_mps, 1e-9)
     same = (assigned >= 0) & (assigned == recent)
-    left = np.where(inside_recent, dur, dur - np.nan_to_num(since_exit_s, nan=np.inf))
+    # fmax: a NaN since_exit_s (never left) leaves no hold.
+    left = np.where(inside_recent, dur, np.fmax(dur - since_exit_s, 0.0))
     return np.asarray(np.where(same, np.maximum(left, 0.0), 0.0), dtype=np.float64)
 
 
@@ -115,8 +115,8 @@ def rule4_hold_s(
     turn back into it yet: it proceeds on its heading for the rest of that time.
     """
     same = (assigned >= 0) & (assigned == recent) & ~inside_recent
-    left = reentry_s - np.nan_to_num(since_exit_s, nan=np.inf)
-    return np.asarray(np.where(same, np.maximum(left, 0.0), 0.0), dtype=np.float64)
+    left = np.fmax(reentry_s - np.asarray(since_exit_s, dtype=np.float64), 0.0)
+    return np.asarray(np.where(same, left, 0.0), dtype=np.float64)
 
 
 def hold_is_safe(
@@ -138,19 +138,25 @@ def hold_is_safe(
     n = np.asarray(x_m).shape[0]
     if z.shape[0] == 0:
         return np.ones(n, dtype=bool)
+    zx, zy, zr = z[None, :, 0], z[None, :, 1], z[None, :, 2]
     length = speed_mps * hold_s
-    bx = x_m + length * np.cos(course_rad)
-    by = y_m + length * np.sin(course_rad)
-    seg = segment_point_distance(
-        x_m[:, None], y_m[:, None], bx[:, None], by[:, None], z[None, :, 0], z[None, :, 1]
-    ) - (z[None, :, 2] + r_min_m[:, None])
-    straight_ok = (seg >= 0.0).all(axis=1)
-    circle_ok = np.zeros(n, dtype=bool)
-    for side in (1.0, -1.0):
-        cx, cy = turning_centres(bx, by, course_rad, r_min_m, side)
-        d = np.hypot(cx[:, None] - z[None, :, 0], cy[:, None] - z[None, :, 1])
-        circle_ok |= (d >= z[None, :, 2] + r_min_m[:, None]).all(axis=1)
-    return np.asarray(straight_ok & circle_ok)
+    cos, sin = np.cos(course_rad), np.sin(course_rad)
+    ux, uy = length * cos, length * sin
+    bx, by = x_m + ux, y_m + uy
+    ux, uy = (bx - x_m)[:, None], (by - y_m)[:, None]
+    # Distance from each zone centre to the straight run A -> B
+    # (planner.geometry.segment_point_distance, inlined: this runs every period).
+    wx, wy = zx - x_m[:, None], zy - y_m[:, None]
+    den = ux * ux + uy * uy
+    u = np.minimum(np.maximum((wx * ux + wy * uy) / np.where(den > 0.0, den, 1.0), 0.0), 1.0)
+    keep = zr + r_min_m[:, None]
+    straight_ok = (np.hypot(wx - u * ux, wy - u * uy) - keep >= 0.0).all(axis=1)
+    # The two turning circles at B (planner.geometry.turning_centres, side +1 then -1).
+    rs, rc = (r_min_m * sin)[:, None], (r_min_m * cos)[:, None]
+    bx, by = bx[:, None], by[:, None]
+    left_ok = (np.hypot(bx - rs - zx, by + rc - zy) >= keep).all(axis=1)
+    right_ok = (np.hypot(bx + rs - zx, by - rc - zy) >= keep).all(axis=1)
+    return np.asarray(straight_ok & (left_ok | right_ok))
 
 
 # --- rule 2: longer horizon ---------------------------------------------------------

@@ -6,6 +6,7 @@ planner.units) inside; compass degrees only at the file/CLI edges.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -133,3 +134,173 @@ class World:
 
     def with_time(self, t_s: float) -> World:
         return replace(self, t_s=t_s)
+
+
+# --- the arrays of one planning step -------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A World as arrays: alive vehicles (rows) x active targets (columns)."""
+
+    vids: tuple[int, ...]
+    """Alive vehicle ids, in the world's order."""
+    vid: NDArray[np.int64]
+    starts: NDArray[np.float64]
+    """(N, 3) poses (x_m, y_m, theta_rad); `x`, `y`, `th` are its columns."""
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    th: NDArray[np.float64]
+    v: NDArray[np.float64]
+    """Speeds, m/s."""
+    rmin: NDArray[np.float64]
+    """Planning turn radii, metres."""
+    tids: tuple[int, ...]
+    """Active target ids, in the world's order."""
+    tid: NDArray[np.int64]
+    txy: NDArray[np.float64]
+    """(K, 2) target centres."""
+    trad: NDArray[np.float64]
+    info: NDArray[np.float64]
+    tau: NDArray[np.float64]
+    t_last: NDArray[np.float64]
+    """Last visit times, NaN = never (a fresh copy: the planner updates it)."""
+    appears: NDArray[np.float64]
+    tvx: NDArray[np.float64]
+    tvy: NDArray[np.float64]
+    zones: NDArray[np.float64]
+    targets_version: int
+    """Changes whenever the active targets, or any of their fields but last_visit_s, change:
+    what is derived from the target columns alone can be cached on it."""
+
+
+_TargetRow = tuple[int, float, float, float, float, float, float, float, float]
+
+
+def _target_row(x: Target) -> _TargetRow:
+    return (x.id, x.x_m, x.y_m, x.radius_m, x.info, x.tau_s, x.appears_s, x.speed_mps,
+            x.theta_rad)  # fmt: skip
+
+
+class WorldArrays:
+    """Turns successive Worlds into Snapshots, re-reading only the objects that changed.
+
+    From one planning period to the next most Target objects are the very same
+    objects (only a visited one is replaced), and the planning turn radius of a
+    vehicle depends only on its speed and bank limit; the target columns are
+    therefore rebuilt only when a target's static fields change or one pops up,
+    and R_min is computed once per (speed, bank).
+    """
+
+    def __init__(self) -> None:
+        self._objs: tuple[Target, ...] = ()
+        self._rows: list[_TargetRow] = []
+        self._all_t_last = np.zeros(0)
+        self._all: dict[str, NDArray[np.float64]] = {}
+        self._max_appears = -math.inf
+        self._active_key: bytes | None = None
+        self._active: dict[str, NDArray[np.float64]] = {}
+        self._active_idx: NDArray[np.int64] | None = None
+        self._tids: tuple[int, ...] = ()
+        self._tid = np.zeros(0, dtype=np.int64)
+        self._version = 0
+        self._rmin: dict[tuple[float, float], float] = {}
+        self._rebuild(())
+
+    def snapshot(self, world: World) -> Snapshot:
+        vs = [v for v in world.vehicles if v.alive]
+        starts = np.array([(v.x_m, v.y_m, v.theta_rad) for v in vs], dtype=np.float64)
+        starts = starts.reshape(-1, 3)
+        self._update_targets(world.targets)
+        cols = self._active_columns(float(world.t_s))
+        idx = self._active_idx
+        t_last = self._all_t_last.copy() if idx is None else self._all_t_last[idx]
+        return Snapshot(
+            vids=tuple(v.id for v in vs),
+            vid=np.array([v.id for v in vs], dtype=np.int64),
+            starts=starts,
+            x=starts[:, 0],
+            y=starts[:, 1],
+            th=starts[:, 2],
+            v=np.array([v.speed_mps for v in vs], dtype=np.float64),
+            rmin=np.array([self._r_min(v) for v in vs], dtype=np.float64),
+            tids=self._tids,
+            tid=self._tid,
+            txy=cols["txy"],
+            trad=cols["trad"],
+            info=cols["info"],
+            tau=cols["tau"],
+            t_last=t_last,
+            appears=cols["appears"],
+            tvx=cols["tvx"],
+            tvy=cols["tvy"],
+            zones=world.zone_array,
+            targets_version=self._version,
+        )
+
+    def _r_min(self, v: Vehicle) -> float:
+        if v.turn_radius_m is not None:
+            return v.turn_radius_m
+        key = (v.speed_mps, v.max_bank_deg)
+        r = self._rmin.get(key)
+        if r is None:
+            r = self._rmin[key] = v.r_min_m
+        return r
+
+    def _update_targets(self, targets: tuple[Target, ...]) -> None:
+        """Refresh the all-target columns from the objects that are not the cached ones."""
+        old = self._objs
+        if len(targets) != len(old):
+            self._rebuild(targets)
+            return
+        t_last = self._all_t_last
+        for j, (a, b) in enumerate(zip(targets, old, strict=True)):
+            if a is b:
+                continue
+            if _target_row(a) != self._rows[j]:
+                self._rebuild(targets)
+                return
+            t_last[j] = math.nan if a.last_visit_s is None else a.last_visit_s
+        self._objs = targets
+
+    def _rebuild(self, targets: tuple[Target, ...]) -> None:
+        self._objs = targets
+        self._rows = [_target_row(x) for x in targets]
+        a = np.array(self._rows, dtype=np.float64).reshape(-1, 9)
+        self._all_t_last = np.array(
+            [math.nan if x.last_visit_s is None else x.last_visit_s for x in targets],
+            dtype=np.float64,
+        )
+        self._all = {
+            "tid": a[:, 0].copy(),
+            "txy": a[:, 1:3].copy(),
+            "trad": a[:, 3].copy(),
+            "info": a[:, 4].copy(),
+            "tau": a[:, 5].copy(),
+            "appears": a[:, 6].copy(),
+            "tvx": a[:, 7] * np.cos(a[:, 8]),
+            "tvy": a[:, 7] * np.sin(a[:, 8]),
+        }
+        self._max_appears = float(a[:, 6].max()) if len(targets) else -math.inf
+        self._active_key = None
+        self._version += 1
+
+    def _active_columns(self, t_s: float) -> dict[str, NDArray[np.float64]]:
+        """The columns of the targets active at t_s (Target.active), cached per active set."""
+        if t_s >= self._max_appears:
+            key = b"all"
+        else:
+            key = np.asarray(t_s >= self._all["appears"]).tobytes()
+        if key != self._active_key:
+            self._active_key = key
+            self._version += 1
+            if key == b"all":
+                self._active_idx = None
+                self._active = self._all
+            else:
+                idx = np.flatnonzero(np.frombuffer(key, dtype=bool))
+                self._active_idx = idx
+                self._active = {name: col[idx] for name, col in self._all.items()}
+            self._tid = self._active["tid"].astype(np.int64)
+            self._tids = tuple(self._tid.tolist())
+        return self._active
