@@ -1,23 +1,38 @@
 """Compiled (numba) kernels for `planner.avoid.AvoidanceMap.lengths`, the ETA hot path.
 
-The numpy implementation in planner.avoid / planner.tangent_graph is the
-reference and the fallback; these kernels compute the same lengths (the same
-formulas, in the same order, one pair at a time) with two to four calls per
-planning cycle instead of thousands of numpy calls:
+numpy alone cannot reach the planner's speed goals (issue 4, docs/performance.md):
+a small cycle makes thousands of numpy calls of a few pairs each. The numpy
+implementation in planner.avoid / planner.tangent_graph stays the reference and
+the fallback; these kernels compute the same lengths (the same formulas, one
+pair at a time) in one call per (r_min, margin) group plus one:
 
 - `first_pass`: every pair's shortest Dubins word, its feasibility (start and
   goal outside every zone, a clear loiter circle at the goal) and whether that
   word keeps the required clearance;
 - `detour_group`: for the unsafe pairs of one (r_min, margin) group, the
-  tangent-graph detour (start legs, a multi-source Dijkstra over the static
-  line graph, the arrivals on every orbit, the cached goal legs) and the
-  shortest safe direct word below it.
+  tangent-graph detour (start legs, shortest costs over the static graph in
+  its OrbitChain form, the cached goal legs) and the shortest safe direct word
+  below it.
 
 Paths (`AvoidanceMap.path`) always use the numpy code. Selection: the kernels
 are used when numba imports, unless the environment sets UAVPLAN_NO_JIT=1.
-Compiled code is cached on disk (numba cache=True); NUMBA_CACHE_DIR is pointed
-at a writable temporary directory when the package directory is not writable,
-so a read-only install neither warns nor recompiles every process.
+
+Threads: a call of at least PARALLEL_MIN_PAIRS pairs runs the `*_parallel`
+kernels, split over all cores (numba's `workqueue` threading layer, unless
+NUMBA_THREADING_LAYER says otherwise; NUMBA_NUM_THREADS=1 keeps one thread).
+Smaller calls run the serial kernels: a parallel kernel costs more to start
+than such a call takes (an 8x20x6 cycle's kernels: 0.18 ms serial, 0.61 ms
+parallel). `workqueue` rather than OpenMP because it does not spin: with
+OpenMP, on this 2-core machine at load average 4, an 8x20x6 cycle went from
+1.1 ms to 88 ms while its threads waited for each other. `workqueue` does not
+support calls from several Python threads at once; the planner makes them
+from one.
+
+Compiled code is cached on disk (numba cache=True), so only the first process
+after an install compiles (about 20 s); `python -m planner._compiled` does
+that ahead of time (the Makefile's venv target and the Dockerfile run it).
+NUMBA_CACHE_DIR is pointed at a writable temporary directory when the package
+directory is not writable, so a read-only install neither warns nor fails.
 """
 
 from __future__ import annotations
@@ -43,6 +58,10 @@ def _load() -> tuple[Any, Any]:
         _prepare_cache_dir()
         import numba
 
+        if not os.environ.get("NUMBA_THREADING_LAYER"):
+            config: Any = numba.config  # THREADING_LAYER is read at the first launch
+            config.THREADING_LAYER = "workqueue"
+
         from planner import _kernels
     except (ImportError, RuntimeError, OSError):
         # No numba, or no usable cache location (numba raises RuntimeError): numpy.
@@ -57,11 +76,49 @@ BACKEND = f"numba {_numba.__version__}" if _numba is not None else "numpy"
 """Which implementation `AvoidanceMap.lengths` uses in this process."""
 
 
+PARALLEL_MIN_PAIRS = 4000
+"""Pairs per kernel call from which the work is split over all cores."""
+
+
+_THREADS = int(_numba.config.NUMBA_NUM_THREADS) if _numba is not None else 1
+
+
 def first_pass(*args: Any) -> Any:
-    """planner._kernels.first_pass (only called when ENABLED)."""
-    return _kernels.first_pass(*args)
+    """planner._kernels.first_pass (only called when ENABLED); args[0] are the starts."""
+    if args[0].shape[0] * args[3].shape[0] < PARALLEL_MIN_PAIRS or _THREADS < 2:
+        return _kernels.first_pass(*args)
+    return _kernels.first_pass_parallel(*args)
 
 
 def detour_group(*args: Any) -> Any:
-    """planner._kernels.detour_group (only called when ENABLED)."""
-    return _kernels.detour_group(*args)
+    """planner._kernels.detour_group (only called when ENABLED); args[5] indexes the pairs."""
+    if args[5].size < PARALLEL_MIN_PAIRS or _THREADS < 2:
+        return _kernels.detour_group(*args)
+    return _kernels.detour_group_parallel(*args)
+
+
+def warm() -> str:
+    """Compile (or load from the cache) every kernel, serial and parallel; returns BACKEND."""
+    global PARALLEL_MIN_PAIRS
+    if not ENABLED:
+        return BACKEND
+    import numpy as np
+
+    from planner.avoid import AvoidanceMap
+
+    # Two zones between the starts and the goals: every pair needs a detour.
+    amap = AvoidanceMap([[0.0, 0.0, 300.0], [0.0, 700.0, 300.0]])
+    starts = np.array([[-2500.0, 100.0 * i, 0.0] for i in range(3)])
+    goals = np.array([[2500.0, 150.0 * j] for j in range(4)])
+    saved = PARALLEL_MIN_PAIRS
+    try:
+        for threshold in (saved, 0):
+            PARALLEL_MIN_PAIRS = threshold
+            amap.lengths(starts, np.full(3, 100.0), goals, np.zeros(4))
+    finally:
+        PARALLEL_MIN_PAIRS = saved
+    return BACKEND
+
+
+if __name__ == "__main__":
+    print(f"uavplan ETA kernels ready: {warm()}")

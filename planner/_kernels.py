@@ -7,11 +7,10 @@ docstring); tests/unit/test_compiled.py checks that both give the same lengths.
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 TWO_PI = 2.0 * math.pi
 HALF_PI = math.pi / 2.0
@@ -205,6 +204,9 @@ def _word_is_safe(
     x: float,
     y: float,
     th: float,
+    gx: float,
+    gy: float,
+    gth: float,
     r: float,
     m: float,
     w: int,
@@ -216,14 +218,135 @@ def _word_is_safe(
     cs: np.ndarray,
     cg: np.ndarray,
 ) -> bool:
-    """The word keeps the required clearance from every zone inside its reach ellipse."""
+    """The word keeps the required clearance from every zone inside its reach ellipse.
+
+    Before the exact check, a zone is passed over when the word's capsule keeps
+    the clearance: a CSC word lies within r of the segment joining its first and
+    last turning centres, a CCC word within 3 r (its middle centre is 2 r from
+    both). That only skips zones the exact check would clear, so the verdict is
+    the numpy reference's, for far fewer exact checks on long paths.
+    """
+    d0, d1 = _KAPPA[w, 0], _KAPPA[w, 2]
+    ax, ay = x - d0 * r * math.sin(th), y + d0 * r * math.cos(th)
+    bx, by = gx - d1 * r * math.sin(gth), gy + d1 * r * math.cos(gth)
+    width = r if w < 4 else 3.0 * r
     for z in range(zones.shape[0]):
         if not ds[z] + dg[z] <= length + 2.0 * (zones[z, 2] + m):
             continue
         need = zones[z, 2] + min(_relaxed(cs[z], m), _relaxed(cg[z], m))
+        if _seg_dist(ax, ay, bx, by, zones[z, 0], zones[z, 1]) - width - need >= 0.0:
+            continue
         if _word_clear(x, y, th, r, w, seg, zones[z, 0], zones[z, 1], need) < -TOL_M:
             return False
     return True
+
+
+@njit(cache=True)
+def _loiter_clear(gx: float, gy: float, th: float, r: float, zones: np.ndarray) -> bool:
+    """avoid._loiter_rows for one goal pose: the left or the right circle clear of all zones."""
+    for d in (1.0, -1.0):
+        cx = gx - d * r * math.sin(th)
+        cy = gy + d * r * math.cos(th)
+        gap = INF
+        for z in range(zones.shape[0]):
+            gap = min(gap, math.hypot(cx - zones[z, 0], cy - zones[z, 1]) - zones[z, 2] - r)
+        if gap > TOL_M:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _zone_distances(p: np.ndarray, zones: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(distance to each zone centre, clearance, clear of every zone) of the points p."""
+    n, nz = p.shape[0], zones.shape[0]
+    d = np.empty((n, nz))
+    c = np.empty((n, nz))
+    ok = np.ones(n, dtype=np.bool_)
+    for i in range(n):
+        for z in range(nz):
+            d[i, z] = math.hypot(p[i, 0] - zones[z, 0], p[i, 1] - zones[z, 1])
+            c[i, z] = d[i, z] - zones[z, 2]
+            if not c[i, z] > TOL_M:
+                ok[i] = False
+    return d, c, ok
+
+
+@njit(cache=True)
+def _loiter_column(
+    j: int, r: np.ndarray, g: np.ndarray, gth: np.ndarray, zones: np.ndarray, loiter: np.ndarray
+) -> None:
+    """Loiter feasibility of goal j for every UAV, memoised over the few distinct
+    (r, heading) it is reached with."""
+    memo_r = np.empty(MEMO)
+    memo_th = np.empty(MEMO)
+    memo_ok = np.zeros(MEMO, dtype=np.bool_)
+    used = 0
+    for i in range(r.size):
+        th1 = gth[i, j]
+        hit = -1
+        for c in range(min(used, MEMO)):
+            if memo_r[c] == r[i] and memo_th[c] == th1:
+                hit = c
+                break
+        if hit >= 0:
+            loiter[i, j] = memo_ok[hit]
+            continue
+        ok = _loiter_clear(g[j, 0], g[j, 1], th1, r[i], zones)
+        c = used % MEMO
+        memo_r[c], memo_th[c], memo_ok[c] = r[i], th1, ok
+        used += 1
+        loiter[i, j] = ok
+
+
+@njit(cache=True)
+def _first_row(
+    i: int,
+    s: np.ndarray,
+    r: np.ndarray,
+    m: np.ndarray,
+    g: np.ndarray,
+    gth: np.ndarray,
+    zones: np.ndarray,
+    ds: np.ndarray,
+    dg: np.ndarray,
+    cs: np.ndarray,
+    cg: np.ndarray,
+    loiter: np.ndarray,
+    out: np.ndarray,
+    unsafe: np.ndarray,
+    word: np.ndarray,
+) -> None:
+    """Row i of first_pass: every goal's shortest word and whether it is safe."""
+    segs = np.empty((6, 3))
+    ri = r[i]
+    for j in range(g.shape[0]):
+        if not loiter[i, j]:
+            continue
+        _word_segments(s[i, 0], s[i, 1], s[i, 2], g[j, 0], g[j, 1], gth[i, j], ri, segs)
+        best, w_best = INF, 0
+        for w in range(6):
+            t = segs[w, 0] + segs[w, 1] + segs[w, 2]
+            if t < best:
+                best, w_best = t, w
+        word[i, j] = w_best
+        out[i, j] = best
+        if not _word_is_safe(
+            s[i, 0], s[i, 1], s[i, 2], g[j, 0], g[j, 1], gth[i, j], ri, m[i], w_best,
+            segs[w_best], best, zones, ds[i], dg[j], cs[i], cg[j],
+        ):  # fmt: skip
+            unsafe[i, j] = True
+
+
+@njit(cache=True)
+def _first_setup(s: np.ndarray, g: np.ndarray, zones: np.ndarray) -> tuple[np.ndarray, ...]:
+    n, k = s.shape[0], g.shape[0]
+    ds, cs, s_ok = _zone_distances(s, zones)
+    dg, cg, g_ok = _zone_distances(g, zones)
+    loiter = np.zeros((n, k), dtype=np.bool_)
+    out = np.full((n, k), INF)
+    unsafe = np.zeros((n, k), dtype=np.bool_)
+    word = np.zeros((n, k), dtype=np.int64)
+    return ds, cs, s_ok, dg, cg, g_ok, loiter, out, unsafe, word
 
 
 @njit(cache=True)
@@ -238,110 +361,251 @@ def first_pass(
     """(length (N, K) with inf where infeasible, unsafe (N, K), word, ds, dg, cs, cg).
 
     avoid.AvoidanceMap._solve up to the detours: shortest word, feasibility, the
-    clearance check of that word.
+    clearance check of that word. One thread; `first_pass_parallel` splits it.
     """
-    n, k, nz = s.shape[0], g.shape[0], zones.shape[0]
-    ds = np.empty((n, nz))
-    cs = np.empty((n, nz))
-    dg = np.empty((k, nz))
-    cg = np.empty((k, nz))
-    s_ok = np.ones(n, dtype=np.bool_)
-    g_ok = np.ones(k, dtype=np.bool_)
-    for i in range(n):
-        for z in range(nz):
-            ds[i, z] = math.hypot(s[i, 0] - zones[z, 0], s[i, 1] - zones[z, 1])
-            cs[i, z] = ds[i, z] - zones[z, 2]
-            if not cs[i, z] > TOL_M:
-                s_ok[i] = False
-    for j in range(k):
-        for z in range(nz):
-            dg[j, z] = math.hypot(g[j, 0] - zones[z, 0], g[j, 1] - zones[z, 1])
-            cg[j, z] = dg[j, z] - zones[z, 2]
-            if not cg[j, z] > TOL_M:
-                g_ok[j] = False
-    out = np.full((n, k), INF)
-    unsafe = np.zeros((n, k), dtype=np.bool_)
-    word = np.zeros((n, k), dtype=np.int64)
-    segs = np.empty((6, 3))
-    memo_r = np.empty((k, MEMO))
-    memo_th = np.empty((k, MEMO))
-    memo_ok = np.empty((k, MEMO), dtype=np.int64)
-    memo_n = np.zeros(k, dtype=np.int64)
-    for i in range(n):
-        ri = r[i]
-        for j in range(k):
-            th1 = gth[i, j]
-            if not (s_ok[i] and g_ok[j]):
-                continue
-            # Loiter: the left or the right goal circle clear of every zone (memoised per
-            # goal for the few distinct (r, heading) it is reached with).
-            loiter = -1
-            for c in range(memo_n[j]):
-                if memo_r[j, c] == ri and memo_th[j, c] == th1:
-                    loiter = memo_ok[j, c]
-                    break
-            if loiter < 0:
-                loiter = 0
-                for d in (1.0, -1.0):
-                    cx = g[j, 0] - d * ri * math.sin(th1)
-                    cy = g[j, 1] + d * ri * math.cos(th1)
-                    gap = INF
-                    for z in range(nz):
-                        gap = min(
-                            gap, math.hypot(cx - zones[z, 0], cy - zones[z, 1]) - zones[z, 2] - ri
-                        )
-                    if gap > TOL_M:
-                        loiter = 1
-                c = memo_n[j] % MEMO
-                memo_r[j, c], memo_th[j, c], memo_ok[j, c] = ri, th1, loiter
-                memo_n[j] = min(memo_n[j] + 1, MEMO)
-            if loiter == 0:
-                continue
-            _word_segments(s[i, 0], s[i, 1], s[i, 2], g[j, 0], g[j, 1], th1, ri, segs)
-            best, w_best = INF, 0
-            for w in range(6):
-                t = segs[w, 0] + segs[w, 1] + segs[w, 2]
-                if t < best:
-                    best, w_best = t, w
-            word[i, j] = w_best
-            out[i, j] = best
-            if not _word_is_safe(
-                s[i, 0], s[i, 1], s[i, 2], ri, m[i], w_best, segs[w_best], best,
-                zones, ds[i], dg[j], cs[i], cg[j],
-            ):  # fmt: skip
-                unsafe[i, j] = True
+    ds, cs, s_ok, dg, cg, g_ok, loiter, out, unsafe, word = _first_setup(s, g, zones)
+    for j in range(g.shape[0]):
+        if g_ok[j]:
+            _loiter_column(j, r, g, gth, zones, loiter)
+    for i in range(s.shape[0]):
+        if s_ok[i]:
+            _first_row(i, s, r, m, g, gth, zones, ds, dg, cs, cg, loiter, out, unsafe, word)
+    return out, unsafe, word, ds, dg, cs, cg
+
+
+@njit(cache=True, parallel=True)
+def first_pass_parallel(
+    s: np.ndarray,
+    r: np.ndarray,
+    m: np.ndarray,
+    g: np.ndarray,
+    gth: np.ndarray,
+    zones: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """first_pass with goals, then UAV rows, spread over threads (the same results)."""
+    ds, cs, s_ok, dg, cg, g_ok, loiter, out, unsafe, word = _first_setup(s, g, zones)
+    for j in prange(g.shape[0]):
+        if g_ok[j]:
+            _loiter_column(j, r, g, gth, zones, loiter)
+    for i in prange(s.shape[0]):
+        if s_ok[i]:
+            _first_row(i, s, r, m, g, gth, zones, ds, dg, cs, cg, loiter, out, unsafe, word)
     return out, unsafe, word, ds, dg, cs, cg
 
 
 @njit(cache=True)
-def _dijkstra(dist: np.ndarray, t_off: np.ndarray, t_dst: np.ndarray, t_w: np.ndarray) -> None:
-    """Multi-source shortest costs over the line graph, in place (tangent_graph.relax)."""
-    heap = [(0.0, 0)]
-    heap.pop()
-    for e in range(dist.size):
-        if dist[e] < INF:
-            heap.append((dist[e], e))
-    heapq.heapify(heap)
-    while len(heap) > 0:
-        d, e = heapq.heappop(heap)
-        if d > dist[e]:
-            continue
-        for t in range(t_off[e], t_off[e + 1]):
-            f = t_dst[t]
-            nd = d + t_w[t]
-            if nd < dist[f]:
-                dist[f] = nd
-                heapq.heappush(heap, (nd, f))
+def _chain_relax(
+    dist: np.ndarray,
+    off: np.ndarray,
+    next_node: np.ndarray,
+    next_w: np.ndarray,
+    tan_node: np.ndarray,
+    tan_w: np.ndarray,
+) -> None:
+    """Shortest costs over the orbit chain from the seeded dist, in place.
+
+    Rounds of: sweep every orbit's chain twice in its direction (so costs run
+    all the way round, past the wrap of a free orbit), then cross every tangent
+    edge; until a round improves nothing. Round t settles every route with t
+    tangent edges, so this is Bellman-Ford with a few cheap linear rounds
+    instead of a heap (a route here rarely crosses more than a few edges).
+    Each cost is still the sum of one route's links in flight order.
+    """
+    n_u = off.size - 1
+    for _ in range(dist.size + 1):
+        for u in range(n_u):
+            for _sweep in range(2):
+                for j in range(off[u], off[u + 1]):
+                    f = next_node[j]
+                    if f >= 0 and dist[j] + next_w[j] < dist[f]:
+                        dist[f] = dist[j] + next_w[j]
+        changed = False
+        for j in range(dist.size):
+            f = tan_node[j]
+            if f >= 0 and dist[j] + tan_w[j] < dist[f]:
+                dist[f] = dist[j] + tan_w[j]
+                changed = True
+        if not changed:
+            return
 
 
 @njit(cache=True)
-def detour_group(
+def _start_legs(
+    x: float,
+    y: float,
+    th: float,
+    r: float,
+    m: float,
+    zones: np.ndarray,
+    cs: np.ndarray,
+    cx: np.ndarray,
+    cy: np.ndarray,
+    rho: np.ndarray,
+    odir: np.ndarray,
+    cut: np.ndarray,
+    block_c: np.ndarray,
+    block_h: np.ndarray,
+    st_cost: np.ndarray,
+    st_pos: np.ndarray,
+    st_ext: np.ndarray,
+) -> None:
+    """tangent_graph.start_side for one start: start circle a -> orbit u, into (2, U)."""
+    nz, n_u = zones.shape[0], rho.size
+    need_v = np.empty(nz)
+    ring = np.empty(nz)
+    for a in range(2):
+        d = 1.0 if a == 0 else -1.0
+        scx, scy = x - d * r * math.sin(th), y + d * r * math.cos(th)
+        phi_s = th - d * HALF_PI
+        for z in range(nz):
+            need_v[z] = zones[z, 2] + _relaxed(cs[z], m)
+            ring[z] = abs(math.hypot(scx - zones[z, 0], scy - zones[z, 1]) - r) - need_v[z]
+        for u in range(n_u):
+            _, length, dep, arr = _bitangent(scx, scy, r, d, cx[u], cy[u], rho[u], odir[u])
+            ok = not math.isnan(length)
+            sweep = _mod2pi(d * (dep - phi_s)) if ok else 0.0
+            if ok:
+                ax, ay = scx + r * math.cos(dep), scy + r * math.sin(dep)
+                bx, by = cx[u] + rho[u] * math.cos(arr), cy[u] + rho[u] * math.sin(arr)
+                for z in range(nz):
+                    need = need_v[z]
+                    line = _seg_dist(ax, ay, bx, by, zones[z, 0], zones[z, 1])
+                    if not line - need >= -TOL_M:
+                        ok = False
+                        break
+                    if ring[z] >= 0.0:
+                        continue  # the whole start circle keeps its clearance
+                    arc = _arc_dist(scx, scy, r, phi_s, d * sweep, zones[z, 0], zones[z, 1])
+                    if not arc - need >= -TOL_M:
+                        ok = False
+                        break
+            if ok:
+                ang = _mod2pi(arr)
+                st_cost[a, u] = r * sweep + length
+                st_pos[a, u] = _mod2pi(odir[u] * (ang - cut[u]))
+                st_ext[a, u] = _free_sweep(ang, odir[u], block_c[u], block_h[u])
+            else:
+                st_cost[a, u] = INF
+                st_pos[a, u] = 0.0
+                st_ext[a, u] = 0.0
+
+
+@njit(cache=True)
+def _upstream(pos: np.ndarray, lo: int, hi: int, q: float) -> int:
+    """The last point of pos[lo:hi] (sorted) at or before q, cyclically (hi - 1 if none)."""
+    a, b = lo, hi
+    while a < b:
+        mid = (a + b) // 2
+        if pos[mid] <= q:
+            a = mid + 1
+        else:
+            b = mid
+    return a - 1 if a > lo else hi - 1
+
+
+@njit(cache=True)
+def _first_from(pos: np.ndarray, lo: int, hi: int, q: float) -> int:
+    """The first point of pos[lo:hi] (sorted) at or after q, cyclically (lo if none)."""
+    a, b = lo, hi
+    while a < b:
+        mid = (a + b) // 2
+        if pos[mid] < q:
+            a = mid + 1
+        else:
+            b = mid
+    return a if a < hi else lo
+
+
+@njit(cache=True)
+def _reach(
+    v: int,
+    u: int,
+    q: float,
+    rho_u: float,
+    dist: np.ndarray,
+    off: np.ndarray,
+    pos: np.ndarray,
+    ext: np.ndarray,
+    st_cost: np.ndarray,
+    st_pos: np.ndarray,
+    st_ext: np.ndarray,
+) -> float:
+    """Cheapest cost of UAV v to be at position q of orbit u (inf if unreachable)."""
+    best = INF
+    lo, hi = off[u], off[u + 1]
+    if hi > lo:
+        j = _upstream(pos, lo, hi, q)
+        sw = q - pos[j]
+        if sw < 0.0:
+            sw += TWO_PI
+        if sw <= ext[j] + SWEEP_TOL_RAD and dist[v, j] < INF:
+            best = dist[v, j] + rho_u * sw
+    for a in range(2):
+        c = st_cost[v, a, u]
+        if c < INF:
+            sw = q - st_pos[v, a, u]
+            if sw < 0.0:
+                sw += TWO_PI
+            if sw <= st_ext[v, a, u] + SWEEP_TOL_RAD:
+                best = min(best, c + rho_u * sw)
+    return best
+
+
+PAIR_CHUNK = 32
+"""Pairs per work item of detour_group_parallel."""
+
+
+@njit(cache=True)
+def _uav_side(
+    i: int,
+    s: np.ndarray,
+    r: float,
+    m: float,
+    zones: np.ndarray,
+    cs: np.ndarray,
+    graph: tuple[np.ndarray, ...],
+    st_cost: np.ndarray,
+    st_pos: np.ndarray,
+    st_ext: np.ndarray,
+    dist: np.ndarray,
+    row_min: np.ndarray,
+) -> None:
+    """UAV i: start legs to every orbit, then its costs over the whole chain (row i)."""
+    cx, cy, rho, odir, cut, block_c, block_h, off, pos, _, nxt, nxt_w, tan, tan_w = graph
+    _start_legs(
+        s[i, 0], s[i, 1], s[i, 2], r, m, zones, cs[i], cx, cy, rho, odir, cut,
+        block_c, block_h, st_cost[i], st_pos[i], st_ext[i],
+    )  # fmt: skip
+    # Seed the first chain point downstream of each start arrival.
+    for u in range(rho.size):
+        lo, hi = off[u], off[u + 1]
+        for a in range(2):
+            c = st_cost[i, a, u]
+            row_min[i, u] = min(row_min[i, u], c)
+            if c == INF or hi == lo:
+                continue
+            p0 = st_pos[i, a, u]
+            j = _first_from(pos, lo, hi, p0)
+            sw = pos[j] - p0
+            if sw < 0.0:
+                sw += TWO_PI
+            if sw <= st_ext[i, a, u] + SWEEP_TOL_RAD:
+                dist[i, j] = min(dist[i, j], c + rho[u] * sw)
+    _chain_relax(dist[i], off, nxt, nxt_w, tan, tan_w)
+    for u in range(rho.size):
+        for j in range(off[u], off[u + 1]):
+            row_min[i, u] = min(row_min[i, u], dist[i, j])
+
+
+@njit(cache=True)
+def _pair_range(
+    p0: int,
+    p1: int,
     s: np.ndarray,
     r: float,
     m: float,
     g: np.ndarray,
     zones: np.ndarray,
-    uavs: np.ndarray,
     pv: np.ndarray,
     pk: np.ndarray,
     pth: np.ndarray,
@@ -351,148 +615,34 @@ def detour_group(
     dg: np.ndarray,
     cs: np.ndarray,
     cg: np.ndarray,
-    cx: np.ndarray,
-    cy: np.ndarray,
-    rho: np.ndarray,
-    odir: np.ndarray,
-    cut: np.ndarray,
-    cut_ext: np.ndarray,
-    block_c: np.ndarray,
-    block_h: np.ndarray,
-    e_src: np.ndarray,
-    e_dep: np.ndarray,
-    e_len: np.ndarray,
-    e_arr: np.ndarray,
-    e_ext: np.ndarray,
-    incoming: np.ndarray,
-    t_off: np.ndarray,
-    t_dst: np.ndarray,
-    t_w: np.ndarray,
-    leg_off: np.ndarray,
-    l_u: np.ndarray,
-    l_dep: np.ndarray,
-    l_cost: np.ndarray,
-    l_x: np.ndarray,
-    l_y: np.ndarray,
-) -> np.ndarray:
-    """Safe lengths (P,) of the unsafe pairs of one (r, m) group: min(detour, direct word).
-
-    Pair p: UAV s[uavs[pv[p]]], goal g[pk[p]] with heading pth[p], whose last legs are
-    entries leg_off[ppose[p]] : leg_off[ppose[p] + 1] (tangent_graph.goal_legs).
-    tangent_graph.detour_costs, then avoid.AvoidanceMap._direct.
-    """
-    nv, n_u, n_e, nz = uavs.size, rho.size, e_src.size, zones.shape[0]
-    width_in = incoming.shape[1]
-    n_a = 2 + width_in
-    width = 2 * n_a
-    st_cost = np.empty((nv, 2, n_u))
-    st_arr = np.empty((nv, 2, n_u))
-    st_ext = np.empty((nv, 2, n_u))
-    need_v = np.empty(nz)
-    ring = np.empty(nz)
-    # Start side: start circle d -> orbit u (tangent_graph.start_side).
-    for v in range(nv):
-        i = uavs[v]
-        x, y, th = s[i, 0], s[i, 1], s[i, 2]
-        for a in range(2):
-            d = 1.0 if a == 0 else -1.0
-            scx, scy = x - d * r * math.sin(th), y + d * r * math.cos(th)
-            phi_s = th - d * HALF_PI
-            for z in range(nz):
-                need_v[z] = zones[z, 2] + _relaxed(cs[i, z], m)
-                ring[z] = abs(math.hypot(scx - zones[z, 0], scy - zones[z, 1]) - r) - need_v[z]
-            for u in range(n_u):
-                _, length, dep, arr = _bitangent(scx, scy, r, d, cx[u], cy[u], rho[u], odir[u])
-                ok = not math.isnan(length)
-                sweep = _mod2pi(d * (dep - phi_s)) if ok else 0.0
-                if ok:
-                    ax, ay = scx + r * math.cos(dep), scy + r * math.sin(dep)
-                    bx, by = cx[u] + rho[u] * math.cos(arr), cy[u] + rho[u] * math.sin(arr)
-                    for z in range(nz):
-                        need = need_v[z]
-                        line = _seg_dist(ax, ay, bx, by, zones[z, 0], zones[z, 1])
-                        if not line - need >= -TOL_M:
-                            ok = False
-                            break
-                        if ring[z] >= 0.0:
-                            continue  # the whole start circle keeps its clearance
-                        arc = _arc_dist(scx, scy, r, phi_s, d * sweep, zones[z, 0], zones[z, 1])
-                        if not arc - need >= -TOL_M:
-                            ok = False
-                            break
-                if ok:
-                    st_cost[v, a, u] = r * sweep + length
-                    st_arr[v, a, u] = _mod2pi(arr)
-                else:
-                    st_cost[v, a, u] = INF
-                    st_arr[v, a, u] = cut[u]
-                st_ext[v, a, u] = _free_sweep(st_arr[v, a, u], odir[u], block_c[u], block_h[u])
-    # First zone-zone edge, then the line graph.
-    dist = np.full((nv, n_e), INF)
-    for v in range(nv):
-        for f in range(n_e):
-            uf = e_src[f]
-            for a in range(2):
-                sw = _mod2pi(odir[uf] * (e_dep[f] - st_arr[v, a, uf]))
-                if sw <= st_ext[v, a, uf] + SWEEP_TOL_RAD:
-                    c0 = st_cost[v, a, uf] + rho[uf] * sw + e_len[f]
-                    if c0 < dist[v, f]:
-                        dist[v, f] = c0
-        _dijkstra(dist[v], t_off, t_dst, t_w)
-    # Arrivals on each orbit, each also one turn earlier, in position order; eff scan.
-    pos2 = np.empty((nv, n_u, width))
-    ext2 = np.empty((nv, n_u, width))
-    eff = np.empty((nv, n_u, width))
-    row_min = np.full((nv, n_u), INF)
-    a_pos = np.empty(width)
-    a_cost = np.empty(width)
-    a_ext = np.empty(width)
-    for v in range(nv):
-        for u in range(n_u):
-            for a in range(n_a):
-                if a < 2:
-                    c, ang, ex = st_cost[v, a, u], st_arr[v, a, u], st_ext[v, a, u]
-                elif incoming[u, a - 2] >= 0:
-                    e = incoming[u, a - 2]
-                    c, ang, ex = dist[v, e], e_arr[e], e_ext[e]
-                else:
-                    c, ang, ex = INF, cut[u], cut_ext[u]
-                p = _mod2pi(odir[u] * (ang - cut[u]))
-                a_pos[a], a_cost[a], a_ext[a] = p - TWO_PI, c, ex
-                a_pos[n_a + a], a_cost[n_a + a], a_ext[n_a + a] = p, c, ex
-            order = np.argsort(a_pos, kind="mergesort")
-            prev = 0
-            for jj in range(width):
-                j = order[jj]
-                pos2[v, u, jj] = a_pos[j]
-                ext2[v, u, jj] = a_ext[j]
-                val = a_cost[j]
-                if jj > 0:
-                    step = rho[u] * (a_pos[j] - a_pos[prev])
-                    if not (a_pos[prev] + a_ext[prev] >= a_pos[j] - SWEEP_TOL_RAD):
-                        step = INF
-                    val = min(val, eff[v, u, jj - 1] + step)
-                eff[v, u, jj] = val
-                row_min[v, u] = min(row_min[v, u], val)
-                prev = j
-    # Per pair: the goal legs, pruned by their lower bounds; then the direct words.
-    n_p = pv.size
-    out = np.empty(n_p)
+    graph: tuple[np.ndarray, ...],
+    legs: tuple[np.ndarray, ...],
+    st_cost: np.ndarray,
+    st_pos: np.ndarray,
+    st_ext: np.ndarray,
+    dist: np.ndarray,
+    row_min: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Pairs p0 : p1: the goal legs, pruned by their lower bounds; then the direct words."""
+    rho, odir, cut = graph[2], graph[3], graph[4]
+    off, pos, ext = graph[7], graph[8], graph[9]
+    leg_off, l_u, l_dep, l_cost, l_x, l_y = legs
     segs = np.empty((6, 3))
     lens = np.empty(6)
     max_legs = 0
-    for pose in range(leg_off.size - 1):
+    for p in range(p0, p1):
+        pose = ppose[p]
         max_legs = max(max_legs, leg_off[pose + 1] - leg_off[pose])
     lbs = np.empty(max_legs)
-    for p in range(n_p):
-        v = pv[p]
-        i = uavs[v]
+    for p in range(p0, p1):
+        v = i = pv[p]
         sx, sy = s[i, 0], s[i, 1]
         best = INF
         pose = ppose[p]
         l0, l1 = leg_off[pose], leg_off[pose + 1]
         # Lower bounds (straight line to the departure point, cheapest arrival on the
-        # orbit); the most promising leg first, then only legs whose bound beats the best.
+        # orbit); the most promising leg first, then only legs that beat the best.
         lead, lead_lb = -1, INF
         for leg in range(l0, l1):
             dx, dy = sx - l_x[leg], sy - l_y[leg]
@@ -513,17 +663,8 @@ def detour_group(
                 continue
             u = l_u[leg]
             q = _mod2pi(odir[u] * (l_dep[leg] - cut[u]))
-            lo, hi = 0, width
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if pos2[v, u, mid] <= q:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            j = lo - 1
-            if j < 0 or not (pos2[v, u, j] + ext2[v, u, j] >= q - SWEEP_TOL_RAD):
-                continue
-            c = eff[v, u, j] + rho[u] * (q - pos2[v, u, j]) + l_cost[leg]
+            c = _reach(v, u, q, rho[u], dist, off, pos, ext, st_cost, st_pos, st_ext)
+            c += l_cost[leg]
             if c < best:
                 best = c
         # Direct words, shortest first, only below the graph's cost.
@@ -539,10 +680,97 @@ def detour_group(
             if rank == 0 and w == first_word[p]:
                 continue
             if _word_is_safe(
-                s[i, 0], s[i, 1], s[i, 2], r, m, w, segs[w], lens[w], zones,
-                ds[i], dg[k], cs[i], cg[k],
+                s[i, 0], s[i, 1], s[i, 2], g[k, 0], g[k, 1], pth[p], r, m, w, segs[w],
+                lens[w], zones, ds[i], dg[k], cs[i], cg[k],
             ):  # fmt: skip
                 best = lens[w]
                 break
         out[p] = best
+
+
+@njit(cache=True)
+def _detour_arrays(
+    nv: int, n_u: int, n_pts: int, n_p: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    return (
+        np.empty((nv, 2, n_u)),
+        np.empty((nv, 2, n_u)),
+        np.empty((nv, 2, n_u)),
+        np.full((nv, n_pts), INF),
+        np.full((nv, n_u), INF),
+        np.empty(n_p),
+    )
+
+
+@njit(cache=True)
+def detour_group(
+    s: np.ndarray,
+    r: float,
+    m: float,
+    g: np.ndarray,
+    zones: np.ndarray,
+    pv: np.ndarray,
+    pk: np.ndarray,
+    pth: np.ndarray,
+    ppose: np.ndarray,
+    first_word: np.ndarray,
+    ds: np.ndarray,
+    dg: np.ndarray,
+    cs: np.ndarray,
+    cg: np.ndarray,
+    graph: tuple[np.ndarray, ...],
+    legs: tuple[np.ndarray, ...],
+) -> np.ndarray:
+    """Safe lengths (P,) of the unsafe pairs of one (r, m) group: min(detour, direct word).
+
+    Pair p: UAV s[pv[p]] (pv sorted), goal g[pk[p]] with heading pth[p], whose last legs are
+    entries leg_off[ppose[p]] : leg_off[ppose[p] + 1] of `legs` (tangent_graph.goal_legs:
+    leg_off, orbit, departure angle, cost, departure x, y). `graph` is the orbits
+    (cx, cy, rho, dir, cut, block_c, block_h) then the OrbitChain (off, pos, ext,
+    next_node, next_w, tan_node, tan_w). tangent_graph.detour_costs over the chain,
+    then avoid.AvoidanceMap._direct. One thread; `detour_group_parallel` splits it.
+    """
+    n, n_u, n_pts, n_p = s.shape[0], graph[2].size, graph[8].size, pv.size
+    st_cost, st_pos, st_ext, dist, row_min, out = _detour_arrays(n, n_u, n_pts, n_p)
+    for p in range(n_p):
+        if p == 0 or pv[p] != pv[p - 1]:
+            _uav_side(pv[p], s, r, m, zones, cs, graph, st_cost, st_pos, st_ext, dist, row_min)
+    _pair_range(
+        0, n_p, s, r, m, g, zones, pv, pk, pth, ppose, first_word, ds, dg, cs, cg,
+        graph, legs, st_cost, st_pos, st_ext, dist, row_min, out,
+    )  # fmt: skip
+    return out
+
+
+@njit(cache=True, parallel=True)
+def detour_group_parallel(
+    s: np.ndarray,
+    r: float,
+    m: float,
+    g: np.ndarray,
+    zones: np.ndarray,
+    pv: np.ndarray,
+    pk: np.ndarray,
+    pth: np.ndarray,
+    ppose: np.ndarray,
+    first_word: np.ndarray,
+    ds: np.ndarray,
+    dg: np.ndarray,
+    cs: np.ndarray,
+    cg: np.ndarray,
+    graph: tuple[np.ndarray, ...],
+    legs: tuple[np.ndarray, ...],
+) -> np.ndarray:
+    """detour_group with UAVs, then chunks of pairs, spread over threads (same results)."""
+    n, n_u, n_pts, n_p = s.shape[0], graph[2].size, graph[8].size, pv.size
+    st_cost, st_pos, st_ext, dist, row_min, out = _detour_arrays(n, n_u, n_pts, n_p)
+    uavs = np.unique(pv)
+    for v in prange(uavs.size):
+        _uav_side(uavs[v], s, r, m, zones, cs, graph, st_cost, st_pos, st_ext, dist, row_min)
+    for c in prange((n_p + PAIR_CHUNK - 1) // PAIR_CHUNK):
+        _pair_range(
+            c * PAIR_CHUNK, min(n_p, (c + 1) * PAIR_CHUNK), s, r, m, g, zones, pv, pk,
+            pth, ppose, first_word, ds, dg, cs, cg, graph, legs, st_cost, st_pos, st_ext,
+            dist, row_min, out,
+        )  # fmt: skip
     return out

@@ -90,6 +90,7 @@ from planner.tangent_graph import (
     OrbitGraph,
     detour_costs,
     goal_legs,
+    orbit_chain,
     rebuild_pieces,
     relaxed_margin,
 )
@@ -202,7 +203,6 @@ class AvoidanceMap:
     """
 
     GOAL_CACHE_MAX = 50_000
-    FLAT_CACHE_MAX = 256
 
     def __init__(self, zones: ArrayLike) -> None:
         self.zones = _zones_array(zones)
@@ -210,8 +210,8 @@ class AvoidanceMap:
         self._goal_cache: dict[tuple[float, ...], GoalLegs] = {}
         self._kernel_graphs: dict[tuple[float, float], tuple[F64, ...]] = {}
         self._flat_cache: dict[
-            tuple[float, float, bytes],
-            tuple[NDArray[np.intp], NDArray[np.intp], F64, F64, F64, F64],
+            tuple[float, float],
+            tuple[bytes, tuple[NDArray[np.intp], NDArray[np.intp], F64, F64, F64, F64]],
         ] = {}
 
     def graph(self, r_m: float, margin_m: float) -> OrbitGraph:
@@ -362,27 +362,36 @@ class AvoidanceMap:
         pi, pk = np.nonzero(unsafe)
         if pi.size == 0:
             return np.asarray(out)
-        ukeys, uav_group = np.unique(np.stack([r, m], axis=1), axis=0, return_inverse=True)
-        pair_group = uav_group.reshape(-1)[pi]
-        for gi, key in enumerate(ukeys):
-            sel = np.flatnonzero(pair_group == gi) if ukeys.shape[0] > 1 else np.arange(pi.size)
-            if sel.size == 0:
+        # One tangent graph per (r_min, margin): few distinct keys, so a dict of rows.
+        groups: dict[tuple[float, float], list[int]] = {}
+        for i, key in enumerate(zip(r.tolist(), m.tolist(), strict=True)):
+            groups.setdefault(key, []).append(i)
+        # One exit heading per target (every row alike) is the usual case: goal pose = target.
+        shared = gth.shape[0] == 1 or bool((gth == gth[0]).all())
+        uav_group = np.empty(r.size, dtype=np.intp)
+        for gi, rows in enumerate(groups.values()):
+            uav_group[rows] = gi
+        pair_group = uav_group[pi]
+        for gi, (r_k, m_k) in enumerate(groups):
+            sel = np.flatnonzero(pair_group == gi) if len(groups) > 1 else None
+            si, sk = (pi, pk) if sel is None else (pi[sel], pk[sel])
+            if si.size == 0:
                 continue
-            r_k, m_k = float(key[0]), float(key[1])
             gr = self.graph(r_k, m_k)
-            arrays = self._kernel_graph(gr, r_k, m_k)
-            si, sk = pi[sel], pk[sel]
             sth = np.ascontiguousarray(gth[si, sk])
-            uavs, pv = np.unique(si, return_inverse=True)
-            by = np.lexsort((sth, sk))
-            new = np.ones(by.size, dtype=bool)
-            new[1:] = (sk[by][1:] != sk[by][:-1]) | (sth[by][1:] != sth[by][:-1])
-            ppose = np.empty(by.size, dtype=np.intp)
-            ppose[by] = np.cumsum(new) - 1
-            leg_table = self._flat_legs(gr, r_k, m_k, g, sk[by][new], sth[by][new], cg)
+            if shared:
+                ppose = sk
+                legs = self._flat_legs(gr, r_k, m_k, g, np.arange(g.shape[0]), gth[0], cg)
+            else:
+                by = np.lexsort((sth, sk))
+                new = np.ones(by.size, dtype=bool)
+                new[1:] = (sk[by][1:] != sk[by][:-1]) | (sth[by][1:] != sth[by][:-1])
+                ppose = np.empty(by.size, dtype=np.intp)
+                ppose[by] = np.cumsum(new) - 1
+                legs = self._flat_legs(gr, r_k, m_k, g, sk[by][new], sth[by][new], cg)
             cost = _compiled.detour_group(
-                s, r_k, m_k, g, z, uavs, pv.reshape(-1), sk, sth, ppose,
-                word[si, sk], ds, dg, cs, cg, *arrays, *leg_table,
+                s, r_k, m_k, g, z, si, sk, sth, ppose, word[si, sk], ds, dg, cs, cg,
+                self._kernel_graph(gr, r_k, m_k), legs,
             )  # fmt: skip
             out[si, sk] = cost
         return np.asarray(out)
@@ -392,26 +401,24 @@ class AvoidanceMap:
     ) -> tuple[NDArray[np.intp], NDArray[np.intp], F64, F64, F64, F64]:
         """The last legs of the goal poses (g[ks], ths) as flat arrays with offsets (cached).
 
-        The set of goal poses of the unsafe pairs rarely changes between cycles, so
-        its flat table is kept whole (keyed by the exact poses) as well as per pose.
+        The goal poses rarely change between cycles, so the last flat table of each
+        (r, margin) is kept whole (keyed by the exact poses), besides each pose's legs.
         """
-        key = (r, m, np.stack([g[ks, 0], g[ks, 1], ths]).tobytes())
-        table = self._flat_cache.get(key)
-        if table is None:
-            legs = self._goal_legs(gr, r, m, g, ks, ths, cg)
-            cnt = np.array([lg.u.size for lg in legs], dtype=np.intp)
-            leg_off = np.concatenate([[0], np.cumsum(cnt)]).astype(np.intp)
-            table = (
-                leg_off,
-                np.concatenate([lg.u for lg in legs]).astype(np.intp),
-                np.concatenate([lg.dep for lg in legs]),
-                np.concatenate([lg.cost for lg in legs]),
-                np.concatenate([lg.dep_x for lg in legs]),
-                np.concatenate([lg.dep_y for lg in legs]),
-            )
-            if len(self._flat_cache) >= self.FLAT_CACHE_MAX:
-                self._flat_cache.clear()
-            self._flat_cache[key] = table
+        key = np.stack([g[ks, 0], g[ks, 1], ths]).tobytes()
+        kept = self._flat_cache.get((r, m))
+        if kept is not None and kept[0] == key:
+            return kept[1]
+        legs = self._goal_legs(gr, r, m, g, ks, ths, cg)
+        cnt = np.array([lg.u.size for lg in legs], dtype=np.intp)
+        table = (
+            np.concatenate([[0], np.cumsum(cnt)]).astype(np.intp),
+            np.concatenate([lg.u for lg in legs]).astype(np.intp),
+            np.concatenate([lg.dep for lg in legs]),
+            np.concatenate([lg.cost for lg in legs]),
+            np.concatenate([lg.dep_x for lg in legs]),
+            np.concatenate([lg.dep_y for lg in legs]),
+        )
+        self._flat_cache[(r, m)] = (key, table)
         return table
 
     def _kernel_graph(self, gr: OrbitGraph, r_m: float, margin_m: float) -> tuple[F64, ...]:
@@ -419,15 +426,12 @@ class AvoidanceMap:
         key = (r_m, margin_m)
         arrays = self._kernel_graphs.get(key)
         if arrays is None:
-            by_src = np.argsort(gr.t_src, kind="stable")
-            t_off = np.searchsorted(gr.t_src[by_src], np.arange(gr.e_src.size + 1))
+            ch = orbit_chain(gr)
             arrays = tuple(
                 np.ascontiguousarray(a)
                 for a in (
-                    gr.cx, gr.cy, gr.rho, gr.dir, gr.cut, gr.cut_ext, gr.block_c, gr.block_h,
-                    gr.e_src.astype(np.intp), gr.e_dep, gr.e_len, gr.e_arr, gr.e_ext,
-                    gr.incoming.astype(np.intp), t_off.astype(np.intp),
-                    gr.t_dst[by_src].astype(np.intp), gr.t_w[by_src],
+                    gr.cx, gr.cy, gr.rho, gr.dir, gr.cut, gr.block_c, gr.block_h,
+                    ch.off, ch.pos, ch.ext, ch.next_node, ch.next_w, ch.tan_node, ch.tan_w,
                 )
             )  # fmt: skip
             self._kernel_graphs[key] = arrays

@@ -184,6 +184,73 @@ class OrbitGraph:
 
 
 @dataclass(frozen=True)
+class OrbitChain:
+    """The zone-zone graph as points on the orbits, for planner._kernels' detours.
+
+    The same routes as the line graph of `OrbitGraph`, with far fewer links:
+    every tangent edge f gives two points, its departure on orbit e_src[f] and
+    its arrival on orbit e_dst[f]. Points are sorted per orbit by position
+    (angle from the orbit's cut, in its direction; an arrival before a departure
+    at the same position), and each point links to at most two others: the next
+    point along its orbit (when the arc between them is free; from the last to
+    the first only round a free orbit) and, for a departure, its edge's arrival.
+    A shortest route in this graph is a shortest route of the line graph (a
+    transition e -> f is the chain of free arcs from e's arrival to f's
+    departure, plus f), with about 3 E links instead of E x (edges per orbit).
+    """
+
+    off: NDArray[np.intp]
+    """Points of orbit u: off[u] : off[u + 1]."""
+    pos: F64
+    """Position of each point on its orbit, radians in [0, 2 pi)."""
+    ext: F64
+    """Free sweep from each point along its orbit, radians."""
+    next_node: NDArray[np.intp]
+    """The next point along the orbit, or -1 when the arc to it is blocked."""
+    next_w: F64
+    """Length of that arc, metres."""
+    tan_node: NDArray[np.intp]
+    """For a departure, the arrival point of its edge; -1 for an arrival."""
+    tan_w: F64
+    """Length of that tangent edge, metres."""
+
+
+def orbit_chain(gr: OrbitGraph) -> OrbitChain:
+    """The point form of `gr` (see OrbitChain)."""
+    n_u, n_e = gr.rho.size, gr.e_src.size
+    orbit = np.concatenate([gr.e_dst, gr.e_src]).astype(np.intp)
+    ang = np.concatenate([gr.e_arr, gr.e_dep])
+    departs = np.concatenate([np.zeros(n_e, dtype=np.intp), np.ones(n_e, dtype=np.intp)])
+    edge = np.concatenate([np.arange(n_e), np.arange(n_e)])
+    pos = mod2pi(gr.dir[orbit] * (ang - gr.cut[orbit])) if orbit.size else np.zeros(0)
+    order = np.lexsort((departs, pos, orbit))
+    orbit, ang, departs = orbit[order], ang[order], departs[order]
+    edge, pos = edge[order], pos[order]
+    ext = np.where(
+        departs == 1,
+        free_sweep(ang, gr.dir[orbit], gr.block_c[orbit], gr.block_h[orbit]),
+        gr.e_ext[edge],
+    ) if orbit.size else np.zeros(0)  # fmt: skip
+    off = np.searchsorted(orbit, np.arange(n_u + 1)).astype(np.intp)
+    idx = np.arange(orbit.size)
+    last = off[orbit + 1] - 1
+    nxt = np.where(idx == last, off[orbit], idx + 1)
+    sweep = pos[nxt] - pos + np.where(idx == last, TWO_PI, 0.0)
+    usable = (nxt != idx) & (sweep <= ext + SWEEP_TOL_RAD)
+    arrival_of = np.empty(n_e, dtype=np.intp)
+    arrival_of[edge[departs == 0]] = idx[departs == 0]
+    return OrbitChain(
+        off=off,
+        pos=np.ascontiguousarray(pos),
+        ext=np.ascontiguousarray(ext),
+        next_node=np.where(usable, nxt, -1).astype(np.intp),
+        next_w=np.where(usable, gr.rho[orbit] * sweep, np.inf),
+        tan_node=np.where(departs == 1, arrival_of[edge], -1).astype(np.intp),
+        tan_w=np.where(departs == 1, gr.e_len[edge], np.inf),
+    )
+
+
+@dataclass(frozen=True)
 class GraphChoice:
     """How the best graph path to one goal was formed (for rebuilding its pieces)."""
 
