@@ -20,10 +20,14 @@ RUN pip install --no-deps .
 
 # ---- runtime stage: the venv and the configs, run as an unprivileged user
 FROM python:3.11-slim AS runtime
-ENV PATH=/opt/venv/bin:$PATH PYTHONUNBUFFERED=1 MPLBACKEND=Agg
+ENV PATH=/opt/venv/bin:$PATH PYTHONUNBUFFERED=1 MPLBACKEND=Agg NUMBA_CACHE_DIR=/opt/numba-cache
 RUN useradd --create-home --uid 10001 uav \
  && mkdir -p /data && chown uav:uav /data
 COPY --from=build /opt/venv /opt/venv
+# Compile the planner's ETA kernels once, into a cache the service user can read and extend.
+RUN mkdir -p /opt/numba-cache \
+ && python -m planner._compiled \
+ && chown -R uav:uav /opt/numba-cache
 WORKDIR /app
 COPY configs ./configs
 USER 10001:10001
