@@ -83,18 +83,37 @@ PARALLEL_MIN_PAIRS = 4000
 _THREADS = int(_numba.config.NUMBA_NUM_THREADS) if _numba is not None else 1
 
 
+def parallel_for(pairs: int) -> bool:
+    """Whether a call of this many pairs runs the parallel kernels."""
+    return pairs >= PARALLEL_MIN_PAIRS and _THREADS > 1
+
+
 def first_pass(*args: Any) -> Any:
     """planner._kernels.first_pass (only called when ENABLED); args[0] are the starts."""
-    if args[0].shape[0] * args[3].shape[0] < PARALLEL_MIN_PAIRS or _THREADS < 2:
-        return _kernels.first_pass(*args)
-    return _kernels.first_pass_parallel(*args)
+    if parallel_for(args[0].shape[0] * args[3].shape[0]):
+        return _kernels.first_pass_parallel(*args)
+    return _kernels.first_pass(*args)
 
 
 def detour_group(*args: Any) -> Any:
     """planner._kernels.detour_group (only called when ENABLED); args[5] indexes the pairs."""
-    if args[5].size < PARALLEL_MIN_PAIRS or _THREADS < 2:
-        return _kernels.detour_group(*args)
-    return _kernels.detour_group_parallel(*args)
+    if parallel_for(args[5].size):
+        return _kernels.detour_group_parallel(*args)
+    return _kernels.detour_group(*args)
+
+
+def lengths_fused(*args: Any) -> Any:
+    """planner._kernels.lengths_fused (only called when ENABLED), always one thread."""
+    return _kernels.lengths_fused(*args)
+
+
+def typed_list(items: list[Any]) -> Any:
+    """A numba typed List of items (all of one type), for lengths_fused."""
+    assert _numba is not None
+    out = _numba.typed.List()
+    for item in items:
+        out.append(item)
+    return out
 
 
 def warm() -> str:

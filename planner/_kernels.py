@@ -774,3 +774,48 @@ def detour_group_parallel(
             dist, row_min, out,
         )  # fmt: skip
     return out
+
+
+@njit(cache=True)
+def lengths_fused(
+    s: np.ndarray,
+    r: np.ndarray,
+    m: np.ndarray,
+    g: np.ndarray,
+    gth: np.ndarray,
+    zones: np.ndarray,
+    row_group: np.ndarray,
+    graphs: list[tuple[np.ndarray, ...]],
+    legs: list[tuple[np.ndarray, ...]],
+) -> np.ndarray:
+    """avoid.AvoidanceMap.lengths whole, for goal headings shared by every row (gth rows
+    alike): first_pass, then detour_group for each (r, margin) group of rows (group
+    row_group[i] of row i uses graphs[gi] and, pose = target, legs[gi])."""
+    out, unsafe, word, ds, dg, cs, cg = first_pass(s, r, m, g, gth, zones)
+    n, k = out.shape
+    for gi in range(len(graphs)):
+        count = 0
+        for i in range(n):
+            if row_group[i] == gi:
+                for j in range(k):
+                    count += unsafe[i, j]
+        if count == 0:
+            continue
+        pv = np.empty(count, dtype=np.int64)
+        pk = np.empty(count, dtype=np.int64)
+        pth = np.empty(count)
+        fw = np.empty(count, dtype=np.int64)
+        p = 0
+        for i in range(n):
+            if row_group[i] == gi:
+                for j in range(k):
+                    if unsafe[i, j]:
+                        pv[p], pk[p], pth[p], fw[p] = i, j, gth[i, j], word[i, j]
+                        p += 1
+        cost = detour_group(
+            s, r[pv[0]], m[pv[0]], g, zones, pv, pk, pth, pk, fw, ds, dg, cs, cg,
+            graphs[gi], legs[gi],
+        )  # fmt: skip
+        for p in range(count):
+            out[pv[p], pk[p]] = cost[p]
+    return out

@@ -209,6 +209,7 @@ class AvoidanceMap:
         self._graphs: dict[tuple[float, float], OrbitGraph] = {}
         self._goal_cache: dict[tuple[float, ...], GoalLegs] = {}
         self._kernel_graphs: dict[tuple[float, float], tuple[F64, ...]] = {}
+        self._typed_lists: tuple[tuple[int, ...], object, object] | None = None
         self._flat_cache: dict[
             tuple[float, float],
             tuple[bytes, tuple[NDArray[np.intp], NDArray[np.intp], F64, F64, F64, F64]],
@@ -358,16 +359,18 @@ class AvoidanceMap:
     def _solve_compiled(self, s: F64, r: F64, m: F64, g: F64, gth: F64) -> F64:
         """`lengths` by the numba kernels of planner._compiled (same results as numpy)."""
         z = self.zones
-        out, unsafe, word, ds, dg, cs, cg = _compiled.first_pass(s, r, m, g, gth, z)
-        pi, pk = np.nonzero(unsafe)
-        if pi.size == 0:
-            return np.asarray(out)
         # One tangent graph per (r_min, margin): few distinct keys, so a dict of rows.
         groups: dict[tuple[float, float], list[int]] = {}
         for i, key in enumerate(zip(r.tolist(), m.tolist(), strict=True)):
             groups.setdefault(key, []).append(i)
         # One exit heading per target (every row alike) is the usual case: goal pose = target.
         shared = gth.shape[0] == 1 or bool((gth == gth[0]).all())
+        if shared and not _compiled.parallel_for(s.shape[0] * g.shape[0]):
+            return self._solve_fused(s, r, m, g, gth, groups)
+        out, unsafe, word, ds, dg, cs, cg = _compiled.first_pass(s, r, m, g, gth, z)
+        pi, pk = np.nonzero(unsafe)
+        if pi.size == 0:
+            return np.asarray(out)
         uav_group = np.empty(r.size, dtype=np.intp)
         for gi, rows in enumerate(groups.values()):
             uav_group[rows] = gi
@@ -396,18 +399,55 @@ class AvoidanceMap:
             out[si, sk] = cost
         return np.asarray(out)
 
+    def _solve_fused(
+        self, s: F64, r: F64, m: F64, g: F64, gth: F64, groups: dict[tuple[float, float], list[int]]
+    ) -> F64:
+        """Small batches with shared exit headings: every kernel in one call.
+
+        At a few hundred pairs the Python between kernel calls (finding the
+        unsafe pairs, grouping them) costs as much as the kernels; here one
+        compiled call does the first pass and every group's detours, with the
+        groups' static graphs and leg tables passed as typed lists (rebuilt only
+        when a graph or a leg table changes).
+        """
+        graphs, legs = [], []
+        row_group = np.empty(r.size, dtype=np.intp)
+        every = np.arange(g.shape[0])
+        for gi, ((r_k, m_k), rows) in enumerate(groups.items()):
+            row_group[rows] = gi
+            gr = self.graph(r_k, m_k)
+            graphs.append(self._kernel_graph(gr, r_k, m_k))
+            legs.append(self._flat_legs(gr, r_k, m_k, g, every, gth[0], None))
+        ids = tuple(id(t) for t in graphs) + tuple(id(t) for t in legs)
+        if self._typed_lists is None or self._typed_lists[0] != ids:
+            self._typed_lists = (ids, _compiled.typed_list(graphs), _compiled.typed_list(legs))
+        _, g_list, l_list = self._typed_lists
+        return np.asarray(
+            _compiled.lengths_fused(s, r, m, g, gth, self.zones, row_group, g_list, l_list)
+        )
+
     def _flat_legs(
-        self, gr: OrbitGraph, r: float, m: float, g: F64, ks: NDArray[np.intp], ths: F64, cg: F64
+        self,
+        gr: OrbitGraph,
+        r: float,
+        m: float,
+        g: F64,
+        ks: NDArray[np.intp],
+        ths: F64,
+        cg: F64 | None,
     ) -> tuple[NDArray[np.intp], NDArray[np.intp], F64, F64, F64, F64]:
         """The last legs of the goal poses (g[ks], ths) as flat arrays with offsets (cached).
 
         The goal poses rarely change between cycles, so the last flat table of each
         (r, margin) is kept whole (keyed by the exact poses), besides each pose's legs.
+        cg: the goals' clearances from the zones (computed here when None).
         """
         key = np.stack([g[ks, 0], g[ks, 1], ths]).tobytes()
         kept = self._flat_cache.get((r, m))
         if kept is not None and kept[0] == key:
             return kept[1]
+        if cg is None:
+            cg = point_clearance(g[:, 0], g[:, 1], self.zones)
         legs = self._goal_legs(gr, r, m, g, ks, ths, cg)
         cnt = np.array([lg.u.size for lg in legs], dtype=np.intp)
         table = (

@@ -14,6 +14,7 @@ import math
 import os
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -114,3 +115,21 @@ def test_compiled_lengths_equal_the_numpy_reference_on_a_bench_mission() -> None
     reference, compiled = _both(am, starts, r, goals, gth)
     assert np.isfinite(reference).sum() > 0.9 * reference.size
     _assert_same(reference, compiled)
+
+
+def test_parallel_kernels_equal_the_numpy_reference(monkeypatch: pytest.MonkeyPatch) -> None:
+    # The parallel kernels run from PARALLEL_MIN_PAIRS pairs on; with the threshold at 0
+    # they run on this small mission too, and give the reference's lengths (and so the
+    # serial kernels' ones).
+    monkeypatch.setattr(_compiled, "PARALLEL_MIN_PAIRS", 0)
+    w = random_world(10, 30, 12, seed=5)
+    vs = w.alive_vehicles()
+    starts = np.array([(v.x_m, v.y_m, v.theta_rad) for v in vs])
+    r = np.array([v.r_min_m for v in vs])
+    goals = np.array([(t.x_m, t.y_m) for t in w.targets])
+    shared = np.random.default_rng(5).uniform(-math.pi, math.pi, goals.shape[0])
+    am = AvoidanceMap(w.zone_array)
+    for gth in (shared, np.tile(shared, (len(vs), 1)) + np.arange(len(vs))[:, None] * 0.1):
+        reference, compiled = _both(am, starts, r, goals, gth)
+        assert np.isfinite(reference).sum() > 0.9 * reference.size
+        _assert_same(reference, compiled)
