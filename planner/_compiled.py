@@ -83,6 +83,18 @@ PARALLEL_MIN_PAIRS = 4000
 _THREADS = int(_numba.config.NUMBA_NUM_THREADS) if _numba is not None else 1
 
 
+def threads() -> dict[str, Any]:
+    """How the kernels use threads: count, layer, and the batch size that splits work."""
+    if _numba is None:
+        return {"threads": 1}
+    config: Any = _numba.config
+    return {
+        "threads": _THREADS,
+        "threading_layer": str(config.THREADING_LAYER),
+        "parallel_min_pairs": PARALLEL_MIN_PAIRS,
+    }
+
+
 def parallel_for(pairs: int) -> bool:
     """Whether a call of this many pairs runs the parallel kernels."""
     return pairs >= PARALLEL_MIN_PAIRS and _THREADS > 1

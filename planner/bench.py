@@ -428,6 +428,7 @@ def environment() -> dict[str, Any]:
         "numpy": np.__version__,
         "scipy": scipy.__version__,
         "eta_backend": _compiled.BACKEND,
+        "eta_threads": _compiled.threads(),
         "cpu": cpu,
         "cores": cores,
         "platform": platform.platform(),
