@@ -21,6 +21,7 @@ vehicle no round can place gets -1 (the planner loiters it safely).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -50,6 +51,11 @@ def assign(r: F64, *, validate: bool = True) -> I64:
     n, k = m.shape
     out = np.full(n, -1, dtype=np.int64)
     if n == 0 or k == 0:
+        return out
+    lo, hi = float(m.min()), float(m.max())
+    if math.isfinite(lo) and math.isfinite(hi):  # every pair feasible: nothing to drop
+        rows, cols = linear_sum_assignment(m, maximize=True)
+        out[rows] = cols
         return out
     feasible = np.isfinite(m)
     vals = m[feasible]

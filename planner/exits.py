@@ -43,10 +43,26 @@ def next_targets(order: I64, taken: NDArray[np.bool_]) -> I64:
     k = order.shape[0]
     if order.shape[1] == 0:
         return np.full(k, -1, dtype=np.int64)
-    free = ~np.asarray(taken, dtype=bool)[order]  # (K, K-1)
-    first = np.argmax(free, axis=1)
-    first = np.where(free.any(axis=1), first, 0)
-    return np.asarray(order[np.arange(k), first], dtype=np.int64)
+    taken = np.asarray(taken, dtype=bool)
+    out = order[:, 0].copy()
+    # The nearest is usually free, or one of the next few: walk the first columns for the
+    # rows still looking, then finish the stragglers in one pass.
+    todo = np.flatnonzero(taken[out])
+    col = 1
+    while todo.size and col < min(order.shape[1], 4):
+        cand = order[todo, col]
+        free = ~taken[cand]
+        out[todo[free]] = cand[free]
+        todo = todo[~free]
+        col += 1
+    if todo.size and col < order.shape[1]:
+        rest = order[todo, col:]
+        free = ~taken[rest]
+        has = free.any(axis=1)
+        first = np.argmax(free, axis=1)
+        out[todo[has]] = rest[has, first[has]]
+    # Rows with every other target taken keep their nearest (order[:, 0]).
+    return np.asarray(out, dtype=np.int64)
 
 
 def next_headings(targets_xy: F64, order: I64, taken: NDArray[np.bool_]) -> F64:

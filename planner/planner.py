@@ -60,6 +60,7 @@ from planner.reward import (
     eta_max_s,
     greedy_choice,
     greedy_scores,
+    switch_penalty,
 )
 from planner.world import Region, Snapshot, World, WorldArrays
 
@@ -67,6 +68,8 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
 STAGES = ("world", "etas", "reward", "assign", "rules", "headings", "total")
+_SMALL_PAIRS = 2000
+"""Up to this many vehicle/target pairs, test every pair for visits (fewer numpy calls)."""
 REVISIT_MODES = ("auto", "always", "off")
 
 
@@ -360,6 +363,10 @@ class Planner:
         self._order_key: bytes | None = None
         self._order: I64 = np.zeros((0, 0), dtype=np.int64)
         self._order_gen = 0
+        self._band_version: int | None = None
+        self._band: tuple[I64, F64, float] = (np.zeros(0, np.int64), np.zeros(0), 0.0)
+        self._penalty_key: tuple[bytes, int, float] | None = None
+        self._penalty: F64 = np.zeros((0, 0))
         self._heading_key: tuple[int, bytes, int] | None = None
         self._heading: F64 = np.zeros((0, 0))
         self._pingpong = R.EMPTY_PINGPONG
@@ -420,6 +427,7 @@ class Planner:
                     switch_weight=cfg.switch_penalty,
                     revisit=revisit,
                     eta_floor_s=cfg.eta_floor_s,
+                    penalty=self._switch_penalty(prev_col, k),
                 )
                 rew = self._locked(model.matrix(t, snap.t_last), snap)
         marks.append(clock())
@@ -477,24 +485,24 @@ class Planner:
                 if m.inside >= 0:
                     m.inside, m.exit_s = -1, t
             return
-        d = np.hypot(snap.x[:, None] - snap.txy[None, :, 0], snap.y[:, None] - snap.txy[None, :, 1])
-        inside = d <= snap.trad[None, :]
-        ii, jj = np.nonzero(inside)
+        ii, jj = self._inside_pairs(snap)
         first: dict[int, int] = {}
+        pairs: set[tuple[int, int]] = set()
         if ii.size:
             # A visit refreshes the target now (the world's last_visit_s may lag a step).
             snap.t_last[jj] = t
             rows, cols = self._indices(snap)
             self._visit_mat[rows[ii], cols[jj]] = t
-            for i, j in zip(ii.tolist(), jj.tolist(), strict=True):
-                first.setdefault(i, j)  # row-major: the first is the lowest column
+            pairs = set(zip(ii.tolist(), jj.tolist(), strict=True))
+            for i, j in sorted(pairs):
+                first.setdefault(i, j)  # the lowest column a vehicle is inside
         tcol = self._col_map(snap)
         for i, vid in enumerate(snap.vids):
             m = self._mem[vid]
             now = -1
             if i in first:
                 c = tcol.get(m.target) if m.target >= 0 else None
-                now = m.target if c is not None and inside[i, c] else snap.tids[first[i]]
+                now = m.target if c is not None and (i, c) in pairs else snap.tids[first[i]]
             if now != m.inside:
                 if m.inside >= 0:
                     m.recent, m.exit_s = m.inside, t
@@ -507,6 +515,35 @@ class Planner:
                         if not (lk.vehicle_id == vid and lk.target_id == now)
                     ]
                 m.inside = now
+
+    def _inside_pairs(self, snap: Snapshot) -> tuple[I64, I64]:
+        """(rows, cols) of the vehicles inside a target's disk: hypot(dx, dy) <= radius.
+
+        Small fleets test every pair. Larger ones test only the targets whose x lies
+        within the largest radius (+1 m) of the vehicle's, found by binary search in
+        the targets sorted by x (cached): hypot(dx, dy) >= |dx|, so no pair inside is
+        missed, and the pairs tested get the very same hypot.
+        """
+        x, y, txy, trad = snap.x, snap.y, snap.txy, snap.trad
+        if x.size * trad.size <= _SMALL_PAIRS:
+            d = np.hypot(x[:, None] - txy[None, :, 0], y[:, None] - txy[None, :, 1])
+            ii, jj = np.nonzero(d <= trad[None, :])
+            return ii, jj
+        if self._band_version != snap.targets_version:
+            order = np.argsort(txy[:, 0], kind="stable")
+            self._band = (order, txy[order, 0].copy(), float(trad.max()) + 1.0)
+            self._band_version = snap.targets_version
+        order, sx, reach = self._band
+        lo = np.searchsorted(sx, x - reach, side="left")
+        counts = np.searchsorted(sx, x + reach, side="right") - lo
+        total = int(counts.sum())
+        if total == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        ii = np.repeat(np.arange(x.size), counts)
+        start = np.repeat(lo - (np.cumsum(counts) - counts), counts)
+        jj = order[start + np.arange(total)]
+        hit = np.hypot(x[ii] - txy[jj, 0], y[ii] - txy[jj, 1]) <= trad[jj]
+        return ii[hit], jj[hit]
 
     def _row_map(self, snap: Snapshot) -> dict[int, int]:
         """Vehicle id -> row (cached while the fleet is the same)."""
@@ -559,6 +596,14 @@ class Planner:
         col = self._col_map(snap)
         mem = self._mem
         return np.array([col.get(mem[v].target, -1) for v in snap.vids], dtype=np.int64)
+
+    def _switch_penalty(self, prev_col: I64, k: int) -> F64:
+        """Eq 15's switch penalty matrix, kept while the assignments are the same."""
+        key = (prev_col.tobytes(), k, self.config.switch_penalty)
+        if key != self._penalty_key:
+            self._penalty = switch_penalty(prev_col, k, self.config.switch_penalty)
+            self._penalty_key = key
+        return self._penalty
 
     def _locked(self, r: F64, snap: Snapshot) -> F64:
         """Rule 3's locks applied to a reward matrix (the matrix itself when there are none)."""
@@ -689,39 +734,15 @@ class Planner:
         hold = np.zeros(n)
         if n == 0 or not (rs.rule1 or rs.rule4):
             return hold
-        # Both rules hold only a vehicle assigned to the target it is in or last left.
+        # Both rules hold only a vehicle assigned to the target it is in or last left:
+        # a few a period, priced one by one.
         tids, mem = snap.tids, self._mem
-        cand = [
-            i
-            for i, (vid, c) in enumerate(zip(snap.vids, choice.tolist(), strict=True))
-            if c >= 0 and tids[c] >= 0 and mem[vid].recent == tids[c]
-        ]
-        if not cand:
-            return hold
-        idx = np.array(cand, dtype=np.int64)
-        mems = [mem[snap.vids[i]] for i in cand]
-        assigned = np.array([m.recent for m in mems], dtype=np.int64)
-        in_recent = np.array([m.inside >= 0 and m.inside == m.recent for m in mems], dtype=bool)
-        since = np.array([t - m.exit_s for m in mems], dtype=np.float64)
-        sub = np.zeros(idx.size)
-        if rs.rule1:
-            sub = np.maximum(
-                sub,
-                R.rule1_hold_s(
-                    assigned,
-                    assigned,
-                    in_recent,
-                    since,
-                    snap.v[idx],
-                    snap.rmin[idx],
-                    rs.hold_turn_radii,
-                ),
-            )
-        if rs.rule4:
-            sub = np.maximum(
-                sub, R.rule4_hold_s(assigned, assigned, in_recent, since, rs.reentry_s)
-            )
-        hold[idx] = sub
+        for i, (vid, c) in enumerate(zip(snap.vids, choice.tolist(), strict=True)):
+            if c < 0 or tids[c] < 0 or mem[vid].recent != tids[c]:
+                continue
+            m = mem[vid]
+            inside = m.inside >= 0 and m.inside == m.recent
+            hold[i] = R.hold_due_s(inside, t - m.exit_s, float(snap.v[i]), float(snap.rmin[i]), rs)
         return hold
 
     # -- decisions --------------------------------------------------------------------------

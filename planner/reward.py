@@ -53,6 +53,7 @@ to fly from one corner of the region to the opposite one along its boundary,
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal
 
 import numpy as np
@@ -75,7 +76,12 @@ _EXP_CAP = 700.0
 
 
 def validate_matrix(
-    name: str, m: object, shape: tuple[int, int] | None = None, *, allow_inf: bool = True
+    name: str,
+    m: object,
+    shape: tuple[int, int] | None = None,
+    *,
+    allow_inf: bool = True,
+    check_nan: bool = True,
 ) -> F64:
     """Check a 2-D float matrix at an API entry; raise MatrixError naming what is wrong."""
     if not isinstance(m, np.ndarray):
@@ -84,9 +90,9 @@ def validate_matrix(
         raise MatrixError(f"{name}: expected a 2-D matrix, got shape {m.shape}")
     if shape is not None and m.shape != shape:
         raise MatrixError(f"{name}: expected shape {shape}, got {m.shape}")
-    if not np.issubdtype(m.dtype, np.floating):
+    if m.dtype.kind != "f":
         raise MatrixError(f"{name}: expected a float dtype, got {m.dtype}")
-    if np.isnan(m).any():
+    if check_nan and np.isnan(m).any():
         raise MatrixError(f"{name}: contains NaN")
     if not allow_inf and np.isinf(m).any():
         raise MatrixError(f"{name}: contains inf")
@@ -102,9 +108,11 @@ def _vector(name: str, v: object, k: int) -> F64:
 
 def validate_eta(eta: object) -> F64:
     """ETA matrix (N, K) seconds: float, no NaN, entries >= 0 or +inf (infeasible)."""
-    m = validate_matrix("eta", eta)
-    if (m < 0).any():
-        raise MatrixError("eta: contains negative times")
+    m = validate_matrix("eta", eta, check_nan=False)
+    if not (m >= 0).all():  # NaN compares False too
+        raise MatrixError(
+            "eta: contains NaN" if np.isnan(m).any() else "eta: contains negative times"
+        )
     return m
 
 
@@ -205,8 +213,10 @@ class RewardModel:
     horizon, backup rounds with re-priced targets): the inputs are validated and
     everything that depends only on the ETAs and the penalties (the feasible
     mask, the revisit term, the divisor or the alpha cost, the switch penalty)
-    is computed once here; `matrix` evaluates the rest. Arguments are those of
-    `reward_matrix`; `recent` may be None when `revisit` is False.
+    is computed once here; `matrix` evaluates the rest, with the same arithmetic
+    as the functions above, in place where it can. Arguments are those of
+    `reward_matrix`; `recent` may be None when `revisit` is False; `penalty`
+    may pass `switch_penalty(prev_col, K, switch_weight)` computed beforehand.
     """
 
     def __init__(
@@ -223,6 +233,7 @@ class RewardModel:
         switch_weight: float,
         revisit: bool = True,
         eta_floor_s: float = 1.0,
+        penalty: F64 | None = None,
     ) -> None:
         if objective not in ("paper", "gain", "rate"):
             raise MatrixError(
@@ -248,17 +259,28 @@ class RewardModel:
         }  # fmt: skip
         e_rev = revisit_eta(e, rec) if rec is not None and revisit else e
         self.finite = np.isfinite(e)
-        self.eta0 = np.where(self.finite, e, 0.0)
+        self.all_finite = bool(self.finite.all())
+        """Every pair feasible (the usual case): no masking needed."""
+
+        def zeroed(m: F64) -> F64:
+            return m if self.all_finite else np.where(self.finite, m, 0.0)
+
+        self.eta0 = zeroed(e)
         """ETA with 0 for the infeasible pairs (eq 7 is evaluated on it)."""
         self._neg_info = -self.info[None, :]
+        self._neg_tau = -self.tau[None, :]
         if objective == "paper":
-            self._paper_eta = np.where(self.finite, e_rev, 0.0)
+            self._paper_eta = zeroed(e_rev)
             self._cost = alpha(self.info, emax) * self._paper_eta
         elif objective == "gain":
-            self._cost = alpha(self.info, emax) * np.where(self.finite, e_rev, 0.0)
+            self._cost = alpha(self.info, emax) * zeroed(e_rev)
         else:
-            self._cost = np.maximum(np.where(self.finite, e_rev, 0.0), eta_floor_s)
-        self.penalty = switch_penalty(prev_col, k, switch_weight)
+            self._cost = np.maximum(zeroed(e_rev), eta_floor_s)
+        if penalty is None:
+            penalty = switch_penalty(prev_col, k, switch_weight)
+        elif penalty.shape != (n, k):
+            raise MatrixError(f"penalty: expected shape {(n, k)}, got {penalty.shape}")
+        self.penalty = penalty
 
     def matrix(self, t_s: float, t_last_s: F64) -> F64:
         """R at time t_s with last visits `t_last_s` (K,) (NaN = never)."""
@@ -270,9 +292,16 @@ class RewardModel:
             )
             ri = np.maximum(self.info[None, :] * np.exp(expo) - self._cost, 0.0)
         else:
-            gain = self._gain(t_last, t_s)
-            rate = self.objective == "rate"
-            ri = gain / self._cost if rate else np.maximum(gain - self._cost, 0.0)
+            ri = self._gain(t_last, t_s)
+            if self.objective == "rate":
+                np.divide(ri, self._cost, out=ri)
+            else:
+                np.subtract(ri, self._cost, out=ri)
+                np.maximum(ri, 0.0, out=ri)
+        if self.all_finite:
+            lo, hi = float(ri.min()), float(ri.max())
+            if math.isfinite(lo) and math.isfinite(hi):  # then every entry is finite
+                return _rescale_minus(ri, lo, hi, self.penalty)
         return _normalized_minus(ri, self.finite, self.penalty)
 
     def select(self, rows: I64) -> RewardModel:
@@ -289,17 +318,32 @@ class RewardModel:
             switch_weight=self._args["switch_weight"],
             revisit=self._args["revisit"],
             eta_floor_s=self._args["eta_floor_s"],
+            penalty=self.penalty[rows],
         )
 
     def _gain(self, t_last: F64, t_s: float) -> F64:
-        """`info_gain` (eq 7 on arrival) with this model's constants."""
+        """`info_gain` (eq 7 on arrival) with this model's constants, a new array."""
         never = np.isnan(t_last)
         has_never = bool(never.any())
-        age = t_s + self.eta0 - (np.where(never, 0.0, t_last) if has_never else t_last)[None, :]
-        g = self._neg_info * np.expm1(-np.maximum(age, 0.0) / self.tau[None, :])
+        g = t_s + self.eta0
+        g -= (np.where(never, 0.0, t_last) if has_never else t_last)[None, :]
+        np.maximum(g, 0.0, out=g)
+        np.divide(g, self._neg_tau, out=g)  # -(x / tau) == x / -tau exactly
+        np.expm1(g, out=g)
+        np.multiply(self._neg_info, g, out=g)
         if has_never:
             g = np.where(never[None, :], self.info[None, :], g)
-        return np.asarray(g, dtype=np.float64)
+        return g
+
+
+def _rescale_minus(ri: F64, lo: float, hi: float, penalty: F64) -> F64:
+    """Eq 14 on an all-finite `ri` (its min lo and max hi), minus the penalty, in place."""
+    span = hi - lo
+    ri -= lo
+    ri *= 2.0 / span if span > 0.0 else 0.0
+    ri -= 1.0 if span > 0.0 else 0.0
+    ri -= penalty
+    return ri
 
 
 def _normalized_minus(ri: F64, finite: B, penalty: F64) -> F64:
@@ -308,14 +352,8 @@ def _normalized_minus(ri: F64, finite: B, penalty: F64) -> F64:
     vals = ri[ok]
     if vals.size == 0:
         return np.asarray(np.where(finite, ri, NEVER) - penalty, dtype=np.float64)
-    lo = float(vals.min())
-    hi = float(vals.max())
-    span = hi - lo
-    out = np.where(ok, ri, lo)
-    out -= lo
-    out *= 2.0 / span if span > 0.0 else 0.0
-    out -= 1.0 if span > 0.0 else 0.0
-    out -= penalty
+    lo, hi = float(vals.min()), float(vals.max())
+    out = _rescale_minus(np.where(ok, ri, lo), lo, hi, penalty)
     return np.asarray(np.where(ok, out, NEVER), dtype=np.float64)
 
 

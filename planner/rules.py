@@ -29,6 +29,8 @@ Vehicle and target ids are plain ints; -1 means "none".
 
 from __future__ import annotations
 
+import math
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -119,6 +121,27 @@ def rule4_hold_s(
     return np.asarray(np.where(same, left, 0.0), dtype=np.float64)
 
 
+def hold_due_s(
+    inside_recent: bool, since_exit_s: float, speed_mps: float, r_min_m: float, rules: RuleSet
+) -> float:
+    """Seconds of heading hold due under rules 1 and 4 for ONE vehicle whose assigned
+    target is the one it is in or last left (0 = none): the scalar twin of
+    max(0, rule1_hold_s, rule4_hold_s), same arithmetic, for the planner's few
+    such vehicles a period. `since_exit_s` is NaN while it never left.
+    """
+    hold = 0.0
+    left_ok = not math.isnan(since_exit_s)
+    if rules.rule1:
+        dur = rules.hold_turn_radii * r_min_m / max(speed_mps, 1e-9)
+        if inside_recent:
+            hold = max(hold, dur)
+        elif left_ok:
+            hold = max(hold, dur - since_exit_s)
+    if rules.rule4 and not inside_recent and left_ok:
+        hold = max(hold, rules.reentry_s - since_exit_s)
+    return hold
+
+
 def hold_is_safe(
     x_m: F64,
     y_m: F64,
@@ -133,16 +156,39 @@ def hold_is_safe(
     Safe = the straight run keeps at least R_min from every zone (the paper's
     R_i + R_min safety circle) and one of the two turning circles at its end
     does not touch any zone, so the vehicle can loiter there afterwards.
+
+    Every point of the run and of both circles lies within |L| + |R_min| of the
+    start (L = V hold), so a zone whose centre is farther from the start than
+    that plus its radius plus R_min (and a 1 m margin for rounding) cannot be
+    touched: such vehicles are accepted at once, the others get the exact test.
     """
     z = np.asarray(zones, dtype=np.float64).reshape(-1, 3)
-    n = np.asarray(x_m).shape[0]
+    x, y = np.asarray(x_m, dtype=np.float64), np.asarray(y_m, dtype=np.float64)
+    n = x.shape[0]
     if z.shape[0] == 0:
         return np.ones(n, dtype=bool)
-    zx, zy, zr = z[None, :, 0], z[None, :, 1], z[None, :, 2]
+    r = np.asarray(r_min_m, dtype=np.float64)
     length = speed_mps * hold_s
+    d_start = np.hypot(x[:, None] - z[None, :, 0], y[:, None] - z[None, :, 1])
+    reach = (np.abs(length) + np.abs(r) + r + 1.0)[:, None] + z[None, :, 2]
+    far = (d_start - reach > 1e-9 * d_start).all(axis=1)
+    out = np.ones(n, dtype=bool)
+    rest = np.flatnonzero(~far)
+    if rest.size:
+        th = np.asarray(course_rad, dtype=np.float64)
+        out[rest] = _hold_is_safe_exact(
+            x[rest], y[rest], th[rest], np.asarray(length, dtype=np.float64)[rest], r[rest], z
+        )
+    return out
+
+
+def _hold_is_safe_exact(
+    x_m: F64, y_m: F64, course_rad: F64, length: F64, r_min_m: F64, z: F64
+) -> B:
+    """`hold_is_safe` for a run of `length` metres against (M >= 1, 3) zones `z`."""
+    zx, zy, zr = z[None, :, 0], z[None, :, 1], z[None, :, 2]
     cos, sin = np.cos(course_rad), np.sin(course_rad)
-    ux, uy = length * cos, length * sin
-    bx, by = x_m + ux, y_m + uy
+    bx, by = x_m + length * cos, y_m + length * sin
     ux, uy = (bx - x_m)[:, None], (by - y_m)[:, None]
     # Distance from each zone centre to the straight run A -> B
     # (planner.geometry.segment_point_distance, inlined: this runs every period).
@@ -172,9 +218,16 @@ def rule2_confirm(prev: I64, short: I64, long: I64) -> I64:
     """
     out = np.asarray(short, dtype=np.int64).copy()
     wants_keep = (prev >= 0) & (short != prev) & (long == prev)
-    for i in np.flatnonzero(wants_keep):
-        p = prev[i]
-        if not (out == p).any():
+    keep = np.flatnonzero(wants_keep).tolist()
+    if not keep:
+        return out
+    used = Counter(out.tolist())  # how many rows hold each column now
+    prev_l = np.asarray(prev).tolist()
+    for i in keep:
+        p = prev_l[i]
+        if not used[p]:
+            used[int(out[i])] -= 1
+            used[p] += 1
             out[i] = p
     return out
 

@@ -189,7 +189,9 @@ class WorldArrays:
     objects (only a visited one is replaced), and the planning turn radius of a
     vehicle depends only on its speed and bank limit; the target columns are
     therefore rebuilt only when a target's static fields change or one pops up,
-    and R_min is computed once per (speed, bank).
+    and R_min is recomputed only when a speed, bank limit or turn radius changes.
+    The arrays it hands out are shared from one snapshot to the next (read them,
+    do not write them) except `t_last`, a fresh copy.
     """
 
     def __init__(self) -> None:
@@ -204,26 +206,35 @@ class WorldArrays:
         self._tids: tuple[int, ...] = ()
         self._tid = np.zeros(0, dtype=np.int64)
         self._version = 0
-        self._rmin: dict[tuple[float, float], float] = {}
+        self._vids: tuple[int, ...] | None = None
+        self._vid = np.zeros(0, dtype=np.int64)
+        self._rmin_key: tuple[bytes, tuple[float | None, ...]] | None = None
+        self._rmin = np.zeros(0)
         self._rebuild(())
 
     def snapshot(self, world: World) -> Snapshot:
         vs = [v for v in world.vehicles if v.alive]
-        starts = np.array([(v.x_m, v.y_m, v.theta_rad) for v in vs], dtype=np.float64)
-        starts = starts.reshape(-1, 3)
+        va = np.array(
+            [(v.x_m, v.y_m, v.theta_rad, v.speed_mps, v.max_bank_deg) for v in vs],
+            dtype=np.float64,
+        ).reshape(-1, 5)
+        starts = np.ascontiguousarray(va[:, :3])
+        vids = tuple([v.id for v in vs])
+        if vids != self._vids:
+            self._vids, self._vid = vids, np.array(vids, dtype=np.int64)
         self._update_targets(world.targets)
         cols = self._active_columns(float(world.t_s))
         idx = self._active_idx
         t_last = self._all_t_last.copy() if idx is None else self._all_t_last[idx]
         return Snapshot(
-            vids=tuple(v.id for v in vs),
-            vid=np.array([v.id for v in vs], dtype=np.int64),
+            vids=vids,
+            vid=self._vid,
             starts=starts,
             x=starts[:, 0],
             y=starts[:, 1],
             th=starts[:, 2],
-            v=np.array([v.speed_mps for v in vs], dtype=np.float64),
-            rmin=np.array([self._r_min(v) for v in vs], dtype=np.float64),
+            v=va[:, 3],
+            rmin=self._r_min(va, [v.turn_radius_m for v in vs]),
             tids=self._tids,
             tid=self._tid,
             txy=cols["txy"],
@@ -238,14 +249,20 @@ class WorldArrays:
             targets_version=self._version,
         )
 
-    def _r_min(self, v: Vehicle) -> float:
-        if v.turn_radius_m is not None:
-            return v.turn_radius_m
-        key = (v.speed_mps, v.max_bank_deg)
-        r = self._rmin.get(key)
-        if r is None:
-            r = self._rmin[key] = v.r_min_m
-        return r
+    def _r_min(
+        self, va: NDArray[np.float64], turn_radii: list[float | None]
+    ) -> NDArray[np.float64]:
+        """R_min per vehicle (eq 13, or its turn_radius_m), kept while speeds and banks hold."""
+        key = (va[:, 3:5].tobytes(), tuple(turn_radii))
+        if key != self._rmin_key:
+            rmin = min_turn_radius_m(va[:, 3], va[:, 4])
+            if any(r is not None for r in turn_radii):
+                rmin = np.array(
+                    [rm if r is None else r for r, rm in zip(turn_radii, rmin, strict=True)],
+                    dtype=np.float64,
+                )
+            self._rmin_key, self._rmin = key, np.asarray(rmin, dtype=np.float64)
+        return self._rmin
 
     def _update_targets(self, targets: tuple[Target, ...]) -> None:
         """Refresh the all-target columns from the objects that are not the cached ones."""
