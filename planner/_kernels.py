@@ -166,36 +166,41 @@ def _advance(x: float, y: float, th: float, k: float, s: float) -> tuple[float, 
 
 
 @njit(cache=True)
-def _word_clear(
-    x: float,
-    y: float,
-    th: float,
-    r: float,
-    w: int,
-    seg: np.ndarray,
-    zx: float,
-    zy: float,
-    need: float,
-) -> float:
-    """avoid._word_clearance for one (word, zone) check."""
-    worst = INF
+def _word_pieces(
+    x: float, y: float, th: float, r: float, w: int, seg: np.ndarray, geo: np.ndarray
+) -> None:
+    """The three pieces of a word into geo (3, 7): start x, y, theta, end x, y, and for an
+    arc its centre x, y (computed once per word, then checked against each zone)."""
     px, py, pth = x, y, th
     for j in range(3):
         sgn = _KAPPA[w, j]
-        ln = seg[j]
-        ex, ey, eth = _advance(px, py, pth, sgn / r, ln)
+        ex, ey, eth = _advance(px, py, pth, sgn / r, seg[j])
+        geo[j, 0], geo[j, 1], geo[j, 2], geo[j, 3], geo[j, 4] = px, py, pth, ex, ey
+        if sgn != 0.0:
+            geo[j, 5] = px - sgn * r * math.sin(pth)
+            geo[j, 6] = py + sgn * r * math.cos(pth)
+        px, py, pth = ex, ey, eth
+
+
+@njit(cache=True)
+def _word_clear(
+    geo: np.ndarray, r: float, w: int, seg: np.ndarray, zx: float, zy: float, need: float
+) -> float:
+    """avoid._word_clearance for one (word, zone) check, on the word's pieces geo."""
+    worst = INF
+    for j in range(3):
+        sgn = _KAPPA[w, j]
         if sgn == 0.0:
-            worst = min(worst, _seg_dist(px, py, ex, ey, zx, zy) - need)
+            worst = min(worst, _seg_dist(geo[j, 0], geo[j, 1], geo[j, 3], geo[j, 4], zx, zy) - need)
         else:
-            cx = px - sgn * r * math.sin(pth)
-            cy = py + sgn * r * math.cos(pth)
+            cx, cy = geo[j, 5], geo[j, 6]
             ring = abs(math.hypot(cx - zx, cy - zy) - r) - need
             if ring >= 0.0:
                 worst = min(worst, ring)
             else:
-                cl = _arc_dist(cx, cy, r, pth - sgn * HALF_PI, sgn * ln / r, zx, zy) - need
+                phi0 = geo[j, 2] - sgn * HALF_PI
+                cl = _arc_dist(cx, cy, r, phi0, sgn * seg[j] / r, zx, zy) - need
                 worst = min(worst, cl)
-        px, py, pth = ex, ey, eth
     return worst
 
 
@@ -217,6 +222,7 @@ def _word_is_safe(
     dg: np.ndarray,
     cs: np.ndarray,
     cg: np.ndarray,
+    geo: np.ndarray,
 ) -> bool:
     """The word keeps the required clearance from every zone inside its reach ellipse.
 
@@ -230,13 +236,17 @@ def _word_is_safe(
     ax, ay = x - d0 * r * math.sin(th), y + d0 * r * math.cos(th)
     bx, by = gx - d1 * r * math.sin(gth), gy + d1 * r * math.cos(gth)
     width = r if w < 4 else 3.0 * r
+    pieces = False
     for z in range(zones.shape[0]):
         if not ds[z] + dg[z] <= length + 2.0 * (zones[z, 2] + m):
             continue
         need = zones[z, 2] + min(_relaxed(cs[z], m), _relaxed(cg[z], m))
         if _seg_dist(ax, ay, bx, by, zones[z, 0], zones[z, 1]) - width - need >= 0.0:
             continue
-        if _word_clear(x, y, th, r, w, seg, zones[z, 0], zones[z, 1], need) < -TOL_M:
+        if not pieces:
+            _word_pieces(x, y, th, r, w, seg, geo)  # scratch (3, 7), filled on first need
+            pieces = True
+        if _word_clear(geo, r, w, seg, zones[z, 0], zones[z, 1], need) < -TOL_M:
             return False
     return True
 
@@ -318,6 +328,7 @@ def _first_row(
 ) -> None:
     """Row i of first_pass: every goal's shortest word and whether it is safe."""
     segs = np.empty((6, 3))
+    geo = np.empty((3, 7))
     ri = r[i]
     for j in range(g.shape[0]):
         if not loiter[i, j]:
@@ -332,7 +343,7 @@ def _first_row(
         out[i, j] = best
         if not _word_is_safe(
             s[i, 0], s[i, 1], s[i, 2], g[j, 0], g[j, 1], gth[i, j], ri, m[i], w_best,
-            segs[w_best], best, zones, ds[i], dg[j], cs[i], cg[j],
+            segs[w_best], best, zones, ds[i], dg[j], cs[i], cg[j], geo,
         ):  # fmt: skip
             unsafe[i, j] = True
 
@@ -629,6 +640,7 @@ def _pair_range(
     off, pos, ext = graph[7], graph[8], graph[9]
     leg_off, l_u, l_dep, l_cost, l_x, l_y = legs
     segs = np.empty((6, 3))
+    geo = np.empty((3, 7))
     lens = np.empty(6)
     max_legs = 0
     for p in range(p0, p1):
@@ -681,7 +693,7 @@ def _pair_range(
                 continue
             if _word_is_safe(
                 s[i, 0], s[i, 1], s[i, 2], g[k, 0], g[k, 1], pth[p], r, m, w, segs[w],
-                lens[w], zones, ds[i], dg[k], cs[i], cg[k],
+                lens[w], zones, ds[i], dg[k], cs[i], cg[k], geo,
             ):  # fmt: skip
                 best = lens[w]
                 break
