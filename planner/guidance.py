@@ -23,6 +23,7 @@ the course to command now and the vehicle's progress along the path:
 from __future__ import annotations
 
 import math
+import weakref
 from bisect import bisect_right
 from typing import Protocol
 
@@ -80,6 +81,68 @@ def _pose(
     return x + (math.sin(th1) - math.sin(th)) / k, y - (math.cos(th1) - math.cos(th)) / k, wrapped
 
 
+class _Track:
+    """A PieceTable's pieces as plain floats with the per-piece constants `project` needs.
+
+    Built once per table (weakly cached); the same expressions as the per-call
+    maths they replace, so the results are bit-for-bit those of the plain code.
+    """
+
+    __slots__ = ("__weakref__", "arc", "cos0", "last", "lengths", "rows", "s0", "sin0", "total")
+
+    def __init__(self, t: PieceTable) -> None:
+        self.s0, self.lengths, self.rows = _scalar_rows(t)
+        self.total = t.length_m
+        self.last = len(self.s0) - 1
+        self.cos0 = [math.cos(r[2]) for r in self.rows]
+        self.sin0 = [math.sin(r[2]) for r in self.rows]
+        # Arcs: (sgn, rho, cx, cy, start angle about the centre, sweep); None for a line.
+        self.arc: list[tuple[float, float, float, float, float, float] | None] = []
+        for (x0, y0, th0, k), ln in zip(self.rows, self.lengths, strict=True):
+            if abs(k) < 1e-15:
+                self.arc.append(None)
+                continue
+            sgn = 1.0 if k > 0.0 else -1.0
+            rho = 1.0 / abs(k)
+            cx, cy = x0 - math.sin(th0) / k, y0 + math.cos(th0) / k
+            self.arc.append((sgn, rho, cx, cy, th0 - sgn * math.pi / 2, ln / rho))
+
+    def pose(self, s: float) -> tuple[float, float, float]:
+        """`_pose` of this table."""
+        s = min(max(s, 0.0), self.total)
+        i = min(max(bisect_right(self.s0, s) - 1, 0), self.last)
+        ds = min(max(s - self.s0[i], 0.0), self.lengths[i])
+        x, y, th, k = self.rows[i]
+        th1 = th + k * ds
+        wrapped = (th1 + math.pi) % TWO_PI - math.pi
+        if abs(k) < 1e-15:
+            return x + ds * self.cos0[i], y + ds * self.sin0[i], wrapped
+        return (
+            x + (math.sin(th1) - self.sin0[i]) / k,
+            y - (math.cos(th1) - self.cos0[i]) / k,
+            wrapped,
+        )
+
+    def heading(self, s: float) -> float:
+        """The heading of `pose(s)` alone."""
+        s = min(max(s, 0.0), self.total)
+        i = min(max(bisect_right(self.s0, s) - 1, 0), self.last)
+        ds = min(max(s - self.s0[i], 0.0), self.lengths[i])
+        th1 = self.rows[i][2] + self.rows[i][3] * ds
+        return (th1 + math.pi) % TWO_PI - math.pi
+
+
+_TRACKS: weakref.WeakKeyDictionary[PieceTable, _Track] = weakref.WeakKeyDictionary()
+
+
+def _track(path: Followable) -> _Track:
+    t = path.table
+    tr = _TRACKS.get(t)
+    if tr is None:
+        tr = _TRACKS[t] = _Track(t)
+    return tr
+
+
 def project(
     path: Followable, x: float, y: float, progress_hint_m: float = 0.0, search_m: float = 300.0
 ) -> tuple[float, float]:
@@ -89,29 +152,31 @@ def project(
     (usually one to three). Plain-float maths: this runs for every vehicle at
     every physics step, where numpy's per-call cost would dominate.
     """
-    t = path.table
-    s0, lengths, rows = _scalar_rows(t)
-    total = t.length_m
+    return _project(_track(path), x, y, progress_hint_m, search_m)
+
+
+def _project(
+    tr: _Track, x: float, y: float, progress_hint_m: float, search_m: float
+) -> tuple[float, float]:
+    s0, lengths, rows, arcs = tr.s0, tr.lengths, tr.rows, tr.arc
     lo = max(0.0, progress_hint_m - BACK_SEARCH_M)
-    hi = min(total, progress_hint_m + search_m)
-    last = len(s0) - 1
+    hi = min(tr.total, progress_hint_m + search_m)
+    last = tr.last
     i0 = min(max(bisect_right(s0, lo) - 1, 0), last)
     i1 = min(max(bisect_right(s0, hi) - 1, 0), last)
     best_d2 = math.inf
-    s_best, bx, by = 0.0, 0.0, 0.0
+    s_best, bx, by, bth = 0.0, 0.0, 0.0, 0.0
     for i in range(i0, i1 + 1):
-        x0, y0, th0, k = rows[i]
         ln = lengths[i]
-        if abs(k) < 1e-15:
+        arc = arcs[i]
+        if arc is None:
             # Straight piece: clamp the along-track coordinate.
-            s_loc = min(max((x - x0) * math.cos(th0) + (y - y0) * math.sin(th0), 0.0), ln)
+            x0, y0, _, _ = rows[i]
+            s_loc = min(max((x - x0) * tr.cos0[i] + (y - y0) * tr.sin0[i], 0.0), ln)
         else:
             # Arc: the polar angle of the point about the centre, clamped to the sweep.
-            sgn = 1.0 if k > 0.0 else -1.0
-            rho = 1.0 / abs(k)
-            cx, cy = x0 - math.sin(th0) / k, y0 + math.cos(th0) / k
-            rel = (sgn * (math.atan2(y - cy, x - cx) - (th0 - sgn * math.pi / 2))) % TWO_PI
-            sweep = ln / rho
+            sgn, rho, cx, cy, start, sweep = arc
+            rel = (sgn * (math.atan2(y - cy, x - cx) - start)) % TWO_PI
             if rel <= sweep:
                 s_loc = rel * rho
             elif rel - sweep < TWO_PI - rel:
@@ -119,18 +184,18 @@ def project(
             else:
                 s_loc = 0.0
         s_loc = min(max(min(max(s_loc, lo - s0[i]), hi - s0[i]), 0.0), ln)
-        px, py, _ = _pose(s0, lengths, rows, total, s0[i] + s_loc)
+        px, py, pth = tr.pose(s0[i] + s_loc)
         d2 = (px - x) ** 2 + (py - y) ** 2
         if d2 < best_d2:
-            best_d2, s_best, bx, by = d2, s0[i] + s_loc, px, py
-    _, _, th = _pose(s0, lengths, rows, total, s_best)
-    return s_best, -(x - bx) * math.sin(th) + (y - by) * math.cos(th)
+            best_d2, s_best, bx, by, bth = d2, s0[i] + s_loc, px, py, pth
+    if best_d2 == math.inf:  # empty window (a hint past the end) or a NaN position
+        bth = tr.heading(s_best)
+    return s_best, -(x - bx) * math.sin(bth) + (y - by) * math.cos(bth)
 
 
 def _heading_ahead(path: Followable, s_m: float) -> float:
-    t = path.table
-    s0, lengths, rows = _scalar_rows(t)
-    return _pose(s0, lengths, rows, t.length_m, min(s_m, t.length_m))[2]
+    tr = _track(path)
+    return tr.heading(min(s_m, tr.total))
 
 
 def course_command(
@@ -151,8 +216,9 @@ def course_command(
     """
     v = max(float(speed_mps), 0.0)
     window = search_m if search_m is not None else max(300.0, 20.0 * v)
-    s, e = project(path, float(x), float(y), float(progress_hint_m), window)
-    ff = _heading_ahead(path, s + v * max(lookahead_s, 0.0))
+    tr = _track(path)
+    s, e = _project(tr, float(x), float(y), float(progress_hint_m), window)
+    ff = tr.heading(min(s + v * max(lookahead_s, 0.0), tr.total))
     ell = max(v * max(MIN_XTRACK_S, XTRACK_FACTOR * lookahead_s), 1.0)
     del theta
     return (ff - math.atan(e / ell) + math.pi) % TWO_PI - math.pi, s

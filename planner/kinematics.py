@@ -19,13 +19,14 @@ the maths convention (planner.units).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.units import G_MPS2, wrap_pi
+from planner.units import G_MPS2
 
 F64 = NDArray[np.float64]
 
@@ -93,22 +94,55 @@ class VehicleModel(Protocol):
     ) -> Batch: ...
 
 
+_uclip: Callable[..., F64] = getattr(getattr(np, "_core", np), "umath", np).clip
+"""numpy's clip ufunc itself (what np.clip calls after its Python-level dispatch)."""
+
+_TWO_PI = 2.0 * np.pi
+_G_TAN: dict[float, np.float64] = {}
+"""max_bank_rad -> G_MPS2 * tan(max_bank_rad), the numerator of the turn-rate bound."""
+
+
+def _wrap(a: F64) -> F64:
+    """planner.units.wrap_pi for a float64 array, without its conversions (same operations)."""
+    out: F64 = (a + np.pi) % _TWO_PI - np.pi
+    return out
+
+
+def _g_tan(max_bank_rad: float) -> np.float64:
+    g = _G_TAN.get(max_bank_rad)
+    if g is None or max_bank_rad == 0.0:  # 0.0 and -0.0 share a key but not a tangent
+        g = G_MPS2 * np.tan(max_bank_rad)
+        _G_TAN[max_bank_rad] = g
+    return g
+
+
 def _advance_arc(
     x: F64, y: F64, theta: F64, speed: F64, omega: F64, dt_s: float
 ) -> tuple[F64, F64, F64]:
-    """Exact integration of eqs 9-11 over dt for a constant turn rate omega (rad/s)."""
+    """Exact integration of eqs 9-11 over dt for a constant turn rate omega (rad/s).
+
+    Written for speed on small batches (it runs every physics step): each sine and
+    cosine is taken once and the straight-flight branch is only evaluated when some
+    vehicle flies straight; the operations per element are the plain formulas'.
+    """
     theta1 = theta + omega * dt_s
     small = np.abs(omega) < 1e-9
-    safe = np.where(small, 1.0, omega)
-    dx_arc = speed / safe * (np.sin(theta1) - np.sin(theta))
-    dy_arc = -speed / safe * (np.cos(theta1) - np.cos(theta))
-    dx = np.where(small, speed * np.cos(theta) * dt_s, dx_arc)
-    dy = np.where(small, speed * np.sin(theta) * dt_s, dy_arc)
-    return x + dx, y + dy, wrap_pi(theta1)
+    sin0, cos0 = np.sin(theta), np.cos(theta)
+    if small.any():
+        safe = np.where(small, 1.0, omega)
+        v_w = speed / safe
+        dx = np.where(small, speed * cos0 * dt_s, v_w * (np.sin(theta1) - sin0))
+        # -(speed / w) is -speed / w bit for bit (IEEE negation is exact).
+        dy = np.where(small, speed * sin0 * dt_s, np.negative(v_w) * (np.cos(theta1) - cos0))
+    else:
+        v_w = speed / omega
+        dx = v_w * (np.sin(theta1) - sin0)
+        dy = np.negative(v_w) * (np.cos(theta1) - cos0)
+    return x + dx, y + dy, _wrap(theta1)
 
 
 def _approach_speed(speed: F64, speed_cmd: F64, accel_mps2: float, dt_s: float) -> F64:
-    return np.asarray(speed + np.clip(speed_cmd - speed, -accel_mps2 * dt_s, accel_mps2 * dt_s))
+    return speed + _uclip(speed_cmd - speed, -accel_mps2 * dt_s, accel_mps2 * dt_s)
 
 
 @dataclass(frozen=True)
@@ -124,10 +158,10 @@ class IdealDubins:
         self, batch: Batch, course_cmd_rad: F64, speed_cmd_mps: F64, dt_s: float
     ) -> Batch:
         speed = _approach_speed(batch.speed_mps, speed_cmd_mps, self.accel_mps2, dt_s)
-        omega_max = G_MPS2 * np.tan(self.max_bank_rad) / np.maximum(speed, 1e-6)
-        err = wrap_pi(course_cmd_rad - batch.theta_rad)
+        omega_max = _g_tan(self.max_bank_rad) / np.maximum(speed, 1e-6)
+        err = _wrap(course_cmd_rad - batch.theta_rad)
         # Turn at the bound, but never past the commanded course within this step.
-        omega = np.clip(err / dt_s, -omega_max, omega_max)
+        omega = _uclip(err / dt_s, -omega_max, omega_max)
         x, y, theta = _advance_arc(batch.x_m, batch.y_m, batch.theta_rad, speed, omega, dt_s)
         bank = np.arctan(omega * speed / G_MPS2)
         return Batch(x, y, theta, speed, bank)
@@ -163,17 +197,17 @@ class ArduPlaneLike:
         for _ in range(n_sub):
             speed = _approach_speed(speed, speed_cmd_mps, self.accel_mps2, h)
             v = np.maximum(speed, 1e-6)
-            err = wrap_pi(course_cmd_rad - theta)
+            err = _wrap(course_cmd_rad - theta)
             omega_demand = err / self.course_time_constant_s
-            bank_cmd = np.clip(
+            bank_cmd = _uclip(
                 np.arctan(omega_demand * v / G_MPS2), -self.max_bank_rad, self.max_bank_rad
             )
-            rate = np.clip(
+            rate = _uclip(
                 (bank_cmd - bank) / self.roll_tau_s,
                 -self.roll_rate_max_rad_s,
                 self.roll_rate_max_rad_s,
             )
-            bank = np.clip(bank + rate * h, -self.max_bank_rad, self.max_bank_rad)
+            bank = _uclip(bank + rate * h, -self.max_bank_rad, self.max_bank_rad)
             omega = G_MPS2 * np.tan(bank) / v
             x, y, theta = _advance_arc(x, y, theta, speed, omega, h)
         return Batch(x, y, theta, speed, bank)

@@ -30,12 +30,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from planner.world import ForbiddenZone
 
 if TYPE_CHECKING:
     from planner.scenario import Scenario
 
+F64 = NDArray[np.float64]
 DEFAULT_INFO = 1.0
 DEFAULT_TAU_S = 100.0
 
@@ -95,6 +97,16 @@ class MissionMetrics:
         self._sequence: dict[int, list[int]] = {}
         self._violation_s = 0.0
         self._min_clearance = math.inf
+        self.last_clearance_m = math.inf
+        """Smallest zone clearance over alive UAVs at the latest sample (inf: no zones/UAVs)."""
+        # Exponentials of eq 7 at the latest sample (`_information_at`) and at the one being
+        # integrated to (`_integrate`), so each target costs one math.exp per sample.
+        self._exp_memo: dict[int, float] = {}
+        self._exp_memo_t: float | None = None
+        self._exp_fresh: dict[int, float] = {}
+        self._known_ids: Sequence[int] | None = None
+        self._active_ids: Sequence[int] | None = None
+        self._active_flags: list[bool] | None = None
 
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> MissionMetrics:
@@ -105,61 +117,158 @@ class MissionMetrics:
         return (info if t.info is None else t.info, tau if t.tau_s is None else t.tau_s)
 
     def _information_at(self, t_s: float) -> float:
+        """Eq 7 at `t_s`, reusing the exponentials `_integrate` just computed at `t_s`.
+
+        Same terms, same order and same `math.exp` arguments as the plain sum, so the
+        result is bit-for-bit the same; each target costs one exponential per sample.
+        """
         total = 0.0
+        fresh = self._exp_fresh
+        memo: dict[int, float] = {}
         for tid, t_visit in self._last_visit.items():
             if self._active.get(tid, False):
                 info, tau = self._params.get(tid, (DEFAULT_INFO, DEFAULT_TAU_S))
-                total += info * math.exp(-(t_s - t_visit) / tau)
+                got = 1.0 if t_visit == t_s else fresh.get(tid)  # exp(-0 / tau) = 1
+                e = math.exp(-(t_s - t_visit) / tau) if got is None else got
+                memo[tid] = e
+                total += info * e
+        self._exp_memo, self._exp_memo_t = memo, t_s
         return total
 
     def _integrate(self, t0: float, t1: float) -> float:
+        """Exact integral of eq 7 over [t0, t1] from the state at t0 (the previous sample)."""
         total = 0.0
+        memo = self._exp_memo if self._exp_memo_t == t0 else {}
+        fresh: dict[int, float] = {}
         for tid, t_visit in self._last_visit.items():
             if self._active.get(tid, False):
                 info, tau = self._params.get(tid, (DEFAULT_INFO, DEFAULT_TAU_S))
-                total += (
-                    info * tau * (math.exp(-(t0 - t_visit) / tau) - math.exp(-(t1 - t_visit) / tau))
-                )
+                e0 = memo.get(tid)
+                if e0 is None:
+                    e0 = math.exp(-(t0 - t_visit) / tau)
+                e1 = math.exp(-(t1 - t_visit) / tau)
+                fresh[tid] = e1
+                total += info * tau * (e0 - e1)
+        self._exp_fresh = fresh
         return total
 
-    def update(
-        self, t_s: float, uavs: Sequence[UavSample], targets: Sequence[TargetSample]
-    ) -> list[Visit]:
-        """Account the interval since the previous sample; return the visits that began now."""
+    def _advance(self, t_s: float) -> float:
+        """Integrate up to `t_s`; the interval length (0 at the first sample)."""
         if self._t_last is not None and t_s < self._t_last:
             raise ValueError(f"samples must be in time order: {t_s} after {self._t_last}")
         dt = 0.0 if self._t_last is None else t_s - self._t_last
+        self._exp_fresh = {}
         if self._t_last is not None:
             self._integral += self._integrate(self._t_last, t_s)
         else:
             self._t_first = t_s
         self._t_last = t_s
+        return dt
+
+    def update(
+        self, t_s: float, uavs: Sequence[UavSample], targets: Sequence[TargetSample]
+    ) -> list[Visit]:
+        """Account the interval since the previous sample; return the visits that began now."""
+        dt = self._advance(t_s)
         for t in targets:
             self._params.setdefault(t.id, self._param(t))
             if t.info is not None or t.tau_s is not None:
                 self._params[t.id] = self._param(t)
-            self._active[t.id] = t.active
+                self._exp_fresh.pop(t.id, None)  # computed with the old (I_j, tau_j)
+        f64 = np.float64
+        return self._sample(
+            t_s,
+            dt,
+            [u.id for u in uavs],
+            np.array([u.x_m for u in uavs], dtype=f64),
+            np.array([u.y_m for u in uavs], dtype=f64),
+            np.array([u.alive for u in uavs], dtype=bool),
+            [t.id for t in targets],
+            np.array([t.x_m for t in targets], dtype=f64),
+            np.array([t.y_m for t in targets], dtype=f64),
+            np.array([t.radius_m for t in targets], dtype=f64),
+            np.array([t.active for t in targets], dtype=bool),
+        )
 
-        alive = [u for u in uavs if u.alive]
-        xy = np.array([(u.x_m, u.y_m) for u in alive], dtype=np.float64).reshape(-1, 2)
-        if len(self._zones) and len(alive):
-            d = np.hypot(xy[:, 0:1] - self._zones[None, :, 0], xy[:, 1:2] - self._zones[None, :, 1])
-            clearance = d - self._zones[None, :, 2]
-            self._min_clearance = min(self._min_clearance, float(clearance.min()))
-            self._violation_s += dt * int(np.count_nonzero((clearance < 0.0).any(axis=1)))
+    def update_arrays(
+        self,
+        t_s: float,
+        uav_ids: Sequence[int],
+        x_m: F64,
+        y_m: F64,
+        alive: NDArray[np.bool_],
+        target_ids: Sequence[int],
+        target_x_m: F64,
+        target_y_m: F64,
+        target_radius_m: F64,
+        target_active: NDArray[np.bool_],
+    ) -> list[Visit]:
+        """`update` for callers that hold the samples as arrays (the simulator, every step).
+
+        (N,) UAV ids, positions and alive flags; (K,) target ids, centres, radii and
+        active flags; each target's (I_j, tau_j) from the registry. Same result as
+        `update` with the equivalent samples, without building them.
+        """
+        dt = self._advance(t_s)
+        if target_ids is not self._known_ids:
+            for tid in target_ids:
+                self._params.setdefault(tid, (DEFAULT_INFO, DEFAULT_TAU_S))
+            self._known_ids = target_ids
+        return self._sample(
+            t_s, dt, uav_ids, x_m, y_m, alive,
+            target_ids, target_x_m, target_y_m, target_radius_m, target_active,
+        )  # fmt: skip
+
+    def _sample(
+        self,
+        t_s: float,
+        dt: float,
+        uav_ids: Sequence[int],
+        x: F64,
+        y: F64,
+        alive: NDArray[np.bool_],
+        target_ids: Sequence[int],
+        tx: F64,
+        ty: F64,
+        tr: F64,
+        active: NDArray[np.bool_],
+    ) -> list[Visit]:
+        flags = active.tolist()
+        if flags != self._active_flags or target_ids is not self._active_ids:
+            for tid, a in zip(target_ids, flags, strict=True):
+                self._active[tid] = a
+            self._active_flags, self._active_ids = flags, target_ids
+        all_alive = bool(alive.all())
+        if not all_alive:
+            x, y = x[alive], y[alive]
+        self.last_clearance_m = math.inf
+        zones = self._zones
+        if len(zones) and x.size:
+            d = np.hypot(x[:, None] - zones[None, :, 0], y[:, None] - zones[None, :, 1])
+            clearance = d - zones[None, :, 2]
+            lowest = float(clearance.min())
+            self.last_clearance_m = lowest
+            self._min_clearance = min(self._min_clearance, lowest)
+            if lowest < 0.0:
+                self._violation_s += dt * int(np.count_nonzero((clearance < 0.0).any(axis=1)))
 
         visits: list[Visit] = []
-        active = [t for t in targets if t.active]
         inside_now: set[tuple[int, int]] = set()
-        if active and alive:
-            txy = np.array([(t.x_m, t.y_m, t.radius_m) for t in active], dtype=np.float64)
-            d = np.hypot(xy[:, 0:1] - txy[None, :, 0], xy[:, 1:2] - txy[None, :, 1])
-            for i, j in zip(*np.nonzero(d <= txy[None, :, 2]), strict=True):
-                inside_now.add((alive[int(i)].id, active[int(j)].id))
-        for uav_id, target_id in sorted(inside_now - self._inside):
-            visits.append(Visit(t_s, uav_id, target_id))
-            self._visits[target_id] = self._visits.get(target_id, 0) + 1
-            self._sequence.setdefault(uav_id, []).append(target_id)
+        if x.size and flags and any(flags):
+            d = np.hypot(x[:, None] - tx[None, :], y[:, None] - ty[None, :])
+            hit = d <= tr[None, :]
+            hit &= active[None, :]
+            if hit.any():
+                ids = list(uav_ids)
+                if not all_alive:
+                    ids = [u for u, a in zip(uav_ids, alive.tolist(), strict=True) if a]
+                for i, j in zip(*np.nonzero(hit), strict=True):
+                    inside_now.add((ids[int(i)], target_ids[int(j)]))
+        if inside_now != self._inside:
+            for uav_id, target_id in sorted(inside_now - self._inside):
+                visits.append(Visit(t_s, uav_id, target_id))
+                self._visits[target_id] = self._visits.get(target_id, 0) + 1
+                self._sequence.setdefault(uav_id, []).append(target_id)
         for _uav_id, target_id in inside_now:
             self._last_visit[target_id] = t_s
         self._inside = inside_now

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.kinematics import Batch, VehicleModel, make_model
-from planner.metrics import MissionMetrics, TargetSample, UavSample, Visit
+from planner.metrics import MissionMetrics, Visit
 from planner.motion import advance_targets
 from planner.scenario import Scenario
 from planner.units import min_turn_radius_m, theta_to_compass_deg, wrap_pi
@@ -184,7 +184,19 @@ class _Fleet:
             ]
 
     def step(self, course_cmd: F64, dt_s: float) -> None:
+        everyone = bool(self.alive.all())
         for model, idx in self.groups:
+            if everyone and idx.size == self.x.size:
+                # The whole fleet flies one model: no gathering and scattering.
+                out = model.step_arrays(
+                    Batch(self.x, self.y, self.theta, self.speed, self.bank),
+                    course_cmd,
+                    self.cruise,
+                    dt_s,
+                )
+                self.x, self.y, self.theta = out.x_m, out.y_m, out.theta_rad
+                self.speed, self.bank = out.speed_mps, out.bank_rad
+                continue
             live = idx[self.alive[idx]]
             if live.size == 0:
                 continue
@@ -259,41 +271,62 @@ def run(
     hist_tact = np.empty((n_steps + 1, k), dtype=bool)
     hist_info = np.empty(n_steps + 1)
     hist_clear = np.empty(n_steps + 1)
-    zones = world0.zone_array
     visits: list[Visit] = []
     events: list[tuple[float, str]] = []
     plan_ms: list[float] = []
     decisions: dict[int, DecisionLike] = {}
-    prog = np.zeros(n)
+    prog = [0.0] * n
     paths: list[Any] = [None] * n
     index = {vid: i for i, vid in enumerate(fleet.ids)}
+    # Per-step work is kept to arrays and plain lists: the target table as arrays (rebuilt
+    # only when a target moves), the assigned target ids as an array and the guidance
+    # work as a list, both rebuilt only when the decisions change.
+    moving = any(tg.speed_mps != 0.0 for tg in targets)
+    popups = [(tg.appears_s, tg.id) for tg in targets if tg.appears_s > 0.0]
+    target_ids = tuple(tg.id for tg in targets)
+    appears = np.array([tg.appears_s for tg in targets], dtype=np.float64)
+    tx = np.array([tg.x_m for tg in targets], dtype=np.float64)
+    ty = np.array([tg.y_m for tg in targets], dtype=np.float64)
+    tr = np.array([tg.radius_m for tg in targets], dtype=np.float64)
+    assigned = np.full(n, -1, dtype=np.int64)
+    steer: list[tuple[int, Any, float]] = []
+    """(fleet index, path or None, course rad) of each alive UAV with a decision."""
+    planned: dict[int, tuple[Target, float | None, Target]] = {}
+    """Target id -> (its state, its last visit, the planner's copy) of the last World."""
+
+    def on_decisions() -> None:
+        steer.clear()
+        for i, vid in enumerate(fleet.ids):
+            d = decisions.get(vid)
+            assigned[i] = -1 if d is None or d.target_id is None else d.target_id
+            if d is not None and fleet.alive[i]:
+                steer.append((i, d.path, d.course_rad))
+
+    def planner_targets(last: Mapping[int, float]) -> tuple[Target, ...]:
+        out = []
+        for tg in targets:
+            lv = last.get(tg.id)
+            got = planned.get(tg.id)
+            if got is None or got[0] is not tg or got[1] != lv:
+                got = (tg, lv, replace(tg, last_visit_s=lv))
+                planned[tg.id] = got
+            out.append(got[2])
+        return tuple(out)
 
     def record(step: int, t_s: float) -> list[Visit]:
-        got = metrics.update(
-            t_s,
-            [
-                UavSample(vid, float(fleet.x[i]), float(fleet.y[i]), bool(fleet.alive[i]))
-                for i, vid in enumerate(fleet.ids)
-            ],
-            [TargetSample(t.id, t.x_m, t.y_m, t.radius_m, t.active(t_s)) for t in targets],
+        active = t_s >= appears
+        got = metrics.update_arrays(
+            t_s, fleet.ids, fleet.x, fleet.y, fleet.alive, target_ids, tx, ty, tr, active
         )
-        hist_xy[step, :, 0], hist_xy[step, :, 1] = fleet.x, fleet.y
+        row = hist_xy[step]
+        row[:, 0], row[:, 1] = fleet.x, fleet.y
         hist_alive[step] = fleet.alive
-        for i, vid in enumerate(fleet.ids):
-            dec = decisions.get(vid)
-            hist_tgt[step, i] = -1 if dec is None or dec.target_id is None else dec.target_id
-        for j, t in enumerate(targets):
-            hist_txy[step, j] = (t.x_m, t.y_m)
-            hist_tact[step, j] = t.active(t_s)
+        hist_tgt[step] = assigned
+        if moving:
+            hist_txy[step, :, 0], hist_txy[step, :, 1] = tx, ty
+        hist_tact[step] = active
         hist_info[step] = metrics.information
-        if len(zones) and fleet.alive.any():
-            live = np.flatnonzero(fleet.alive)
-            dist = np.hypot(
-                fleet.x[live, None] - zones[None, :, 0], fleet.y[live, None] - zones[None, :, 1]
-            )
-            hist_clear[step] = float((dist - zones[None, :, 2]).min())
-        else:
-            hist_clear[step] = math.inf
+        hist_clear[step] = metrics.last_clearance_m
         if trace is not None:
             trace(_trace_row(t_s, fleet, decisions, targets))
         return got
@@ -307,24 +340,26 @@ def run(
                 decisions.pop(vid, None)
                 events.append((t_s, f"lost UAV {vid}"))
                 lost = True
+        if lost:
+            on_decisions()
         return lost
 
     pending_event = apply_losses(0.0)
     visits.extend(record(0, 0.0))
     pending_event = pending_event or bool(visits)
+    per_second = max(1, round(1.0 / dt))
     for step in range(n_steps):
         t = round(step * dt, 9)
-        for tg in targets:
-            if tg.appears_s > 0.0 and t - dt < tg.appears_s <= t:
-                events.append((t, f"pop-up target {tg.id}"))
+        for appears_s, tid in popups:
+            if t - dt < appears_s <= t:
+                events.append((t, f"pop-up target {tid}"))
                 pending_event = True
         if step % per_plan == 0 or pending_event:
-            last = metrics.last_visit_s
             world = World(
                 t_s=t,
                 region=scenario.region,
                 vehicles=fleet.world_vehicles(),
-                targets=tuple(replace(tg, last_visit_s=last.get(tg.id)) for tg in targets),
+                targets=planner_targets(metrics.last_visit_s),
                 zones=scenario.forbidden,
             )
             t0 = clock()
@@ -337,35 +372,34 @@ def run(
                     prog[i] = 0.0
                     paths[i] = new.path
                 decisions[new.vehicle_id] = new
+            on_decisions()
         course = fleet.theta.copy()
-        for i, vid in enumerate(fleet.ids):
-            d = decisions.get(vid)
-            if d is None or not fleet.alive[i]:
-                continue
-            if d.path is None:
-                course[i] = d.course_rad
-                continue
-            if follow is None:
-                follow = _default_follower(fleet.groups[0][0], dt)
-            course[i], prog[i] = follow(
-                d.path,
-                float(fleet.x[i]),
-                float(fleet.y[i]),
-                float(fleet.theta[i]),
-                float(fleet.speed[i]),
-                float(prog[i]),
-            )
+        if steer:
+            xs, ys = fleet.x.tolist(), fleet.y.tolist()
+            ths, vs = fleet.theta.tolist(), fleet.speed.tolist()
+            for i, path, course_rad in steer:
+                if path is None:
+                    course[i] = course_rad
+                    continue
+                if follow is None:
+                    follow = _default_follower(fleet.groups[0][0], dt)
+                course[i], prog[i] = follow(path, xs[i], ys[i], ths[i], vs[i], prog[i])
         fleet.step(course, dt)
-        targets = advance_targets(targets, scenario.region, dt, t_s=t, zones=scenario.forbidden)
+        if moving:
+            targets = advance_targets(targets, scenario.region, dt, t_s=t, zones=scenario.forbidden)
+            tx = np.array([tg.x_m for tg in targets], dtype=np.float64)
+            ty = np.array([tg.y_m for tg in targets], dtype=np.float64)
         t_next = round((step + 1) * dt, 9)
-        if apply_losses(t_next):
+        if lose_at and apply_losses(t_next):
             pending_event = True
         got = record(step + 1, t_next)
         if got:
             visits.extend(got)
             pending_event = True
-        if progress is not None and (step + 1) % max(1, round(1.0 / dt)) == 0:
+        if progress is not None and (step + 1) % per_second == 0:
             progress(t_next, duration)
+    if not moving:
+        hist_txy[:, :, 0], hist_txy[:, :, 1] = tx, ty
 
     summary = metrics.summary(scenario.name, objective, plan_ms, len(plan_ms))
     history = SimHistory(

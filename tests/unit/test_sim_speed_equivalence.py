@@ -1,0 +1,169 @@
+"""The simulator's fast paths give the same numbers, bit for bit, as the plain code they replace.
+
+- `kinematics.step_arrays` (one sine/cosine per angle, the clip ufunc, the straight
+  branch only when needed) against the textbook formulas of eqs 9-13 written out
+  with plain numpy, for both vehicle models;
+- `MissionMetrics.update_arrays` (what `planner.sim` feeds every physics step)
+  against `MissionMetrics.update` with the equivalent samples;
+- `guidance.course_command` (per-table constants cached) is deterministic across
+  calls on fresh and cached tables.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from planner import guidance
+from planner.dubins import Piece, PieceTable
+from planner.kinematics import ArduPlaneLike, Batch, IdealDubins, make_model
+from planner.metrics import MissionMetrics, TargetSample, UavSample
+from planner.units import G_MPS2, wrap_pi
+from planner.world import ForbiddenZone
+
+F64 = np.ndarray
+
+
+def _arc(x: F64, y: F64, th: F64, v: F64, w: F64, dt: float) -> tuple[F64, F64, F64]:
+    th1 = th + w * dt
+    small = np.abs(w) < 1e-9
+    safe = np.where(small, 1.0, w)
+    dx = np.where(small, v * np.cos(th) * dt, v / safe * (np.sin(th1) - np.sin(th)))
+    dy = np.where(small, v * np.sin(th) * dt, -v / safe * (np.cos(th1) - np.cos(th)))
+    return x + dx, y + dy, wrap_pi(th1)
+
+
+def _reference_ideal(m: IdealDubins, b: Batch, cmd: F64, spd: F64, dt: float) -> Batch:
+    speed = b.speed_mps + np.clip(spd - b.speed_mps, -m.accel_mps2 * dt, m.accel_mps2 * dt)
+    w_max = G_MPS2 * np.tan(m.max_bank_rad) / np.maximum(speed, 1e-6)
+    w = np.clip(wrap_pi(cmd - b.theta_rad) / dt, -w_max, w_max)
+    x, y, th = _arc(b.x_m, b.y_m, b.theta_rad, speed, w, dt)
+    return Batch(x, y, th, speed, np.arctan(w * speed / G_MPS2))
+
+
+def _reference_ardu(m: ArduPlaneLike, b: Batch, cmd: F64, spd: F64, dt: float) -> Batch:
+    n_sub = max(1, int(np.ceil(dt / m.substep_s - 1e-9)))
+    h = dt / n_sub
+    x, y, th, bank, speed = b.x_m, b.y_m, b.theta_rad, b.bank_rad, b.speed_mps
+    lim = m.max_bank_rad
+    for _ in range(n_sub):
+        speed = speed + np.clip(spd - speed, -m.accel_mps2 * h, m.accel_mps2 * h)
+        v = np.maximum(speed, 1e-6)
+        demand = wrap_pi(cmd - th) / m.course_time_constant_s
+        bank_cmd = np.clip(np.arctan(demand * v / G_MPS2), -lim, lim)
+        rate = np.clip(
+            (bank_cmd - bank) / m.roll_tau_s, -m.roll_rate_max_rad_s, m.roll_rate_max_rad_s
+        )
+        bank = np.clip(bank + rate * h, -lim, lim)
+        x, y, th = _arc(x, y, th, speed, G_MPS2 * np.tan(bank) / v, h)
+    return Batch(x, y, th, speed, bank)
+
+
+@pytest.mark.parametrize("model_name", ["ideal", "arduplane"])
+def test_step_arrays_equals_the_plain_formulas_bit_for_bit(model_name: str) -> None:
+    rng = np.random.default_rng(7)
+    offsets = [0.0, 1e-12, -1e-10, 0.3, -2.0, 3.0]
+    for trial in range(300):
+        n = int(rng.integers(1, 9))
+        th = rng.uniform(-4.0, 4.0, n)
+        # Straight flight (zero error), tiny errors and large turns, mixed in one batch.
+        cmd = th + rng.choice(offsets, n) * rng.uniform(0.5, 1.5, n)
+        batch = Batch(
+            rng.uniform(-5e3, 5e3, n),
+            rng.uniform(-5e3, 5e3, n),
+            th,
+            rng.choice([20.0, 25.0, 30.5], n),
+            rng.uniform(-0.5, 0.5, n),
+        )
+        spd = np.where(rng.random(n) < 0.5, batch.speed_mps, batch.speed_mps + 2.0)
+        bank = float(rng.choice([math.radians(30.0), math.radians(45.0)]))
+        dt = float(rng.choice([0.1, 1.0 / 34.0, 0.02]))
+        model = make_model(model_name, bank)
+        got = model.step_arrays(batch, cmd, spd, dt)
+        if isinstance(model, IdealDubins):
+            want = _reference_ideal(model, batch, cmd, spd, dt)
+        else:
+            want = _reference_ardu(model, batch, cmd, spd, dt)
+        for name in ("x_m", "y_m", "theta_rad", "speed_mps", "bank_rad"):
+            a, b = getattr(got, name), getattr(want, name)
+            assert a.tobytes() == b.tobytes(), (trial, name, a, b)
+
+
+def test_update_arrays_accounts_exactly_like_update() -> None:
+    """A random mission: dead UAVs, a pop-up, zones entered and left, targets re-entered."""
+    rng = np.random.default_rng(3)
+    zones = [ForbiddenZone(1, 500.0, 500.0, 150.0), ForbiddenZone(2, -300.0, 200.0, 80.0)]
+    params = {1: (1.0, 100.0), 2: (2.0, 55.0), 3: (0.5, 70.0)}
+    a, b = MissionMetrics(zones, params), MissionMetrics(zones, params)
+    ids, tids = (1, 2, 3, 4), (1, 2, 3)
+    tx, ty = np.array([0.0, 400.0, -200.0]), np.array([0.0, 300.0, 100.0])
+    tr = np.array([120.0, 90.0, 60.0])
+    appears = np.array([0.0, 0.0, 40.0])
+    # Circles about (150, 200) that cross the targets' disks and zone 1, with some jitter.
+    radius, phase = np.array([250.0, 300.0, 350.0, 400.0]), rng.uniform(0.0, 6.0, 4)
+    alive = np.ones(4, dtype=bool)
+    integral, t0, prev_active = 0.0, 0.0, [False] * 3
+    for k in range(1200):
+        t = round(k * 0.1, 9)
+        ang = phase + 0.05 * k
+        x = 150.0 + radius * np.cos(ang) + rng.normal(0.0, 2.0, 4)
+        y = 200.0 + radius * np.sin(ang) + rng.normal(0.0, 2.0, 4)
+        if k == 500:
+            alive[2] = False
+        active = t >= appears
+        uavs = [
+            UavSample(i, float(px), float(py), bool(al))
+            for i, px, py, al in zip(ids, x, y, alive, strict=True)
+        ]
+        targets = [
+            TargetSample(j, float(px), float(py), float(r), bool(ac))
+            for j, px, py, r, ac in zip(tids, tx, ty, tr, active, strict=True)
+        ]
+        va = a.update(t, uavs, targets)
+        before = (b.last_visit_s, dict(zip(tids, prev_active, strict=True)))
+        vb = b.update_arrays(t, ids, x, y, alive, tids, tx, ty, tr, active)
+        # The memoised exponentials against eq 7 and its integral written out plainly.
+        if k:
+            step = 0.0
+            for j, tv in before[0].items():
+                if before[1][j]:
+                    info, tau = params[j]
+                    step += info * tau * (math.exp(-(t0 - tv) / tau) - math.exp(-(t - tv) / tau))
+            integral += step
+        plain = 0.0
+        for j, tv in b.last_visit_s.items():
+            if active[tids.index(j)]:
+                plain += params[j][0] * math.exp(-(t - tv) / params[j][1])
+        assert b.information == plain
+        t0, prev_active = t, active.tolist()
+        assert va == vb
+        assert a.information == b.information
+        assert a.last_visit_s == b.last_visit_s
+        assert a.last_clearance_m == b.last_clearance_m
+    assert a.summary("s", "o") == b.summary("s", "o")
+    assert a.mean_information == b.mean_information == integral / b.duration_s
+    assert a.fr_violation_s > 0.0
+    assert len(a.summary("s", "o")["visits"]) == 3  # every target entered, the pop-up too
+
+
+def test_course_command_is_the_same_on_a_fresh_and_a_cached_table() -> None:
+    class _Path:
+        def __init__(self, table: PieceTable) -> None:
+            self.table = table
+
+    def table() -> PieceTable:
+        pieces, x, y, th = [], 0.0, 0.0, 0.4
+        for k, ln in [(0.0, 120.0), (1 / 80.0, 200.0), (-1 / 60.0, 90.0), (0.0, 50.0)]:
+            pieces.append(Piece(x, y, th, k, ln))
+            x, y, th = pieces[-1].end_pose()
+        return PieceTable(tuple(pieces))
+
+    cached = _Path(table())
+    prog_a = prog_b = 0.0
+    for px, py in [(5.0, 3.0), (60.0, 40.0), (110.0, 60.0), (180.0, 150.0), (230.0, 260.0)]:
+        ca, prog_a = guidance.course_command(cached, px, py, 0.0, 25.0, 0.1, prog_a)
+        cb, prog_b = guidance.course_command(_Path(table()), px, py, 0.0, 25.0, 0.1, prog_b)
+        assert (ca, prog_a) == (cb, prog_b)
+        assert -math.pi <= ca < math.pi
