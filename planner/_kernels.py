@@ -412,32 +412,47 @@ def _chain_relax(
     next_w: np.ndarray,
     tan_node: np.ndarray,
     tan_w: np.ndarray,
+    orbit_of: np.ndarray,
 ) -> None:
     """Shortest costs over the orbit chain from the seeded dist, in place.
 
-    Rounds of: sweep every orbit's chain twice in its direction (so costs run
-    all the way round, past the wrap of a free orbit), then cross every tangent
-    edge; until a round improves nothing. Round t settles every route with t
-    tangent edges, so this is Bellman-Ford with a few cheap linear rounds
-    instead of a heap (a route here rarely crosses more than a few edges).
-    Each cost is still the sum of one route's links in flight order.
+    Label-correcting at the level of orbits, cheapest first: take the orbit with
+    the cheapest cost improved since it was last taken, sweep its chain in its
+    direction (on round past the wrap of a free orbit, while that still
+    improves), then cross each tangent edge leaving it, marking the orbit an
+    improved arrival lies on. Taking the cheapest first, as Dijkstra would,
+    means most orbits are swept once or twice; each cost is still the sum of
+    one route's links in flight order.
     """
     n_u = off.size - 1
-    for _ in range(dist.size + 1):
-        for u in range(n_u):
-            for _sweep in range(2):
-                for j in range(off[u], off[u + 1]):
-                    f = next_node[j]
-                    if f >= 0 and dist[j] + next_w[j] < dist[f]:
-                        dist[f] = dist[j] + next_w[j]
-        changed = False
-        for j in range(dist.size):
+    key = np.full(n_u, INF)  # per orbit: its cheapest cost improved since last taken
+    for u in range(n_u):
+        for j in range(off[u], off[u + 1]):
+            key[u] = min(key[u], dist[j])
+    while True:
+        u, best = -1, INF
+        for v in range(n_u):
+            if key[v] < best:
+                u, best = v, key[v]
+        if u < 0:
+            return
+        key[u] = INF
+        lo, hi = off[u], off[u + 1]
+        for j in range(lo, hi):
+            f = next_node[j]
+            if f >= 0 and dist[j] + next_w[j] < dist[f]:
+                dist[f] = dist[j] + next_w[j]
+        if hi > lo and next_node[hi - 1] == lo:  # a free orbit: carry on past the wrap
+            for j in range(lo, hi - 1):
+                if not dist[j] + next_w[j] < dist[j + 1]:
+                    break
+                dist[j + 1] = dist[j] + next_w[j]
+        for j in range(lo, hi):
             f = tan_node[j]
             if f >= 0 and dist[j] + tan_w[j] < dist[f]:
                 dist[f] = dist[j] + tan_w[j]
-                changed = True
-        if not changed:
-            return
+                v = orbit_of[f]
+                key[v] = min(key[v], dist[f])
 
 
 @njit(cache=True)
@@ -582,7 +597,7 @@ def _uav_side(
     row_min: np.ndarray,
 ) -> None:
     """UAV i: start legs to every orbit, then its costs over the whole chain (row i)."""
-    cx, cy, rho, odir, cut, block_c, block_h, off, pos, _, nxt, nxt_w, tan, tan_w = graph
+    cx, cy, rho, odir, cut, block_c, block_h, off, pos, _, nxt, nxt_w, tan, tan_w, orb = graph
     _start_legs(
         s[i, 0], s[i, 1], s[i, 2], r, m, zones, cs[i], cx, cy, rho, odir, cut,
         block_c, block_h, st_cost[i], st_pos[i], st_ext[i],
@@ -602,7 +617,7 @@ def _uav_side(
                 sw += TWO_PI
             if sw <= st_ext[i, a, u] + SWEEP_TOL_RAD:
                 dist[i, j] = min(dist[i, j], c + rho[u] * sw)
-    _chain_relax(dist[i], off, nxt, nxt_w, tan, tan_w)
+    _chain_relax(dist[i], off, nxt, nxt_w, tan, tan_w, orb)
     for u in range(rho.size):
         for j in range(off[u], off[u + 1]):
             row_min[i, u] = min(row_min[i, u], dist[i, j])
@@ -739,7 +754,7 @@ def detour_group(
     entries leg_off[ppose[p]] : leg_off[ppose[p] + 1] of `legs` (tangent_graph.goal_legs:
     leg_off, orbit, departure angle, cost, departure x, y). `graph` is the orbits
     (cx, cy, rho, dir, cut, block_c, block_h) then the OrbitChain (off, pos, ext,
-    next_node, next_w, tan_node, tan_w). tangent_graph.detour_costs over the chain,
+    next_node, next_w, tan_node, tan_w, orbit). tangent_graph.detour_costs over the chain,
     then avoid.AvoidanceMap._direct. One thread; `detour_group_parallel` splits it.
     """
     n, n_u, n_pts, n_p = s.shape[0], graph[2].size, graph[8].size, pv.size

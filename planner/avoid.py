@@ -472,6 +472,7 @@ class AvoidanceMap:
                 for a in (
                     gr.cx, gr.cy, gr.rho, gr.dir, gr.cut, gr.block_c, gr.block_h,
                     ch.off, ch.pos, ch.ext, ch.next_node, ch.next_w, ch.tan_node, ch.tan_w,
+                    ch.orbit,
                 )
             )  # fmt: skip
             self._kernel_graphs[key] = arrays

@@ -213,6 +213,8 @@ class OrbitChain:
     """For a departure, the arrival point of its edge; -1 for an arrival."""
     tan_w: F64
     """Length of that tangent edge, metres."""
+    orbit: NDArray[np.intp]
+    """The orbit each point lies on."""
 
 
 def orbit_chain(gr: OrbitGraph) -> OrbitChain:
@@ -247,6 +249,7 @@ def orbit_chain(gr: OrbitGraph) -> OrbitChain:
         next_w=np.where(usable, gr.rho[orbit] * sweep, np.inf),
         tan_node=np.where(departs == 1, arrival_of[edge], -1).astype(np.intp),
         tan_w=np.where(departs == 1, gr.e_len[edge], np.inf),
+        orbit=orbit,
     )
 
 
