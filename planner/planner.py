@@ -270,13 +270,15 @@ class _Track:
     xs: list[float]
     ys: list[float]
     ths: list[float]
+    length_m: float
+    """The path's length (read once)."""
 
     @staticmethod
     def of(path: Any, t_s: float, speed_mps: float) -> _Track:
         step = max(0.5 * speed_mps, 1.0)
         x, y, th = path.sample(step)
         return _Track(path, t_s, step, np.asarray(x).tolist(), np.asarray(y).tolist(),
-                      np.asarray(th).tolist())  # fmt: skip
+                      np.asarray(th).tolist(), float(path.length_m))  # fmt: skip
 
     def index(self, s_m: float) -> int:
         return min(max(round(s_m / self.step_m), 0), len(self.xs) - 1)
@@ -285,15 +287,27 @@ class _Track:
         return speed_mps * (t_s - self.t_s)
 
     def remaining(self, t_s: float, speed_mps: float) -> bool:
-        return self.expected_s(t_s, speed_mps) < float(self.path.length_m)
+        return self.expected_s(t_s, speed_mps) < self.length_m
 
     def on_track(self, t_s: float, x: float, y: float, speed_mps: float, tol_m: float) -> bool:
         """Still where the path expects the vehicle now (within tol_m), and not at its end."""
         s = self.expected_s(t_s, speed_mps)
-        if s >= float(self.path.length_m):
+        if s >= self.length_m:
             return False
         i = self.index(s)
         return math.hypot(self.xs[i] - x, self.ys[i] - y) <= tol_m
+
+    def follow(
+        self, t_s: float, x: float, y: float, speed_mps: float, tol_m: float
+    ) -> float | None:
+        """`course(t_s, speed_mps)` if `on_track(...)`, else None: both from one arc length."""
+        s = speed_mps * (t_s - self.t_s)
+        if s >= self.length_m:
+            return None
+        i = self.index(s)
+        if not math.hypot(self.xs[i] - x, self.ys[i] - y) <= tol_m:
+            return None
+        return self.ths[self.index(s + speed_mps * 2.0)]
 
     def course(self, t_s: float, speed_mps: float, lookahead_s: float = 2.0) -> float:
         """The path's heading lookahead_s of flight ahead of where the vehicle should be.
@@ -363,6 +377,8 @@ class Planner:
         self._order_key: bytes | None = None
         self._order: I64 = np.zeros((0, 0), dtype=np.int64)
         self._order_gen = 0
+        self._inside_vids: set[int] = set()
+        """Vehicles inside a target at the last step (a superset: the others are outside)."""
         self._band_version: int | None = None
         self._band: tuple[I64, F64, float] = (np.zeros(0, np.int64), np.zeros(0), 0.0)
         self._penalty_key: tuple[bytes, int, float] | None = None
@@ -497,7 +513,12 @@ class Planner:
             for i, j in sorted(pairs):
                 first.setdefault(i, j)  # the lowest column a vehicle is inside
         tcol = self._col_map(snap)
-        for i, vid in enumerate(snap.vids):
+        # Only a vehicle inside a target now, or inside one at the last step, can change.
+        row = self._row_map(snap)
+        was = (row[v] for v in self._inside_vids if v in row)
+        inside_now: set[int] = set()
+        for i in sorted(first.keys() | set(was)):
+            vid = snap.vids[i]
             m = self._mem[vid]
             now = -1
             if i in first:
@@ -515,6 +536,9 @@ class Planner:
                         if not (lk.vehicle_id == vid and lk.target_id == now)
                     ]
                 m.inside = now
+            if now >= 0:
+                inside_now.add(vid)
+        self._inside_vids = inside_now
 
     def _inside_pairs(self, snap: Snapshot) -> tuple[I64, I64]:
         """(rows, cols) of the vehicles inside a target's disk: hypot(dx, dy) <= radius.
@@ -671,7 +695,7 @@ class Planner:
             return choice
         # A vehicle can keep its current target only where that pair is still feasible.
         prev = [
-            p if p >= 0 and math.isfinite(rew[i, p]) else -1
+            p if p >= 0 and math.isfinite(rew.item(i, p)) else -1
             for i, p in enumerate(prev_col.tolist())
         ]
         if all(p < 0 or c == p for p, c in zip(prev, choice.tolist(), strict=True)):
@@ -759,7 +783,15 @@ class Planner:
             ths[i] if m.hold_course is None else float(m.hold_course) for i, m in enumerate(mems)
         ]
         safe = [False] * n
-        h = [i for i in range(n) if hl[i] > 0.0 and cl[i] >= 0]
+        zl = snap.zones.tolist()
+        h = []  # holds the quick test cannot clear: the full test, in one call
+        for i in range(n):
+            if hl[i] > 0.0 and cl[i] >= 0:
+                length = vs[i] * hl[i]
+                if R.hold_is_far(xs[i], ys[i], length, rs[i], zl):
+                    safe[i] = True
+                else:
+                    h.append(i)
         if h:
             hi = np.array(h, dtype=np.int64)
             ok = R.hold_is_safe(
@@ -773,13 +805,6 @@ class Planner:
             )
             for i, s in zip(h, ok.tolist(), strict=True):
                 safe[i] = s
-        # The goal (x, y, heading) at each vehicle's chosen column, in one gather.
-        gxy: list[list[float]] = []
-        gth: list[float] = []
-        if n and len(snap.tids):
-            c0 = np.maximum(choice, 0)
-            gxy = goals[c0].tolist()
-            gth = goal_th[np.arange(n), c0].tolist()
         out: list[Decision] = []
         for i, vid in enumerate(snap.vids):
             m = mems[i]
@@ -793,12 +818,11 @@ class Planner:
             m.hold_course = None
             pose = (xs[i], ys[i], ths[i])
             if c >= 0:
-                goal = (gxy[i][0], gxy[i][1], gth[i])
-                path = self._target_path(m, pose, vs[i], rs[i], tid, goal, snap, c, t)
-                if path is not None and m.track is not None:
+                goal = (goals.item(c, 0), goals.item(c, 1), goal_th.item(i, c))
+                got = self._target_path(m, pose, vs[i], rs[i], tid, goal, snap, c, t)
+                if got is not None:
                     m.target = tid
-                    course = m.track.course(t, vs[i])
-                    out.append(Decision(vid, tid, path, course, "target"))
+                    out.append(Decision(vid, tid, got[0], got[1], "target"))
                     continue
             m.target = -1
             out.append(self._fallback(m, vid, pose, vs[i], rs[i], snap.zones, t))
@@ -815,8 +839,9 @@ class Planner:
         snap: Snapshot,
         c: int,
         t: float,
-    ) -> Any:
-        """The safe path to target `tid` (column c): the previous one if still right, else new."""
+    ) -> tuple[Any, float] | None:
+        """(safe path, course now) to target `tid` (column c): the previous path if still
+        right, else a new one; None when there is no safe path."""
         gx, gy, gth = goal
         if m.track is not None and m.path_key is not None and m.path_key[0] == tid:
             _, kx, ky, kth = m.path_key
@@ -824,17 +849,19 @@ class Planner:
             # moving target drifts a few metres per period) and the exit heading is within
             # ~3 degrees; otherwise every moving target would cost a new path each period.
             same_goal = (
-                math.hypot(kx - gx, ky - gy) <= max(0.05 * r, 0.25 * float(snap.trad[c]))
+                math.hypot(kx - gx, ky - gy) <= max(0.05 * r, 0.25 * snap.trad.item(c))
                 and abs(math.remainder(kth - gth, 2 * math.pi)) < 0.05
             )
             # Reuse only while the vehicle is within R_min / 4 of where the path expects it.
-            if same_goal and m.track.on_track(t, pose[0], pose[1], v, 0.25 * r):
-                return m.track.path
+            if same_goal:
+                course = m.track.follow(t, pose[0], pose[1], v, 0.25 * r)
+                if course is not None:
+                    return m.track.path, course
         path = self.oracle.path(pose, r, (gx, gy), gth, snap.zones)
         if path is None or not _clear(path, snap.zones):
             return None
         m.track, m.path_key = _Track.of(path, t, v), (tid, gx, gy, gth)
-        return path
+        return path, m.track.course(t, v)
 
     def _fallback(
         self,
@@ -849,8 +876,10 @@ class Planner:
         """No target path: safe loiter, else the previous safe path, else escape."""
         tol = 0.25 * r_min
         tr = m.track
-        if tr is not None and m.path_key is None and tr.on_track(t, pose[0], pose[1], v, tol):
-            return Decision(vid, None, tr.path, tr.course(t, v), "loiter")  # keep circling
+        if tr is not None and m.path_key is None:
+            course = tr.follow(t, pose[0], pose[1], v, tol)
+            if course is not None:
+                return Decision(vid, None, tr.path, course, "loiter")  # keep circling
         loiter = self.oracle.loiter(pose, r_min, zones)
         if loiter is not None:
             m.track, m.path_key = _Track.of(loiter, t, v), None

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -182,6 +182,23 @@ def hold_is_safe(
     return out
 
 
+def hold_is_far(
+    x_m: float, y_m: float, length_m: float, r_min_m: float, zones: Sequence[Sequence[float]]
+) -> bool:
+    """`hold_is_safe`'s quick accept for one hold, in Python floats (a few holds a period).
+
+    True when every zone is too far from the start (x, y) for a run of `length_m`
+    and its end circles to touch it, so `hold_is_safe` is True; False means only
+    "run the full test". `zones` is a sequence of (x_m, y_m, radius_m).
+    """
+    reach = abs(length_m) + abs(r_min_m) + r_min_m + 1.0
+    for zx, zy, zr in zones:
+        d = math.hypot(x_m - zx, y_m - zy)
+        if not d - (reach + zr) > 1e-9 * d:
+            return False
+    return True
+
+
 def _hold_is_safe_exact(
     x_m: F64, y_m: F64, course_rad: F64, length: F64, r_min_m: F64, z: F64
 ) -> B:
@@ -221,15 +238,16 @@ def rule2_confirm(prev: I64, short: I64, long: I64) -> I64:
     keep = np.flatnonzero(wants_keep).tolist()
     if not keep:
         return out
-    used = Counter(out.tolist())  # how many rows hold each column now
+    out_l = out.tolist()
+    used = Counter(out_l)  # how many rows hold each column now
     prev_l = np.asarray(prev).tolist()
     for i in keep:
         p = prev_l[i]
         if not used[p]:
-            used[int(out[i])] -= 1
+            used[out_l[i]] -= 1
             used[p] += 1
-            out[i] = p
-    return out
+            out_l[i] = p
+    return np.array(out_l, dtype=np.int64)
 
 
 # --- rule 3: ping-pong --------------------------------------------------------------

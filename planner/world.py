@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from itertools import compress, count
+from operator import is_not
 
 import numpy as np
 from numpy.typing import NDArray
@@ -271,9 +273,9 @@ class WorldArrays:
             self._rebuild(targets)
             return
         t_last = self._all_t_last
-        for j, (a, b) in enumerate(zip(targets, old, strict=True)):
-            if a is b:
-                continue
+        # The indices of the replaced objects, found without a Python-level loop over K.
+        for j in compress(count(), map(is_not, targets, old)):
+            a = targets[j]
             if _target_row(a) != self._rows[j]:
                 self._rebuild(targets)
                 return

@@ -2,8 +2,8 @@
 
 - `hold_due_s` (one vehicle, Python floats) equals max(0, rule 1, rule 4) of the
   vectorised functions;
-- `hold_is_safe` accepts a far hold without the full test: its answer equals the
-  full test's (straight run at R_min from every zone, a clear turning circle);
+- `hold_is_safe` and `hold_is_far` accept a far hold without the full test: the
+  answer equals the full test's (straight run at R_min from every zone, a clear turning circle);
 - `rule2_confirm` keeps the result a matching exactly as the one-by-one rule does;
 - `next_targets` is the first untaken target in distance order.
 """
@@ -21,6 +21,7 @@ from planner.geometry import segment_point_distance, turning_centres
 from planner.rules import (
     RuleSet,
     hold_due_s,
+    hold_is_far,
     hold_is_safe,
     rule1_hold_s,
     rule2_confirm,
@@ -138,3 +139,18 @@ def test_next_targets_is_the_first_untaken_in_distance_order(seed, grid) -> None
         np.testing.assert_array_equal(
             np.broadcast_to(next_headings(xy, order, taken), full.shape), full
         )
+
+
+@settings(max_examples=300, deadline=None)
+@given(seeds, st.sampled_from([800.0, 3000.0, 20000.0]))
+def test_hold_is_far_only_accepts_holds_the_full_test_accepts(seed, span) -> None:
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(1, 7)), int(rng.integers(0, 8))
+    x, y = rng.uniform(0, span, n), rng.uniform(0, span, n)
+    course, v = rng.uniform(-4, 4, n), rng.uniform(15, 30, n)
+    hold, r = rng.uniform(0, 40, n), rng.uniform(40, 120, n)
+    z = np.column_stack([rng.uniform(0, span, m), rng.uniform(0, span, m), rng.uniform(50, 500, m)])
+    full = full_hold_test(x, y, course, v, hold, r, z) if m else np.ones(n, dtype=bool)
+    for i in range(n):
+        if hold_is_far(float(x[i]), float(y[i]), float(v[i] * hold[i]), float(r[i]), z.tolist()):
+            assert full[i]
