@@ -657,6 +657,7 @@ def _pair_range(
     segs = np.empty((6, 3))
     geo = np.empty((3, 7))
     lens = np.empty(6)
+    order6 = np.empty(6, dtype=np.int64)
     max_legs = 0
     for p in range(p0, p1):
         pose = ppose[p]
@@ -697,9 +698,13 @@ def _pair_range(
         # Direct words, shortest first, only below the graph's cost.
         k = pk[p]
         _word_segments(s[i, 0], s[i, 1], s[i, 2], g[k, 0], g[k, 1], pth[p], r, segs)
-        for w in range(6):
+        for w in range(6):  # stable insertion sort of the six words by length
             lens[w] = segs[w, 0] + segs[w, 1] + segs[w, 2]
-        order6 = np.argsort(lens, kind="mergesort")
+            q = w
+            while q > 0 and lens[order6[q - 1]] > lens[w]:
+                order6[q] = order6[q - 1]
+                q -= 1
+            order6[q] = w
         for rank in range(6):
             w = order6[rank]
             if not lens[w] < best:
