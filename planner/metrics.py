@@ -107,6 +107,11 @@ class MissionMetrics:
         self._known_ids: Sequence[int] | None = None
         self._active_ids: Sequence[int] | None = None
         self._active_flags: list[bool] | None = None
+        self._uav_ids: Sequence[int] | None = None
+        self._alive_flags: list[bool] | None = None
+        self._slack_m = -math.inf
+        """How far every UAV-target distance is from its disk's edge at the last exact test,
+        less the motion bounds given since (`update_arrays(max_move_m=...)`)."""
 
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> MissionMetrics:
@@ -202,12 +207,20 @@ class MissionMetrics:
         target_y_m: F64,
         target_radius_m: F64,
         target_active: NDArray[np.bool_],
+        max_move_m: float | None = None,
+        account_zones: bool = True,
     ) -> list[Visit]:
         """`update` for callers that hold the samples as arrays (the simulator, every step).
 
         (N,) UAV ids, positions and alive flags; (K,) target ids, centres, radii and
         active flags; each target's (I_j, tau_j) from the registry. Same result as
         `update` with the equivalent samples, without building them.
+
+        `max_move_m`, an upper bound of how much any UAV-target distance can have
+        changed since the previous sample, lets the disk test be skipped while no
+        pair is that close to a disk's edge (who is inside is then unchanged; the
+        test is exact whenever it runs). With `account_zones` False the zone
+        clearance is left to one `add_zone_samples` call over all the samples.
         """
         dt = self._advance(t_s)
         if target_ids is not self._known_ids:
@@ -217,7 +230,45 @@ class MissionMetrics:
         return self._sample(
             t_s, dt, uav_ids, x_m, y_m, alive,
             target_ids, target_x_m, target_y_m, target_radius_m, target_active,
+            max_move_m, account_zones,
         )  # fmt: skip
+
+    def add_zone_samples(
+        self, t_s: Sequence[float], x_m: F64, y_m: F64, alive: NDArray[np.bool_]
+    ) -> F64:
+        """Account the zones for samples given to `update_arrays(account_zones=False)`.
+
+        `t_s` (T,) are those samples' times in order, the first being this
+        accumulator's first sample; `x_m`, `y_m`, `alive` are (T, N). Returns the
+        (T,) smallest clearance over alive UAVs per sample (inf without zones or
+        alive UAVs). Same violation seconds and minimum clearance as per-sample
+        accounting: the same distances, and the same additions in the same order
+        (samples without a violation add 0).
+        """
+        times = list(t_s)
+        out = np.full(len(times), math.inf)
+        zones = self._zones
+        if not len(zones) or not times:
+            return out
+        chunk = 4096
+        for lo in range(0, len(times), chunk):
+            hi = min(lo + chunk, len(times))
+            d = np.hypot(
+                x_m[lo:hi, :, None] - zones[None, None, :, 0],
+                y_m[lo:hi, :, None] - zones[None, None, :, 1],
+            )
+            clearance = d - zones[None, None, :, 2]
+            clearance[~alive[lo:hi]] = math.inf
+            out[lo:hi] = clearance.min(axis=(1, 2))
+            inside = np.count_nonzero((clearance < 0.0).any(axis=2), axis=1)
+            for i in np.flatnonzero(inside).tolist():
+                s = lo + i
+                dt = 0.0 if s == 0 else times[s] - times[s - 1]
+                self._violation_s += dt * int(inside[i])
+        some = out[np.isfinite(out)]
+        if some.size:
+            self._min_clearance = min(self._min_clearance, float(some.min()))
+        return out
 
     def _sample(
         self,
@@ -232,18 +283,28 @@ class MissionMetrics:
         ty: F64,
         tr: F64,
         active: NDArray[np.bool_],
+        max_move_m: float | None = None,
+        account_zones: bool = True,
     ) -> list[Visit]:
         flags = active.tolist()
-        if flags != self._active_flags or target_ids is not self._active_ids:
+        alive_flags = alive.tolist()
+        same = (
+            flags == self._active_flags
+            and target_ids is self._active_ids
+            and alive_flags == self._alive_flags
+            and uav_ids is self._uav_ids
+        )
+        if not same:
             for tid, a in zip(target_ids, flags, strict=True):
                 self._active[tid] = a
             self._active_flags, self._active_ids = flags, target_ids
-        all_alive = bool(alive.all())
+            self._alive_flags, self._uav_ids = alive_flags, uav_ids
+        all_alive = all(alive_flags)
         if not all_alive:
             x, y = x[alive], y[alive]
         self.last_clearance_m = math.inf
         zones = self._zones
-        if len(zones) and x.size:
+        if account_zones and len(zones) and x.size:
             d = np.hypot(x[:, None] - zones[None, :, 0], y[:, None] - zones[None, :, 1])
             clearance = d - zones[None, :, 2]
             lowest = float(clearance.min())
@@ -253,22 +314,32 @@ class MissionMetrics:
                 self._violation_s += dt * int(np.count_nonzero((clearance < 0.0).any(axis=1)))
 
         visits: list[Visit] = []
-        inside_now: set[tuple[int, int]] = set()
-        if x.size and flags and any(flags):
-            d = np.hypot(x[:, None] - tx[None, :], y[:, None] - ty[None, :])
-            hit = d <= tr[None, :]
-            hit &= active[None, :]
-            if hit.any():
-                ids = list(uav_ids)
-                if not all_alive:
-                    ids = [u for u, a in zip(uav_ids, alive.tolist(), strict=True) if a]
-                for i, j in zip(*np.nonzero(hit), strict=True):
-                    inside_now.add((ids[int(i)], target_ids[int(j)]))
-        if inside_now != self._inside:
-            for uav_id, target_id in sorted(inside_now - self._inside):
-                visits.append(Visit(t_s, uav_id, target_id))
-                self._visits[target_id] = self._visits.get(target_id, 0) + 1
-                self._sequence.setdefault(uav_id, []).append(target_id)
+        if same and max_move_m is not None and self._slack_m - max_move_m > 0.0:
+            # No UAV-target distance can have crossed a disk's edge: same pairs inside.
+            self._slack_m -= max_move_m
+            inside_now = self._inside
+        else:
+            inside_now = set()
+            self._slack_m = -math.inf
+            if x.size and flags:
+                d = np.hypot(x[:, None] - tx[None, :], y[:, None] - ty[None, :])
+                gap = np.abs(d - tr[None, :])
+                # Margin for the rounding of hypot and of the positions themselves.
+                self._slack_m = float(gap.min()) - 1e-6 - 1e-12 * float(d.max())
+                if any(flags):
+                    hit = d <= tr[None, :]
+                    hit &= active[None, :]
+                    if hit.any():
+                        ids = list(uav_ids)
+                        if not all_alive:
+                            ids = [u for u, a in zip(uav_ids, alive_flags, strict=True) if a]
+                        for i, j in zip(*np.nonzero(hit), strict=True):
+                            inside_now.add((ids[int(i)], target_ids[int(j)]))
+            if inside_now != self._inside:
+                for uav_id, target_id in sorted(inside_now - self._inside):
+                    visits.append(Visit(t_s, uav_id, target_id))
+                    self._visits[target_id] = self._visits.get(target_id, 0) + 1
+                    self._sequence.setdefault(uav_id, []).append(target_id)
         for _uav_id, target_id in inside_now:
             self._last_visit[target_id] = t_s
         self._inside = inside_now

@@ -116,9 +116,7 @@ def _default_follower(model: VehicleModel, dt_s: float) -> Follower:
     def follow(
         path: Any, x: float, y: float, theta: float, speed: float, progress: float
     ) -> tuple[float, float]:
-        course, prog = course_command(
-            path, x, y, theta, speed, lookahead_s=lookahead_s, progress_hint_m=progress
-        )
+        course, prog = course_command(path, x, y, theta, speed, lookahead_s, progress)
         return float(course), float(prog)
 
     return follow
@@ -170,6 +168,8 @@ class _Fleet:
         self.cruise = self.speed.copy()
         self.bank = np.zeros(n)
         self.alive = np.ones(n, dtype=bool)
+        self.everyone = True
+        """All alive (kept by `kill`)."""
         self.groups: list[tuple[VehicleModel, NDArray[np.int64]]] = []
         banks = np.array([v.max_bank_deg for v in self.vehicles])
         for b in sorted(set(banks.tolist())):
@@ -183,10 +183,13 @@ class _Fleet:
                 for v in self.vehicles
             ]
 
+    def kill(self, i: int) -> None:
+        self.alive[i] = False
+        self.everyone = False
+
     def step(self, course_cmd: F64, dt_s: float) -> None:
-        everyone = bool(self.alive.all())
         for model, idx in self.groups:
-            if everyone and idx.size == self.x.size:
+            if self.everyone and idx.size == self.x.size:
                 # The whole fleet flies one model: no gathering and scattering.
                 out = model.step_arrays(
                     Batch(self.x, self.y, self.theta, self.speed, self.bank),
@@ -264,13 +267,13 @@ def run(
     }
     metrics = MissionMetrics.for_scenario(scenario)
     n, k = len(fleet.ids), len(targets)
-    hist_xy = np.empty((n_steps + 1, n, 2))
+    hist_x = np.empty((n_steps + 1, n))
+    hist_y = np.empty((n_steps + 1, n))
     hist_alive = np.empty((n_steps + 1, n), dtype=bool)
     hist_tgt = np.empty((n_steps + 1, n), dtype=np.int64)
     hist_txy = np.empty((n_steps + 1, k, 2))
     hist_tact = np.empty((n_steps + 1, k), dtype=bool)
     hist_info = np.empty(n_steps + 1)
-    hist_clear = np.empty(n_steps + 1)
     visits: list[Visit] = []
     events: list[tuple[float, str]] = []
     plan_ms: list[float] = []
@@ -313,20 +316,38 @@ def run(
             out.append(got[2])
         return tuple(out)
 
+    # How far any UAV-target distance can change in one physics step: a vehicle flies at
+    # most max(initial, cruise) speed (the models only approach the commanded speed) and
+    # an arc's chord is no longer than the arc; targets move in straight lines (folded).
+    # Padded far beyond float rounding. It lets the metrics skip the disk test far from
+    # the disks' edges (the test itself stays exact).
+    vmax = max(float(fleet.speed.max(initial=0.0)), float(fleet.cruise.max(initial=0.0)))
+    tmax = max((abs(tg.speed_mps) for tg in targets), default=0.0)
+    max_move = (vmax + tmax) * dt * (1.0 + 1e-6) + 1e-6
+    times: list[float] = []
+
+    thresholds = sorted(set(appears.tolist()))
+    active = appears <= -math.inf
+
     def record(step: int, t_s: float) -> list[Visit]:
-        active = t_s >= appears
+        nonlocal active
+        if thresholds and t_s >= thresholds[0]:
+            # `t >= appears_s` only changes when t passes an appearance time.
+            active = t_s >= appears
+            while thresholds and t_s >= thresholds[0]:
+                thresholds.pop(0)
         got = metrics.update_arrays(
-            t_s, fleet.ids, fleet.x, fleet.y, fleet.alive, target_ids, tx, ty, tr, active
-        )
-        row = hist_xy[step]
-        row[:, 0], row[:, 1] = fleet.x, fleet.y
+            t_s, fleet.ids, fleet.x, fleet.y, fleet.alive, target_ids, tx, ty, tr, active,
+            max_move_m=max_move, account_zones=False,
+        )  # fmt: skip
+        times.append(t_s)
+        hist_x[step], hist_y[step] = fleet.x, fleet.y
         hist_alive[step] = fleet.alive
         hist_tgt[step] = assigned
         if moving:
             hist_txy[step, :, 0], hist_txy[step, :, 1] = tx, ty
         hist_tact[step] = active
         hist_info[step] = metrics.information
-        hist_clear[step] = metrics.last_clearance_m
         if trace is not None:
             trace(_trace_row(t_s, fleet, decisions, targets))
         return got
@@ -336,7 +357,7 @@ def run(
         for vid, t_lose in lose_at.items():
             i = index[vid]
             if fleet.alive[i] and t_s >= t_lose:
-                fleet.alive[i] = False
+                fleet.kill(i)
                 decisions.pop(vid, None)
                 events.append((t_s, f"lost UAV {vid}"))
                 lost = True
@@ -348,8 +369,10 @@ def run(
     visits.extend(record(0, 0.0))
     pending_event = pending_event or bool(visits)
     per_second = max(1, round(1.0 / dt))
+    next_loss = min(lose_at.values(), default=math.inf)
+    t_next = round(0 * dt, 9)
     for step in range(n_steps):
-        t = round(step * dt, 9)
+        t = t_next
         for appears_s, tid in popups:
             if t - dt < appears_s <= t:
                 events.append((t, f"pop-up target {tid}"))
@@ -390,8 +413,11 @@ def run(
             tx = np.array([tg.x_m for tg in targets], dtype=np.float64)
             ty = np.array([tg.y_m for tg in targets], dtype=np.float64)
         t_next = round((step + 1) * dt, 9)
-        if lose_at and apply_losses(t_next):
-            pending_event = True
+        if t_next >= next_loss:
+            if apply_losses(t_next):
+                pending_event = True
+            due = [t_l for vid, t_l in lose_at.items() if fleet.alive[index[vid]]]
+            next_loss = min(due, default=math.inf)
         got = record(step + 1, t_next)
         if got:
             visits.extend(got)
@@ -400,12 +426,13 @@ def run(
             progress(t_next, duration)
     if not moving:
         hist_txy[:, :, 0], hist_txy[:, :, 1] = tx, ty
+    hist_clear = metrics.add_zone_samples(times, hist_x, hist_y, hist_alive)
 
     summary = metrics.summary(scenario.name, objective, plan_ms, len(plan_ms))
     history = SimHistory(
         t_s=np.round(np.arange(n_steps + 1) * dt, 9),
         uav_ids=fleet.ids,
-        uav_xy=hist_xy,
+        uav_xy=np.stack([hist_x, hist_y], axis=-1),
         uav_alive=hist_alive,
         uav_target=hist_tgt,
         target_ids=tuple(t.id for t in targets),

@@ -97,6 +97,11 @@ def test_update_arrays_accounts_exactly_like_update() -> None:
     zones = [ForbiddenZone(1, 500.0, 500.0, 150.0), ForbiddenZone(2, -300.0, 200.0, 80.0)]
     params = {1: (1.0, 100.0), 2: (2.0, 55.0), 3: (0.5, 70.0)}
     a, b = MissionMetrics(zones, params), MissionMetrics(zones, params)
+    # c: the simulator's way, disk test skipped by a motion bound, zones at the end.
+    c = MissionMetrics(zones, params)
+    times: list[float] = []
+    hist: list[tuple[F64, F64, F64]] = []
+    clear_a: list[float] = []
     ids, tids = (1, 2, 3, 4), (1, 2, 3)
     tx, ty = np.array([0.0, 400.0, -200.0]), np.array([0.0, 300.0, 100.0])
     tr = np.array([120.0, 90.0, 60.0])
@@ -108,8 +113,8 @@ def test_update_arrays_accounts_exactly_like_update() -> None:
     for k in range(1200):
         t = round(k * 0.1, 9)
         ang = phase + 0.05 * k
-        x = 150.0 + radius * np.cos(ang) + rng.normal(0.0, 2.0, 4)
-        y = 200.0 + radius * np.sin(ang) + rng.normal(0.0, 2.0, 4)
+        x = 150.0 + radius * np.cos(ang) + rng.normal(0.0, 0.5, 4)
+        y = 200.0 + radius * np.sin(ang) + rng.normal(0.0, 0.5, 4)
         if k == 500:
             alive[2] = False
         active = t >= appears
@@ -124,6 +129,16 @@ def test_update_arrays_accounts_exactly_like_update() -> None:
         va = a.update(t, uavs, targets)
         before = (b.last_visit_s, dict(zip(tids, prev_active, strict=True)))
         vb = b.update_arrays(t, ids, x, y, alive, tids, tx, ty, tr, active)
+        # A step moves a UAV about 20 m (radius x 0.05 rad, plus jitter): bound it by 30 m.
+        if hist:
+            assert float(np.hypot(x - hist[-1][0], y - hist[-1][1]).max()) < 30.0
+        vc = c.update_arrays(
+            t, ids, x, y, alive, tids, tx, ty, tr, active, max_move_m=30.0, account_zones=False
+        )
+        times.append(t)
+        hist.append((x.copy(), y.copy(), alive.copy()))
+        clear_a.append(a.last_clearance_m)
+        assert vc == va and c.information == a.information and c.last_visit_s == a.last_visit_s
         # The memoised exponentials against eq 7 and its integral written out plainly.
         if k:
             step = 0.0
@@ -143,6 +158,10 @@ def test_update_arrays_accounts_exactly_like_update() -> None:
         assert a.last_visit_s == b.last_visit_s
         assert a.last_clearance_m == b.last_clearance_m
     assert a.summary("s", "o") == b.summary("s", "o")
+    hx, hy, ha = (np.array([h[q] for h in hist]) for q in range(3))
+    assert c.add_zone_samples(times, hx, hy, ha).tolist() == clear_a
+    assert c.summary("s", "o") == a.summary("s", "o")
+    assert c.fr_violation_s == a.fr_violation_s and c.min_fr_clearance_m == a.min_fr_clearance_m
     assert a.mean_information == b.mean_information == integral / b.duration_s
     assert a.fr_violation_s > 0.0
     assert len(a.summary("s", "o")["visits"]) == 3  # every target entered, the pop-up too
