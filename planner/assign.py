@@ -55,6 +55,8 @@ def assign(r: F64, *, validate: bool = True) -> I64:
     lo, hi = float(m.min()), float(m.max())
     if math.isfinite(lo) and math.isfinite(hi):  # every pair feasible: nothing to drop
         rows, cols = linear_sum_assignment(m, maximize=True)
+        if n <= k:  # every row assigned, rows = arange(n) (scipy sorts them)
+            return np.asarray(cols, dtype=np.int64)
         out[rows] = cols
         return out
     feasible = np.isfinite(m)

@@ -68,6 +68,8 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
 STAGES = ("world", "etas", "reward", "assign", "rules", "headings", "total")
+_FEW_HOLD_CHECKS = 40
+"""Up to this many hold x zone pairs, the quick hold test runs in Python (else numpy)."""
 _SMALL_PAIRS = 2000
 """Up to this many vehicle/target pairs, test every pair for visits (fewer numpy calls)."""
 REVISIT_MODES = ("auto", "always", "off")
@@ -508,7 +510,10 @@ class Planner:
             # A visit refreshes the target now (the world's last_visit_s may lag a step).
             snap.t_last[jj] = t
             rows, cols = self._indices(snap)
-            self._visit_mat[rows[ii], cols[jj]] = t
+            if self._index_is_identity:
+                self._visit_mat[ii, jj] = t
+            else:
+                self._visit_mat[rows[ii], cols[jj]] = t
             pairs = set(zip(ii.tolist(), jj.tolist(), strict=True))
             for i, j in sorted(pairs):
                 first.setdefault(i, j)  # the lowest column a vehicle is inside
@@ -783,15 +788,17 @@ class Planner:
             ths[i] if m.hold_course is None else float(m.hold_course) for i, m in enumerate(mems)
         ]
         safe = [False] * n
-        zl = snap.zones.tolist()
-        h = []  # holds the quick test cannot clear: the full test, in one call
-        for i in range(n):
-            if hl[i] > 0.0 and cl[i] >= 0:
-                length = vs[i] * hl[i]
-                if R.hold_is_far(xs[i], ys[i], length, rs[i], zl):
+        h = [i for i in range(n) if hl[i] > 0.0 and cl[i] >= 0]
+        if h and len(h) * snap.zones.shape[0] <= _FEW_HOLD_CHECKS:
+            # A few holds: clear the far ones in Python; the full test for the rest.
+            zl = snap.zones.tolist()
+            near = []
+            for i in h:
+                if R.hold_is_far(xs[i], ys[i], vs[i] * hl[i], rs[i], zl):
                     safe[i] = True
                 else:
-                    h.append(i)
+                    near.append(i)
+            h = near
         if h:
             hi = np.array(h, dtype=np.int64)
             ok = R.hold_is_safe(

@@ -109,7 +109,7 @@ def _vector(name: str, v: object, k: int) -> F64:
 def validate_eta(eta: object) -> F64:
     """ETA matrix (N, K) seconds: float, no NaN, entries >= 0 or +inf (infeasible)."""
     m = validate_matrix("eta", eta, check_nan=False)
-    if not (m >= 0).all():  # NaN compares False too
+    if m.size and not float(m.min()) >= 0:  # a NaN minimum fails too
         raise MatrixError(
             "eta: contains NaN" if np.isnan(m).any() else "eta: contains negative times"
         )
@@ -244,7 +244,7 @@ class RewardModel:
         self.objective = objective
         self.info = _vector("info", info, k)
         self.tau = _vector("tau_s", tau_s, k)
-        if (self.tau <= 0).any():
+        if k and float(self.tau.min()) <= 0:  # (a NaN passes, as with (tau <= 0).any())
             raise MatrixError("tau_s: time constants must be positive")
         self.appears = _vector("appears_s", appears_s, k)
         emax = _vector("eta_max", eta_max, n)
@@ -258,9 +258,10 @@ class RewardModel:
             "switch_weight": switch_weight, "revisit": revisit, "eta_floor_s": eta_floor_s,
         }  # fmt: skip
         e_rev = revisit_eta(e, rec) if rec is not None and revisit else e
-        self.finite = np.isfinite(e)
-        self.all_finite = bool(self.finite.all())
+        # ETAs are >= 0 (validated), so they are all finite iff the largest is.
+        self.all_finite = not e.size or float(e.max()) < math.inf
         """Every pair feasible (the usual case): no masking needed."""
+        self.finite = np.ones(e.shape, dtype=bool) if self.all_finite else np.isfinite(e)
 
         def zeroed(m: F64) -> F64:
             return m if self.all_finite else np.where(self.finite, m, 0.0)
@@ -323,16 +324,13 @@ class RewardModel:
 
     def _gain(self, t_last: F64, t_s: float) -> F64:
         """`info_gain` (eq 7 on arrival) with this model's constants, a new array."""
-        never = np.isnan(t_last)
-        has_never = bool(never.any())
         g = t_s + self.eta0
-        g -= (np.where(never, 0.0, t_last) if has_never else t_last)[None, :]
+        g -= t_last[None, :]  # NaN (never visited) columns are overwritten below
         np.maximum(g, 0.0, out=g)
         np.divide(g, self._neg_tau, out=g)  # -(x / tau) == x / -tau exactly
         np.expm1(g, out=g)
         np.multiply(self._neg_info, g, out=g)
-        if has_never:
-            g = np.where(never[None, :], self.info[None, :], g)
+        np.copyto(g, self.info[None, :], where=np.isnan(t_last)[None, :])
         return g
 
 

@@ -220,7 +220,7 @@ class WorldArrays:
             [(v.x_m, v.y_m, v.theta_rad, v.speed_mps, v.max_bank_deg) for v in vs],
             dtype=np.float64,
         ).reshape(-1, 5)
-        starts = np.ascontiguousarray(va[:, :3])
+        starts = va[:, :3].copy()  # C-contiguous (N, 3)
         vids = tuple([v.id for v in vs])
         if vids != self._vids:
             self._vids, self._vid = vids, np.array(vids, dtype=np.int64)
