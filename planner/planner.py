@@ -418,36 +418,36 @@ class Planner:
             self._locks = [lk for lk in self._locks if lk.until_s > t]
         greedy = cfg.objective == "greedy"
         model: RewardModel | None = None
-        rew = np.zeros((n, k))
-        if k and n:
-            if greedy:
-                rew = greedy_scores(
-                    eta,
-                    info=snap.info,
-                    tau_s=snap.tau,
-                    t_last_s=snap.t_last,
-                    t_s=t,
-                    eta_floor_s=cfg.eta_floor_s,
-                )
-            else:
-                revisit = cfg.revisit_penalty == "always" or (
-                    cfg.revisit_penalty == "auto" and n < k and cfg.objective in ("paper", "gain")
-                )
-                model = RewardModel(
-                    cfg.objective,
-                    eta,
-                    info=snap.info,
-                    tau_s=snap.tau,
-                    appears_s=snap.appears,
-                    eta_max=eta_max_s(world.region.width_m, world.region.height_m, snap.v),
-                    prev_col=prev_col,
-                    recent=self._recent_matrix(snap, t) if revisit else None,
-                    switch_weight=cfg.switch_penalty,
-                    revisit=revisit,
-                    eta_floor_s=cfg.eta_floor_s,
-                    penalty=self._switch_penalty(prev_col, k),
-                )
-                rew = self._locked(model.matrix(t, snap.t_last), snap)
+        if not (k and n):
+            rew = np.zeros((n, k))
+        elif greedy:
+            rew = greedy_scores(
+                eta,
+                info=snap.info,
+                tau_s=snap.tau,
+                t_last_s=snap.t_last,
+                t_s=t,
+                eta_floor_s=cfg.eta_floor_s,
+            )
+        else:
+            revisit = cfg.revisit_penalty == "always" or (
+                cfg.revisit_penalty == "auto" and n < k and cfg.objective in ("paper", "gain")
+            )
+            model = RewardModel(
+                cfg.objective,
+                eta,
+                info=snap.info,
+                tau_s=snap.tau,
+                appears_s=snap.appears,
+                eta_max=eta_max_s(world.region.width_m, world.region.height_m, snap.v),
+                prev_col=prev_col,
+                recent=self._recent_matrix(snap, t) if revisit else None,
+                switch_weight=cfg.switch_penalty,
+                revisit=revisit,
+                eta_floor_s=cfg.eta_floor_s,
+                penalty=self._switch_penalty(prev_col, k),
+            )
+            rew = self._locked(model.matrix(t, snap.t_last), snap)
         marks.append(clock())
 
         if not (k and n):
@@ -509,11 +509,12 @@ class Planner:
         if ii.size:
             # A visit refreshes the target now (the world's last_visit_s may lag a step).
             snap.t_last[jj] = t
-            rows, cols = self._indices(snap)
-            if self._index_is_identity:
-                self._visit_mat[ii, jj] = t
-            else:
-                self._visit_mat[rows[ii], cols[jj]] = t
+            if self._uses_revisit():  # the per-vehicle visit times feed only that term
+                rows, cols = self._indices(snap)
+                if self._index_is_identity:
+                    self._visit_mat[ii, jj] = t
+                else:
+                    self._visit_mat[rows[ii], cols[jj]] = t
             pairs = set(zip(ii.tolist(), jj.tolist(), strict=True))
             for i, j in sorted(pairs):
                 first.setdefault(i, j)  # the lowest column a vehicle is inside
@@ -573,6 +574,13 @@ class Planner:
         jj = order[start + np.arange(total)]
         hit = np.hypot(x[ii] - txy[jj, 0], y[ii] - txy[jj, 1]) <= trad[jj]
         return ii[hit], jj[hit]
+
+    def _uses_revisit(self) -> bool:
+        """Whether eq 15's revisit term can apply at all (in some step, for some N, K)."""
+        cfg = self.config
+        return cfg.revisit_penalty == "always" or (
+            cfg.revisit_penalty == "auto" and cfg.objective in ("paper", "gain")
+        )
 
     def _row_map(self, snap: Snapshot) -> dict[int, int]:
         """Vehicle id -> row (cached while the fleet is the same)."""

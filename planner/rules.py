@@ -233,21 +233,15 @@ def rule2_confirm(prev: I64, short: I64, long: I64) -> I64:
     moves it away. A keep that would give a target to two vehicles is dropped
     (the short-horizon choice stands), so the result is still a matching.
     """
-    out = np.asarray(short, dtype=np.int64).copy()
-    wants_keep = (prev >= 0) & (short != prev) & (long == prev)
-    keep = np.flatnonzero(wants_keep).tolist()
-    if not keep:
-        return out
-    out_l = out.tolist()
-    used = Counter(out_l)  # how many rows hold each column now
-    prev_l = np.asarray(prev).tolist()
-    for i in keep:
-        p = prev_l[i]
-        if not used[p]:
-            used[out_l[i]] -= 1
+    prev_l, short_l, long_l = (np.asarray(a).tolist() for a in (prev, short, long))
+    out = list(short_l)
+    used = Counter(out)  # how many rows hold each column now
+    for i, (p, s, lg) in enumerate(zip(prev_l, short_l, long_l, strict=True)):
+        if p >= 0 and s != p and lg == p and not used[p]:
+            used[out[i]] -= 1
             used[p] += 1
-            out_l[i] = p
-    return np.array(out_l, dtype=np.int64)
+            out[i] = p
+    return np.array(out, dtype=np.int64)
 
 
 # --- rule 3: ping-pong --------------------------------------------------------------
