@@ -669,8 +669,8 @@ class Planner:
         goal_th = self._exit_headings(snap, taken)
         eta = self.oracle.lengths(snap.starts, snap.rmin, snap.txy, goal_th, snap.zones) / speed
         goals = snap.txy
-        moving = (snap.tvx != 0.0) | (snap.tvy != 0.0)
-        if self.config.intercept and moving.any():
+        moving = ((snap.tvx != 0.0) | (snap.tvy != 0.0)) if self.config.intercept else None
+        if moving is not None and moving.any():
             first = np.where(np.isfinite(eta), eta, np.inf).min(axis=0)
             lead = np.where(moving & np.isfinite(first), first, 0.0)
             pred = predict_positions(snap.txy, snap.tvx, snap.tvy, lead, region)
