@@ -236,17 +236,39 @@ def _word_is_safe(
     ax, ay = x - d0 * r * math.sin(th), y + d0 * r * math.cos(th)
     bx, by = gx - d1 * r * math.sin(gth), gy + d1 * r * math.cos(gth)
     width = r if w < 4 else 3.0 * r
+    # A CSC word's tangent points without trigonometry: the tangent direction is
+    # (B - A) turned by atan2(k, l), the bitangent's angle (see _bitangent).
+    vx, vy = bx - ax, by - ay
+    d2 = vx * vx + vy * vy
+    k = d0 * r - d1 * r
+    fast = w < 4 and d2 > (1e-6 * r) ** 2 and d2 >= k * k
+    if fast:
+        ln = math.sqrt(d2 - k * k)
+        ux, uy = (vx * ln - vy * k) / d2, (vy * ln + vx * k) / d2
+        t1x, t1y = ax + d0 * r * uy, ay - d0 * r * ux
+        t2x, t2y = bx + d1 * r * uy, by - d1 * r * ux
     pieces = False
     for z in range(zones.shape[0]):
         if not ds[z] + dg[z] <= length + 2.0 * (zones[z, 2] + m):
             continue
         need = zones[z, 2] + min(_relaxed(cs[z], m), _relaxed(cg[z], m))
-        if _seg_dist(ax, ay, bx, by, zones[z, 0], zones[z, 1]) - width - need >= 0.0:
+        zx, zy = zones[z, 0], zones[z, 1]
+        if _seg_dist(ax, ay, bx, by, zx, zy) - width - need >= 0.0:
             continue
+        if fast:
+            # The straight piece exactly; the arcs cleared at once when the zone keeps
+            # the clearance from both whole turning circles (the exact check's own test).
+            if _seg_dist(t1x, t1y, t2x, t2y, zx, zy) - need < -TOL_M:
+                return False
+            if (
+                abs(math.hypot(ax - zx, ay - zy) - r) - need >= 0.0
+                and abs(math.hypot(bx - zx, by - zy) - r) - need >= 0.0
+            ):
+                continue
         if not pieces:
             _word_pieces(x, y, th, r, w, seg, geo)  # scratch (3, 7), filled on first need
             pieces = True
-        if _word_clear(geo, r, w, seg, zones[z, 0], zones[z, 1], need) < -TOL_M:
+        if _word_clear(geo, r, w, seg, zx, zy, need) < -TOL_M:
             return False
     return True
 
