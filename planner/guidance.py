@@ -107,11 +107,24 @@ class _Track:
             cx, cy = x0 - math.sin(th0) / k, y0 + math.cos(th0) / k
             self.arc.append((sgn, rho, cx, cy, th0 - sgn * math.pi / 2, ln / rho))
 
+    # The builtins min/max are spelled out below as conditional expressions with their
+    # exact semantics (max(a, b) is `b if b > a else a`, min(a, b) is `b if b < a else a`,
+    # NaN and signed zeros included): the same values, without a call each.
+
     def pose(self, s: float) -> tuple[float, float, float]:
         """`_pose` of this table."""
-        s = min(max(s, 0.0), self.total)
-        i = min(max(bisect_right(self.s0, s) - 1, 0), self.last)
-        ds = min(max(s - self.s0[i], 0.0), self.lengths[i])
+        s = 0.0 if s < 0.0 else s
+        total = self.total
+        s = total if total < s else s
+        s0 = self.s0
+        i = bisect_right(s0, s) - 1
+        i = 0 if i < 0 else i
+        last = self.last
+        i = last if last < i else i
+        ds = s - s0[i]
+        ds = 0.0 if ds < 0.0 else ds
+        ln = self.lengths[i]
+        ds = ln if ln < ds else ds
         x, y, th, k = self.rows[i]
         th1 = th + k * ds
         wrapped = (th1 + math.pi) % TWO_PI - math.pi
@@ -125,10 +138,20 @@ class _Track:
 
     def heading(self, s: float) -> float:
         """The heading of `pose(s)` alone."""
-        s = min(max(s, 0.0), self.total)
-        i = min(max(bisect_right(self.s0, s) - 1, 0), self.last)
-        ds = min(max(s - self.s0[i], 0.0), self.lengths[i])
-        th1 = self.rows[i][2] + self.rows[i][3] * ds
+        s = 0.0 if s < 0.0 else s
+        total = self.total
+        s = total if total < s else s
+        s0 = self.s0
+        i = bisect_right(s0, s) - 1
+        i = 0 if i < 0 else i
+        last = self.last
+        i = last if last < i else i
+        ds = s - s0[i]
+        ds = 0.0 if ds < 0.0 else ds
+        ln = self.lengths[i]
+        ds = ln if ln < ds else ds
+        row = self.rows[i]
+        th1 = row[2] + row[3] * ds
         return (th1 + math.pi) % TWO_PI - math.pi
 
 
@@ -159,20 +182,30 @@ def _project(
     tr: _Track, x: float, y: float, progress_hint_m: float, search_m: float
 ) -> tuple[float, float]:
     s0, lengths, rows, arcs = tr.s0, tr.lengths, tr.rows, tr.arc
-    lo = max(0.0, progress_hint_m - BACK_SEARCH_M)
-    hi = min(tr.total, progress_hint_m + search_m)
+    lo = progress_hint_m - BACK_SEARCH_M
+    lo = lo if lo > 0.0 else 0.0
+    hi = progress_hint_m + search_m
+    total = tr.total
+    hi = hi if hi < total else total
     last = tr.last
-    i0 = min(max(bisect_right(s0, lo) - 1, 0), last)
-    i1 = min(max(bisect_right(s0, hi) - 1, 0), last)
+    i0 = bisect_right(s0, lo) - 1
+    i0 = 0 if i0 < 0 else i0
+    i0 = last if last < i0 else i0
+    i1 = bisect_right(s0, hi) - 1
+    i1 = 0 if i1 < 0 else i1
+    i1 = last if last < i1 else i1
     best_d2 = math.inf
     s_best, bx, by, bth = 0.0, 0.0, 0.0, 0.0
+    pose = tr.pose
     for i in range(i0, i1 + 1):
         ln = lengths[i]
         arc = arcs[i]
         if arc is None:
             # Straight piece: clamp the along-track coordinate.
             x0, y0, _, _ = rows[i]
-            s_loc = min(max((x - x0) * tr.cos0[i] + (y - y0) * tr.sin0[i], 0.0), ln)
+            s_loc = (x - x0) * tr.cos0[i] + (y - y0) * tr.sin0[i]
+            s_loc = 0.0 if s_loc < 0.0 else s_loc
+            s_loc = ln if ln < s_loc else s_loc
         else:
             # Arc: the polar angle of the point about the centre, clamped to the sweep.
             sgn, rho, cx, cy, start, sweep = arc
@@ -183,11 +216,18 @@ def _project(
                 s_loc = ln
             else:
                 s_loc = 0.0
-        s_loc = min(max(min(max(s_loc, lo - s0[i]), hi - s0[i]), 0.0), ln)
-        px, py, pth = tr.pose(s0[i] + s_loc)
+        # min(max(min(max(s_loc, lo - s0), hi - s0), 0), ln)
+        start_i = s0[i]
+        bound = lo - start_i
+        s_loc = bound if bound > s_loc else s_loc
+        bound = hi - start_i
+        s_loc = bound if bound < s_loc else s_loc
+        s_loc = 0.0 if s_loc < 0.0 else s_loc
+        s_loc = ln if ln < s_loc else s_loc
+        px, py, pth = pose(start_i + s_loc)
         d2 = (px - x) ** 2 + (py - y) ** 2
         if d2 < best_d2:
-            best_d2, s_best, bx, by, bth = d2, s0[i] + s_loc, px, py, pth
+            best_d2, s_best, bx, by, bth = d2, start_i + s_loc, px, py, pth
     if best_d2 == math.inf:  # empty window (a hint past the end) or a NaN position
         bth = tr.heading(s_best)
     return s_best, -(x - bx) * math.sin(bth) + (y - by) * math.cos(bth)
@@ -214,12 +254,23 @@ def course_command(
     absolute course, so the vehicle's own course loop closes the heading error.
     Beyond the end of the path the end heading is held.
     """
-    v = max(float(speed_mps), 0.0)
-    window = search_m if search_m is not None else max(300.0, 20.0 * v)
+    v = float(speed_mps)
+    v = 0.0 if v < 0.0 else v
+    if search_m is None:
+        window = 20.0 * v
+        window = window if window > 300.0 else 300.0
+    else:
+        window = search_m
     tr = _track(path)
     s, e = _project(tr, float(x), float(y), float(progress_hint_m), window)
-    ff = tr.heading(min(s + v * max(lookahead_s, 0.0), tr.total))
-    ell = max(v * max(MIN_XTRACK_S, XTRACK_FACTOR * lookahead_s), 1.0)
+    la = 0.0 if lookahead_s < 0.0 else lookahead_s
+    ahead = s + v * la
+    ahead = tr.total if tr.total < ahead else ahead
+    ff = tr.heading(ahead)
+    xt = XTRACK_FACTOR * lookahead_s
+    xt = xt if xt > MIN_XTRACK_S else MIN_XTRACK_S
+    ell = v * xt
+    ell = 1.0 if ell < 1.0 else ell
     del theta
     return (ff - math.atan(e / ell) + math.pi) % TWO_PI - math.pi, s
 

@@ -5,13 +5,15 @@
   with plain numpy, for both vehicle models;
 - `MissionMetrics.update_arrays` (what `planner.sim` feeds every physics step)
   against `MissionMetrics.update` with the equivalent samples;
-- `guidance.course_command` (per-table constants cached) is deterministic across
-  calls on fresh and cached tables.
+- `guidance.project` / `course_command` (per-table constants cached, min/max
+  spelled out) against the plain min/max code they replace, and on fresh and
+  cached tables.
 """
 
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 
 import numpy as np
 import pytest
@@ -186,3 +188,82 @@ def test_course_command_is_the_same_on_a_fresh_and_a_cached_table() -> None:
         cb, prog_b = guidance.course_command(_Path(table()), px, py, 0.0, 25.0, 0.1, prog_b)
         assert (ca, prog_a) == (cb, prog_b)
         assert -math.pi <= ca < math.pi
+
+
+def _ref_pose(t: PieceTable, s: float) -> tuple[float, float, float]:
+    """PieceTable pose in plain floats, written with min/max (the reference for the fast path)."""
+    s0, lengths, rows = t.float_rows
+    s = min(max(s, 0.0), t.length_m)
+    i = min(max(bisect_right(s0, s) - 1, 0), len(s0) - 1)
+    ds = min(max(s - s0[i], 0.0), lengths[i])
+    x, y, th, k = rows[i]
+    th1 = th + k * ds
+    wrapped = (th1 + math.pi) % (2.0 * math.pi) - math.pi
+    if abs(k) < 1e-15:
+        return x + ds * math.cos(th), y + ds * math.sin(th), wrapped
+    return x + (math.sin(th1) - math.sin(th)) / k, y - (math.cos(th1) - math.cos(th)) / k, wrapped
+
+
+def _ref_project(
+    t: PieceTable, x: float, y: float, hint: float, search: float
+) -> tuple[float, float]:
+    s0, lengths, rows = t.float_rows
+    two_pi = 2.0 * math.pi
+    lo, hi = max(0.0, hint - guidance.BACK_SEARCH_M), min(t.length_m, hint + search)
+    i0 = min(max(bisect_right(s0, lo) - 1, 0), len(s0) - 1)
+    i1 = min(max(bisect_right(s0, hi) - 1, 0), len(s0) - 1)
+    best_d2, s_best, bx, by = math.inf, 0.0, 0.0, 0.0
+    for i in range(i0, i1 + 1):
+        x0, y0, th0, k = rows[i]
+        ln = lengths[i]
+        if abs(k) < 1e-15:
+            s_loc = min(max((x - x0) * math.cos(th0) + (y - y0) * math.sin(th0), 0.0), ln)
+        else:
+            sgn = 1.0 if k > 0.0 else -1.0
+            rho = 1.0 / abs(k)
+            cx, cy = x0 - math.sin(th0) / k, y0 + math.cos(th0) / k
+            rel = (sgn * (math.atan2(y - cy, x - cx) - (th0 - sgn * math.pi / 2))) % two_pi
+            sweep = ln / rho
+            if rel <= sweep:
+                s_loc = rel * rho
+            elif rel - sweep < two_pi - rel:
+                s_loc = ln
+            else:
+                s_loc = 0.0
+        s_loc = min(max(min(max(s_loc, lo - s0[i]), hi - s0[i]), 0.0), ln)
+        px, py, _ = _ref_pose(t, s0[i] + s_loc)
+        d2 = (px - x) ** 2 + (py - y) ** 2
+        if d2 < best_d2:
+            best_d2, s_best, bx, by = d2, s0[i] + s_loc, px, py
+    _, _, th = _ref_pose(t, s_best)
+    return s_best, -(x - bx) * math.sin(th) + (y - by) * math.cos(th)
+
+
+def test_projection_and_course_equal_the_plain_min_max_code() -> None:
+    class _Path:
+        def __init__(self, table: PieceTable) -> None:
+            self.table = table
+
+    rng = np.random.default_rng(11)
+    for _ in range(60):
+        pieces, x, y, th = [], float(rng.uniform(-500, 500)), float(rng.uniform(-500, 500)), 0.3
+        for _ in range(int(rng.integers(1, 6))):
+            k = float(rng.choice([0.0, 1 / 80.0, -1 / 120.0, 1 / 300.0]))
+            pieces.append(Piece(x, y, th, k, float(rng.choice([0.0, 40.0, 150.0, 420.0]))))
+            x, y, th = pieces[-1].end_pose()
+        t = PieceTable(tuple(pieces))
+        path = _Path(t)
+        for _ in range(40):
+            s_on = float(rng.uniform(-20.0, t.length_m + 20.0))
+            px, py, _ = _ref_pose(t, s_on)
+            qx, qy = px + float(rng.normal(0.0, 30.0)), py + float(rng.normal(0.0, 30.0))
+            hint = float(rng.choice([0.0, max(s_on - 3.0, 0.0), s_on + 50.0]))
+            for s in [s_on, *t.float_rows[0], t.length_m]:  # piece boundaries included
+                assert guidance._track(path).pose(s) == _ref_pose(t, s)
+            assert guidance.project(path, qx, qy, hint, 300.0) == _ref_project(
+                t, qx, qy, hint, 300.0
+            )
+            s_ref, e_ref = _ref_project(t, qx, qy, hint, 500.0)
+            ahead = _ref_pose(t, min(s_ref + 25.0 * 0.1, t.length_m))[2]
+            want = (ahead - math.atan(e_ref / 25.0) + math.pi) % (2.0 * math.pi) - math.pi
+            assert guidance.course_command(path, qx, qy, 0.0, 25.0, 0.1, hint) == (want, s_ref)
