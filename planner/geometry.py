@@ -198,7 +198,9 @@ def circle_overlap_interval(
     dist = np.hypot(dx, dy)
     rho_, cr_ = f64(rho), f64(cr)
     centre = np.arctan2(dy, dx)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # Coincident or nearly coincident centres (dist 0 or subnormal) give inf or nan here;
+    # both are mapped below, so none of the three floating-point warnings applies.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         cos_h = (dist * dist + rho_ * rho_ - cr_ * cr_) / (2.0 * dist * rho_)
     half = np.arccos(np.clip(np.nan_to_num(cos_h, nan=1.0, posinf=1.0, neginf=-1.0), -1.0, 1.0))
     inside = dist + rho_ <= cr_
