@@ -106,3 +106,13 @@ def test_mod2pi_snaps_full_turns() -> None:
     assert mod2pi(-1e-12) == 0.0
     assert mod2pi(TWO_PI) == 0.0
     assert mod2pi(-math.pi / 2) == pytest.approx(1.5 * math.pi)
+
+
+def test_overlap_of_circles_with_nearly_coincident_centres_is_total_without_warnings() -> None:
+    # A subnormal centre distance overflows the cosine rule; the interval must still come
+    # out (concentric, the smaller circle wholly inside: half width pi) and the run warns
+    # nothing (warnings are errors in this suite).
+    c, h = circle_overlap_interval(0.0, 0.0, 40.0, 0.0, 5e-324, 41.0)
+    assert np.isfinite(c) and h == pytest.approx(np.pi)
+    c, h = circle_overlap_interval(0.0, 0.0, 40.0, 0.0, 5e-324, 40.0)
+    assert np.isfinite(c) and 0.0 <= h <= np.pi
