@@ -209,7 +209,7 @@ class AvoidanceMap:
         self._graphs: dict[tuple[float, float], OrbitGraph] = {}
         self._goal_cache: dict[tuple[float, ...], GoalLegs] = {}
         self._kernel_graphs: dict[tuple[float, float], tuple[F64, ...]] = {}
-        self._typed_lists: tuple[tuple[int, ...], object, object] | None = None
+        self._fused: tuple[bytes, NDArray[np.intp], object, object] | None = None
         self._flat_cache: dict[
             tuple[float, float],
             tuple[bytes, tuple[NDArray[np.intp], NDArray[np.intp], F64, F64, F64, F64]],
@@ -359,14 +359,11 @@ class AvoidanceMap:
     def _solve_compiled(self, s: F64, r: F64, m: F64, g: F64, gth: F64) -> F64:
         """`lengths` by the numba kernels of planner._compiled (same results as numpy)."""
         z = self.zones
-        # One tangent graph per (r_min, margin): few distinct keys, so a dict of rows.
-        groups: dict[tuple[float, float], list[int]] = {}
-        for i, key in enumerate(zip(r.tolist(), m.tolist(), strict=True)):
-            groups.setdefault(key, []).append(i)
         # One exit heading per target (every row alike) is the usual case: goal pose = target.
         shared = gth.shape[0] == 1 or bool((gth == gth[0]).all())
         if shared and not _compiled.parallel_for(s.shape[0] * g.shape[0]):
-            return self._solve_fused(s, r, m, g, gth, groups)
+            return self._solve_fused(s, r, m, g, gth)
+        groups = _groups(r, m)
         out, unsafe, word, ds, dg, cs, cg = _compiled.first_pass(s, r, m, g, gth, z)
         pi, pk = np.nonzero(unsafe)
         if pi.size == 0:
@@ -399,29 +396,31 @@ class AvoidanceMap:
             out[si, sk] = cost
         return np.asarray(out)
 
-    def _solve_fused(
-        self, s: F64, r: F64, m: F64, g: F64, gth: F64, groups: dict[tuple[float, float], list[int]]
-    ) -> F64:
+    def _solve_fused(self, s: F64, r: F64, m: F64, g: F64, gth: F64) -> F64:
         """Small batches with shared exit headings: every kernel in one call.
 
         At a few hundred pairs the Python between kernel calls (finding the
         unsafe pairs, grouping them) costs as much as the kernels; here one
         compiled call does the first pass and every group's detours, with the
-        groups' static graphs and leg tables passed as typed lists (rebuilt only
-        when a graph or a leg table changes).
+        groups' static graphs and leg tables passed as typed lists. The lists and
+        the row groups are kept while the fleet's radii and margins and the goal
+        poses stay the same, which is most planning cycles.
         """
-        graphs, legs = [], []
-        row_group = np.empty(r.size, dtype=np.intp)
-        every = np.arange(g.shape[0])
-        for gi, ((r_k, m_k), rows) in enumerate(groups.items()):
-            row_group[rows] = gi
-            gr = self.graph(r_k, m_k)
-            graphs.append(self._kernel_graph(gr, r_k, m_k))
-            legs.append(self._flat_legs(gr, r_k, m_k, g, every, gth[0], None))
-        ids = tuple(id(t) for t in graphs) + tuple(id(t) for t in legs)
-        if self._typed_lists is None or self._typed_lists[0] != ids:
-            self._typed_lists = (ids, _compiled.typed_list(graphs), _compiled.typed_list(legs))
-        _, g_list, l_list = self._typed_lists
+        key = r.tobytes() + m.tobytes() + g.tobytes() + gth[0].tobytes()
+        if self._fused is None or self._fused[0] != key:
+            groups = _groups(r, m)
+            graphs, legs = [], []
+            row_group = np.empty(r.size, dtype=np.intp)
+            every = np.arange(g.shape[0])
+            for gi, ((r_k, m_k), rows) in enumerate(groups.items()):
+                row_group[rows] = gi
+                gr = self.graph(r_k, m_k)
+                graphs.append(self._kernel_graph(gr, r_k, m_k))
+                legs.append(self._flat_legs(gr, r_k, m_k, g, every, gth[0], None))
+            self._fused = (
+                key, row_group, _compiled.typed_list(graphs), _compiled.typed_list(legs)
+            )  # fmt: skip
+        _, row_group, g_list, l_list = self._fused
         return np.asarray(
             _compiled.lengths_fused(s, r, m, g, gth, self.zones, row_group, g_list, l_list)
         )
@@ -552,6 +551,14 @@ class AvoidanceMap:
             ):
                 self._goal_cache[keys[i]] = legs
         return [self._goal_cache[key] for key in keys]
+
+
+def _groups(r: F64, m: F64) -> dict[tuple[float, float], list[int]]:
+    """Rows by (r_min, margin): one tangent graph each (a fleet has few airframe types)."""
+    groups: dict[tuple[float, float], list[int]] = {}
+    for i, key in enumerate(zip(r.tolist(), m.tolist(), strict=True)):
+        groups.setdefault(key, []).append(i)
+    return groups
 
 
 def _word_clearance(
