@@ -383,6 +383,8 @@ class Planner:
         """Vehicles inside a target at the last step (a superset: the others are outside)."""
         self._band_version: int | None = None
         self._band: tuple[I64, F64, float] = (np.zeros(0, np.int64), np.zeros(0), 0.0)
+        self._emax_key: tuple[Region, bytes] | None = None
+        self._emax: F64 = np.zeros(0)
         self._penalty_key: tuple[bytes, int, float] | None = None
         self._penalty: F64 = np.zeros((0, 0))
         self._heading_key: tuple[int, bytes, int] | None = None
@@ -439,7 +441,7 @@ class Planner:
                 info=snap.info,
                 tau_s=snap.tau,
                 appears_s=snap.appears,
-                eta_max=eta_max_s(world.region.width_m, world.region.height_m, snap.v),
+                eta_max=self._eta_max(world.region, snap.v),
                 prev_col=prev_col,
                 recent=self._recent_matrix(snap, t) if revisit else None,
                 switch_weight=cfg.switch_penalty,
@@ -461,7 +463,7 @@ class Planner:
         if model is not None:
             choice = self._rule2(choice, prev_col, rew, model, t, snap)
             choice = self._rule3(choice, prev_col, rew, snap, t, events)
-            if cfg.backup_rounds and (choice < 0).any():
+            if cfg.backup_rounds and int(choice.min()) < 0:
                 choice = self._backups(choice, eta, snap, t, model)
         hold = self._holds(choice, snap, t)
         marks.append(clock())
@@ -633,6 +635,14 @@ class Planner:
         col = self._col_map(snap)
         mem = self._mem
         return np.array([col.get(mem[v].target, -1) for v in snap.vids], dtype=np.int64)
+
+    def _eta_max(self, region: Region, speed_mps: F64) -> F64:
+        """reward.eta_max_s per vehicle, kept while the region and the speeds are the same."""
+        key = (region, speed_mps.tobytes())
+        if key != self._emax_key:
+            self._emax = eta_max_s(region.width_m, region.height_m, speed_mps)
+            self._emax_key = key
+        return self._emax
 
     def _switch_penalty(self, prev_col: I64, k: int) -> F64:
         """Eq 15's switch penalty matrix, kept while the assignments are the same."""

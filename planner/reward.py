@@ -261,10 +261,10 @@ class RewardModel:
         # ETAs are >= 0 (validated), so they are all finite iff the largest is.
         self.all_finite = not e.size or float(e.max()) < math.inf
         """Every pair feasible (the usual case): no masking needed."""
-        self.finite = np.ones(e.shape, dtype=bool) if self.all_finite else np.isfinite(e)
+        self._finite = None if self.all_finite else np.isfinite(e)
 
         def zeroed(m: F64) -> F64:
-            return m if self.all_finite else np.where(self.finite, m, 0.0)
+            return m if self._finite is None else np.where(self._finite, m, 0.0)
 
         self.eta0 = zeroed(e)
         """ETA with 0 for the infeasible pairs (eq 7 is evaluated on it)."""
@@ -304,6 +304,11 @@ class RewardModel:
             if math.isfinite(lo) and math.isfinite(hi):  # then every entry is finite
                 return _rescale_minus(ri, lo, hi, self.penalty)
         return _normalized_minus(ri, self.finite, self.penalty)
+
+    @property
+    def finite(self) -> B:
+        """(N, K) feasible pairs (finite ETA)."""
+        return np.ones(self.eta0.shape, dtype=bool) if self._finite is None else self._finite
 
     def select(self, rows: I64) -> RewardModel:
         """The model of the vehicles `rows` only (eq 14 and the revisit term over them)."""
