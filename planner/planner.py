@@ -306,10 +306,11 @@ class _Track:
         s = speed_mps * (t_s - self.t_s)
         if s >= self.length_m:
             return None
-        i = self.index(s)
+        last, step = len(self.xs) - 1, self.step_m  # index(), inlined: once per vehicle
+        i = min(max(round(s / step), 0), last)
         if not math.hypot(self.xs[i] - x, self.ys[i] - y) <= tol_m:
             return None
-        return self.ths[self.index(s + speed_mps * 2.0)]
+        return self.ths[min(max(round((s + speed_mps * 2.0) / step), 0), last)]
 
     def course(self, t_s: float, speed_mps: float, lookahead_s: float = 2.0) -> float:
         """The path's heading lookahead_s of flight ahead of where the vehicle should be.
