@@ -119,15 +119,6 @@ def lengths_fused(*args: Any) -> Any:
     return _kernels.lengths_fused(*args)
 
 
-def typed_list(items: list[Any]) -> Any:
-    """A numba typed List of items (all of one type), for lengths_fused."""
-    assert _numba is not None
-    out = _numba.typed.List()
-    for item in items:
-        out.append(item)
-    return out
-
-
 def warm() -> str:
     """Compile (or load from the cache) every kernel, serial and parallel; returns BACKEND."""
     global PARALLEL_MIN_PAIRS
@@ -137,7 +128,9 @@ def warm() -> str:
 
     from planner.avoid import AvoidanceMap
 
-    # Two zones between the starts and the goals: every pair needs a detour.
+    # Two zones between the starts and the goals: every pair needs a detour. Exit headings
+    # shared by all rows (fused kernel, one version per count of airframe radii: 1 to 3
+    # compiled here) and per pair (grouped kernels), each serial and parallel.
     amap = AvoidanceMap([[0.0, 0.0, 300.0], [0.0, 700.0, 300.0]])
     starts = np.array([[-2500.0, 100.0 * i, 0.0] for i in range(3)])
     goals = np.array([[2500.0, 150.0 * j] for j in range(4)])
@@ -145,7 +138,9 @@ def warm() -> str:
     try:
         for threshold in (saved, 0):
             PARALLEL_MIN_PAIRS = threshold
-            amap.lengths(starts, np.full(3, 100.0), goals, np.zeros(4))
+            for radii in ([100.0] * 3, [100.0, 120.0, 100.0], [100.0, 120.0, 140.0]):
+                amap.lengths(starts, radii, goals, np.zeros((3, 4)))
+            amap.lengths(starts, [100.0] * 3, goals, np.arange(12.0).reshape(3, 4))
     finally:
         PARALLEL_MIN_PAIRS = saved
     return BACKEND

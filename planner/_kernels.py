@@ -839,8 +839,8 @@ def lengths_fused(
     gth: np.ndarray,
     zones: np.ndarray,
     row_group: np.ndarray,
-    graphs: list[tuple[np.ndarray, ...]],
-    legs: list[tuple[np.ndarray, ...]],
+    graphs: tuple[tuple[np.ndarray, ...], ...],
+    legs: tuple[tuple[np.ndarray, ...], ...],
 ) -> np.ndarray:
     """avoid.AvoidanceMap.lengths whole, for goal headings shared by every row (gth rows
     alike): first_pass, then detour_group for each (r, margin) group of rows (group

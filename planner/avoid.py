@@ -209,7 +209,8 @@ class AvoidanceMap:
         self._graphs: dict[tuple[float, float], OrbitGraph] = {}
         self._goal_cache: dict[tuple[float, ...], GoalLegs] = {}
         self._kernel_graphs: dict[tuple[float, float], tuple[F64, ...]] = {}
-        self._fused: tuple[bytes, NDArray[np.intp], object, object] | None = None
+        self._fused: tuple[bytes, NDArray[np.intp], tuple[object, ...], tuple[object, ...]] | None
+        self._fused = None
         self._flat_cache: dict[
             tuple[float, float],
             tuple[bytes, tuple[NDArray[np.intp], NDArray[np.intp], F64, F64, F64, F64]],
@@ -274,7 +275,8 @@ class AvoidanceMap:
             raise ValueError("r_min must be > 0 and margin_m >= 0")
         z = self.zones
         if not want_path and z.shape[0] and _compiled.ENABLED:
-            s, g, gth = (np.ascontiguousarray(a) for a in (s, g, gth))
+            # Writable C arrays: a read-only view (a broadcast) is another compiled signature.
+            s, g, gth = (np.require(a, np.float64, ("C", "W")) for a in (s, g, gth))
             return self._solve_compiled(s, r, m, g, gth), None
         gx, gy = g[None, :, 0], g[None, :, 1]
         length, word, seg = dubins_shortest(
@@ -402,9 +404,10 @@ class AvoidanceMap:
         At a few hundred pairs the Python between kernel calls (finding the
         unsafe pairs, grouping them) costs as much as the kernels; here one
         compiled call does the first pass and every group's detours, with the
-        groups' static graphs and leg tables passed as typed lists. The lists and
-        the row groups are kept while the fleet's radii and margins and the goal
-        poses stay the same, which is most planning cycles.
+        groups' static graphs and leg tables passed as tuples (one compiled
+        version per number of groups). They and the row groups are kept while the
+        fleet's radii and margins and the goal poses stay the same, which is most
+        planning cycles.
         """
         key = r.tobytes() + m.tobytes() + g.tobytes() + gth[0].tobytes()
         if self._fused is None or self._fused[0] != key:
@@ -417,9 +420,7 @@ class AvoidanceMap:
                 gr = self.graph(r_k, m_k)
                 graphs.append(self._kernel_graph(gr, r_k, m_k))
                 legs.append(self._flat_legs(gr, r_k, m_k, g, every, gth[0], None))
-            self._fused = (
-                key, row_group, _compiled.typed_list(graphs), _compiled.typed_list(legs)
-            )  # fmt: skip
+            self._fused = (key, row_group, tuple(graphs), tuple(legs))
         _, row_group, g_list, l_list = self._fused
         return np.asarray(
             _compiled.lengths_fused(s, r, m, g, gth, self.zones, row_group, g_list, l_list)
