@@ -376,7 +376,9 @@ class AvoidanceMap:
         pair_group = uav_group[pi]
         for gi, (r_k, m_k) in enumerate(groups):
             sel = np.flatnonzero(pair_group == gi) if len(groups) > 1 else None
+            # np.nonzero's rows are strided views; C copies keep one compiled signature.
             si, sk = (pi, pk) if sel is None else (pi[sel], pk[sel])
+            si, sk = np.ascontiguousarray(si), np.ascontiguousarray(sk)
             if si.size == 0:
                 continue
             gr = self.graph(r_k, m_k)

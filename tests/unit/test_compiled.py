@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from planner import _compiled
-from planner.bench import environment
+from planner.bench import Mission, environment, random_world
+from planner.planner import Planner
 
 PROBE = (
     "from planner import _compiled\n"
@@ -47,3 +48,23 @@ def test_no_jit_environment_variable_forces_the_numpy_path(repo_root: Path) -> N
 
 def test_the_bench_reports_which_eta_backend_ran() -> None:
     assert environment()["eta_backend"] == _compiled.BACKEND
+
+
+def test_planning_after_warm_compiles_nothing_new() -> None:
+    # `python -m planner._compiled` (run at install) must compile every signature the
+    # planner uses; one it missed would compile for ~10 s in a live first planning cycle.
+    if not _compiled.ENABLED:
+        return  # UAVPLAN_NO_JIT=1: the numpy path, nothing to compile
+    _compiled.warm()
+    kernels = _compiled._kernels
+    names = ("first_pass", "first_pass_parallel", "detour_group", "detour_group_parallel",
+             "lengths_fused")  # fmt: skip
+    before = {n: len(getattr(kernels, n).signatures) for n in names}
+    for uavs, targets, zones in ((8, 20, 6), (40, 150, 12)):  # fused, then parallel
+        mission = Mission(random_world(uavs, targets, zones, seed=2))
+        planner = Planner()
+        world = mission.world
+        for _ in range(3):
+            world = mission.advance(planner.step(world).decisions)
+    after = {n: len(getattr(kernels, n).signatures) for n in names}
+    assert after == before
