@@ -338,12 +338,13 @@ def run_case(
     seed: int = 0,
     memory: bool = True,
     clock: Callable[[], float] = time.perf_counter,
-    cpu_clock: Callable[[], float] = time.thread_time,
+    cpu_clock: Callable[[], float] = time.process_time,
 ) -> dict[str, Any]:
     """Time `reps` warm planning cycles of one case (adaptive to `budget_s` when None).
 
-    `cycle_ms` is wall time (the contract); `cycle_cpu_ms` is this thread's CPU
-    time over the same calls, less sensitive to other processes on a busy machine.
+    `cycle_ms` is wall time (the contract); `cycle_cpu_ms` is the process's CPU
+    time over the same calls (every thread: the parallel ETA kernels' workers too),
+    less sensitive to other processes on a busy machine.
     """
     mission = Mission(random_world(case.uavs, case.targets, case.forbidden, seed))
     planner = _make_planner()
