@@ -127,8 +127,8 @@ def run_cli(args: argparse.Namespace, stdout: TextIO, stderr: TextIO) -> int:
         if trace_file is not None:
             f = trace_file
 
-            def write_row(row: dict[str, Any]) -> None:
-                f.write(json.dumps(row, separators=(",", ":")) + "\n")
+            def write_row(row: str) -> None:
+                f.write(row + "\n")
 
         result = sim.run(
             scenario,
@@ -138,7 +138,7 @@ def run_cli(args: argparse.Namespace, stdout: TextIO, stderr: TextIO) -> int:
             duration_s=args.duration,
             seed=args.seed,
             progress=_progress_printer(stderr, time.monotonic),
-            trace=write_row,
+            trace_json=write_row,
         )
     finally:
         if trace_file is not None:

@@ -23,6 +23,7 @@ closed-loop property test found it entering zones that way.
 from __future__ import annotations
 
 import importlib
+import json
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -241,13 +242,16 @@ def run(
     follower: Follower | None = None,
     objective: str | None = None,
     clock: Callable[[], float] = time.perf_counter,
+    trace_json: Callable[[str], None] | None = None,
 ) -> SimResult:
     """Fly `scenario` in closed loop and account the mission.
 
     `planner_config` is a planner.planner.PlannerConfig (ignored when a ready
     `planner` is given); `trace` receives one DESIGN §5 row per physics step;
     `progress(t_s, duration_s)` is called once per simulated second. `seed` is
-    recorded only (the loop is deterministic).
+    recorded only (the loop is deterministic). `trace_json` receives the same rows
+    already serialised, each exactly `json.dumps(row, separators=(",", ":"))`
+    (built without the dicts; what `uavplan-sim --trace` writes).
     """
     del seed
     duration = scenario.duration_s if duration_s is None else float(duration_s)
@@ -350,7 +354,33 @@ def run(
         hist_info[step] = metrics.information
         if trace is not None:
             trace(_trace_row(t_s, fleet, decisions, targets))
+        if trace_json is not None:
+            trace_json(row_text(t_s))
         return got
+
+    targets_text: list[Any] = [None, None, ""]
+    """(targets tuple, active flags, its JSON) of the last trace row."""
+
+    def row_text(t_s: float) -> str:
+        flags = [tg.active(t_s) for tg in targets]
+        if targets_text[0] is not targets or targets_text[1] != flags:
+            body = ",".join(
+                f'{{"id":{_js(tg.id)},"x":{_js(tg.x_m)},"y":{_js(tg.y_m)},'
+                f'"radius_m":{_js(tg.radius_m)},"active":{_js(a)}}}'
+                for tg, a in zip(targets, flags, strict=True)
+            )
+            targets_text[:] = [targets, flags, body]
+        headings = theta_to_compass_deg(fleet.theta).tolist()
+        xs, ys, alive = fleet.x.tolist(), fleet.y.tolist(), fleet.alive.tolist()
+        uavs = []
+        for i, vid in enumerate(fleet.ids):
+            d = decisions.get(vid)
+            uavs.append(
+                f'{{"id":{_js(vid)},"x":{_js(xs[i])},"y":{_js(ys[i])},'
+                f'"heading_deg":{_js(round(headings[i], 2))},"alive":{_js(alive[i])},'
+                f'"target":{_js(None if d is None else d.target_id)}}}'
+            )
+        return f'{{"t":{_js(t_s)},"uavs":[{",".join(uavs)}],"targets":[{targets_text[2]}]}}'
 
     def apply_losses(t_s: float) -> bool:
         lost = False
@@ -444,6 +474,25 @@ def run(
         events=tuple(events),
     )
     return SimResult(summary=summary, history=history)
+
+
+def _js(v: Any) -> str:
+    """json.dumps of one scalar, as the json module writes it (floats by repr, NaN, Infinity)."""
+    if v is None:
+        return "null"
+    if v is True:
+        return "true"
+    if v is False:
+        return "false"
+    if type(v) is int:
+        return int.__repr__(v)
+    if type(v) is float:
+        if v != v:
+            return "NaN"
+        if v in (math.inf, -math.inf):
+            return "Infinity" if v > 0 else "-Infinity"
+        return float.__repr__(v)
+    return json.dumps(v)
 
 
 def _trace_row(

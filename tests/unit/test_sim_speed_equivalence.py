@@ -7,23 +7,29 @@
   against `MissionMetrics.update` with the equivalent samples;
 - `guidance.project` / `course_command` (per-table constants cached, min/max
   spelled out) against the plain min/max code they replace, and on fresh and
-  cached tables.
+  cached tables;
+- `sim.run(trace_json=...)` (what `uavplan-sim --trace` writes) against
+  `json.dumps` of the dict rows.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from bisect import bisect_right
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pytest
 
-from planner import guidance
+from planner import guidance, sim
 from planner.dubins import Piece, PieceTable
 from planner.kinematics import ArduPlaneLike, Batch, IdealDubins, make_model
 from planner.metrics import MissionMetrics, TargetSample, UavSample
+from planner.scenario import parse_scenario
 from planner.units import G_MPS2, wrap_pi
-from planner.world import ForbiddenZone
+from planner.world import ForbiddenZone, World
 
 F64 = np.ndarray
 
@@ -267,3 +273,63 @@ def test_projection_and_course_equal_the_plain_min_max_code() -> None:
             ahead = _ref_pose(t, min(s_ref + 25.0 * 0.1, t.length_m))[2]
             want = (ahead - math.atan(e_ref / 25.0) + math.pi) % (2.0 * math.pi) - math.pi
             assert guidance.course_command(path, qx, qy, 0.0, 25.0, 0.1, hint) == (want, s_ref)
+
+
+_LOOP = """\
+name: trace-text
+duration_s: 30
+step_s: 1.0
+region: {x_min: 0, y_min: 0, x_max: 3000, y_max: 3000}
+uavs:
+  - {id: 1, x: 100, y: 100, heading_deg: 90, speed_mps: 25, max_bank_deg: 30}
+  - {id: 2, x: 100, y: 2900, heading_deg: 90, speed_mps: 25, max_bank_deg: 30}
+targets:
+  - {id: 1, x: 600, y: 100, radius_m: 100}
+  - {id: 2, x: 2500, y: 1500, radius_m: 100, appears_s: 10.55}
+  - {id: 3, x: 1500, y: 1500, radius_m: 100, speed_mps: 5, heading_deg: 0}
+forbidden:
+  - {id: 1, x: 1500, y: 2500, radius_m: 200}
+events:
+  - {t_s: 20.05, lose_uav: 2}
+"""
+
+
+@dataclass(frozen=True)
+class _Decision:
+    vehicle_id: int
+    target_id: int | None
+    path: Any
+    course_rad: float
+
+
+@dataclass(frozen=True)
+class _Plan:
+    decisions: tuple[_Decision, ...]
+
+
+class _EastThenNone:
+    """UAV 1 flies east for target 1; UAV 2 holds its course with no target."""
+
+    def step(self, world: World) -> _Plan:
+        out = []
+        for v in world.alive_vehicles():
+            out.append(_Decision(v.id, 1 if v.id == 1 else None, None, 0.0 if v.id == 1 else 1.0))
+        return _Plan(tuple(out))
+
+
+def test_serialised_trace_rows_are_json_dumps_of_the_dict_rows() -> None:
+    rows: list[dict[str, Any]] = []
+    texts: list[str] = []
+    sim.run(
+        parse_scenario(_LOOP),
+        planner=_EastThenNone(),
+        objective="x",
+        trace=rows.append,
+        trace_json=texts.append,
+    )
+    assert len(rows) == len(texts) == 301
+    assert texts == [json.dumps(r, separators=(",", ":")) for r in rows]
+    # The rows cover what the text must get right: a pop-up, a loss, a moving target.
+    assert not rows[0]["targets"][1]["active"] and rows[-1]["targets"][1]["active"]
+    assert rows[-1]["uavs"][1]["alive"] is False and rows[-1]["uavs"][1]["target"] is None
+    assert rows[0]["targets"][2]["y"] != rows[-1]["targets"][2]["y"]
