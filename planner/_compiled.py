@@ -17,9 +17,10 @@ pair at a time) in one call per (r_min, margin) group plus one:
 Paths (`AvoidanceMap.path`) always use the numpy code. Selection: the kernels
 are used when numba imports, unless the environment sets UAVPLAN_NO_JIT=1.
 
-Threads: a call of at least PARALLEL_MIN_PAIRS pairs runs the `*_parallel`
-kernels, split over all cores (numba's `workqueue` threading layer, unless
-NUMBA_THREADING_LAYER says otherwise; NUMBA_NUM_THREADS=1 keeps one thread).
+Threads: a call of at least PARALLEL_MIN_PAIRS pairs (DETOUR_PARALLEL_MIN_PAIRS
+unsafe pairs for a detour call) runs the `*_parallel` kernels, split over all
+cores (numba's `workqueue` threading layer, unless NUMBA_THREADING_LAYER says
+otherwise; NUMBA_NUM_THREADS=1 keeps one thread).
 Smaller calls run the serial kernels: a parallel kernel costs more to start
 than such a call takes (an 8x20x6 cycle's kernels: 0.18 ms serial, 0.61 ms
 parallel). `workqueue` rather than OpenMP because it does not spin: with
@@ -77,7 +78,9 @@ BACKEND = f"numba {_numba.__version__}" if _numba is not None else "numpy"
 
 
 PARALLEL_MIN_PAIRS = 4000
-"""Pairs per kernel call from which the work is split over all cores."""
+"""Pairs per first-pass call from which the work is split over all cores."""
+DETOUR_PARALLEL_MIN_PAIRS = 1000
+"""Unsafe pairs per detour call from which it is split (a detour pair costs ~3x more)."""
 
 
 _THREADS = int(_numba.config.NUMBA_NUM_THREADS) if _numba is not None else 1
@@ -92,6 +95,7 @@ def threads() -> dict[str, Any]:
         "threads": _THREADS,
         "threading_layer": str(config.THREADING_LAYER),
         "parallel_min_pairs": PARALLEL_MIN_PAIRS,
+        "detour_parallel_min_pairs": DETOUR_PARALLEL_MIN_PAIRS,
     }
 
 
@@ -109,7 +113,7 @@ def first_pass(*args: Any) -> Any:
 
 def detour_group(*args: Any) -> Any:
     """planner._kernels.detour_group (only called when ENABLED); args[5] indexes the pairs."""
-    if parallel_for(args[5].size):
+    if args[5].size >= DETOUR_PARALLEL_MIN_PAIRS and _THREADS > 1:
         return _kernels.detour_group_parallel(*args)
     return _kernels.detour_group(*args)
 
@@ -121,7 +125,7 @@ def lengths_fused(*args: Any) -> Any:
 
 def warm() -> str:
     """Compile (or load from the cache) every kernel, serial and parallel; returns BACKEND."""
-    global PARALLEL_MIN_PAIRS
+    global PARALLEL_MIN_PAIRS, DETOUR_PARALLEL_MIN_PAIRS
     if not ENABLED:
         return BACKEND
     import numpy as np
@@ -134,15 +138,15 @@ def warm() -> str:
     amap = AvoidanceMap([[0.0, 0.0, 300.0], [0.0, 700.0, 300.0]])
     starts = np.array([[-2500.0, 100.0 * i, 0.0] for i in range(3)])
     goals = np.array([[2500.0, 150.0 * j] for j in range(4)])
-    saved = PARALLEL_MIN_PAIRS
+    saved = PARALLEL_MIN_PAIRS, DETOUR_PARALLEL_MIN_PAIRS
     try:
-        for threshold in (saved, 0):
-            PARALLEL_MIN_PAIRS = threshold
+        for threshold in (saved[0], 0):
+            PARALLEL_MIN_PAIRS = DETOUR_PARALLEL_MIN_PAIRS = threshold
             for radii in ([100.0] * 3, [100.0, 120.0, 100.0], [100.0, 120.0, 140.0]):
                 amap.lengths(starts, radii, goals, np.zeros((3, 4)))
             amap.lengths(starts, [100.0] * 3, goals, np.arange(12.0).reshape(3, 4))
     finally:
-        PARALLEL_MIN_PAIRS = saved
+        PARALLEL_MIN_PAIRS, DETOUR_PARALLEL_MIN_PAIRS = saved
     return BACKEND
 
 

@@ -118,10 +118,11 @@ def test_compiled_lengths_equal_the_numpy_reference_on_a_bench_mission() -> None
 
 
 def test_parallel_kernels_equal_the_numpy_reference(monkeypatch: pytest.MonkeyPatch) -> None:
-    # The parallel kernels run from PARALLEL_MIN_PAIRS pairs on; with the threshold at 0
-    # they run on this small mission too, and give the reference's lengths (and so the
-    # serial kernels' ones).
+    # The parallel kernels run from PARALLEL_MIN_PAIRS (DETOUR_PARALLEL_MIN_PAIRS) pairs
+    # on; with the thresholds at 0 they run on this small mission too, and give the
+    # reference's lengths (and so the serial kernels' ones).
     monkeypatch.setattr(_compiled, "PARALLEL_MIN_PAIRS", 0)
+    monkeypatch.setattr(_compiled, "DETOUR_PARALLEL_MIN_PAIRS", 0)
     w = random_world(10, 30, 12, seed=5)
     vs = w.alive_vehicles()
     starts = np.array([(v.x_m, v.y_m, v.theta_rad) for v in vs])
