@@ -49,16 +49,17 @@ def assign(r: F64, *, validate: bool = True) -> I64:
     else:
         m = r
     n, k = m.shape
-    out = np.full(n, -1, dtype=np.int64)
     if n == 0 or k == 0:
-        return out
+        return np.full(n, -1, dtype=np.int64)
     lo, hi = float(m.min()), float(m.max())
     if math.isfinite(lo) and math.isfinite(hi):  # every pair feasible: nothing to drop
         rows, cols = linear_sum_assignment(m, maximize=True)
         if n <= k:  # every row assigned, rows = arange(n) (scipy sorts them)
             return np.asarray(cols, dtype=np.int64)
+        out = np.full(n, -1, dtype=np.int64)
         out[rows] = cols
         return out
+    out = np.full(n, -1, dtype=np.int64)
     feasible = np.isfinite(m)
     vals = m[feasible]
     if vals.size == 0:

@@ -790,7 +790,7 @@ class Planner:
                 continue
             m = mem[vid]
             inside = m.inside >= 0 and m.inside == m.recent
-            hold[i] = R.hold_due_s(inside, t - m.exit_s, float(snap.v[i]), float(snap.rmin[i]), rs)
+            hold[i] = R.hold_due_s(inside, t - m.exit_s, snap.v.item(i), snap.rmin.item(i), rs)
         return hold
 
     # -- decisions --------------------------------------------------------------------------
