@@ -1,8 +1,14 @@
 """The numba kernels behind planner._compiled (imported only when numba is available).
 
-Every function mirrors, scalar by scalar, a numpy function of planner.geometry,
-planner.dubins, planner.avoid or planner.tangent_graph (named in its
-docstring); tests/unit/test_compiled.py checks that both give the same lengths.
+Written by hand because no library computes Dubins paths round circular zones
+through a tangent graph. The geometry helpers mirror, scalar by scalar, the
+numpy functions of planner.geometry, planner.dubins, planner.avoid and
+planner.tangent_graph named in their docstrings. Two parts compute the same
+results another way, for speed: the zone-to-zone graph is searched in its
+OrbitChain form (points on the orbits) instead of as the line graph of
+tangent edges, and a word's clearance is pre-checked with cheaper exact-or-
+conservative tests before the full check. tests/property/test_compiled_props.py
+checks that every kernel gives the numpy reference's lengths.
 """
 
 from __future__ import annotations
