@@ -276,8 +276,13 @@ class _Track:
     """The path's length (read once)."""
 
     @staticmethod
+    def step_for(speed_mps: float) -> float:
+        """Sampling step, metres: half a second of flight, at least 1 m."""
+        return max(0.5 * speed_mps, 1.0)
+
+    @staticmethod
     def of(path: Any, t_s: float, speed_mps: float) -> _Track:
-        step = max(0.5 * speed_mps, 1.0)
+        step = _Track.step_for(speed_mps)
         x, y, th = path.sample(step)
         return _Track(path, t_s, step, np.asarray(x).tolist(), np.asarray(y).tolist(),
                       np.asarray(th).tolist(), float(path.length_m))  # fmt: skip
@@ -884,10 +889,11 @@ class Planner:
                 if course is not None:
                     return m.track.path, course
         path = self.oracle.path(pose, r, (gx, gy), gth, snap.zones)
-        if path is None or not _clear(path, snap.zones):
+        track = None if path is None else _clear_track(path, snap.zones, t, v)
+        if track is None:
             return None
-        m.track, m.path_key = _Track.of(path, t, v), (tid, gx, gy, gth)
-        return path, m.track.course(t, v)
+        m.track, m.path_key = track, (tid, gx, gy, gth)
+        return path, track.course(t, v)
 
     def _fallback(
         self,
@@ -941,11 +947,31 @@ def _fixed(choice: I64, k: int) -> F64:
     return r
 
 
-def _clear(path: Any, zones: F64) -> bool:
-    """Defence in depth: a new path must not touch any zone."""
-    if zones.shape[0] == 0:
-        return True
-    return bool(float(path.min_clearance_m(zones)) >= 0.0)
+def _clear_track(path: Any, zones: F64, t_s: float, speed_mps: float) -> _Track | None:
+    """A new path sampled for tracking, or None if it touches a zone (defence in depth).
+
+    Every point of the path lies within step / 2 of a sample (samples every step
+    metres of arc, the end included), so samples all farther than step / 2 + 1 m
+    from every zone clear the path; otherwise the exact `min_clearance_m` decides.
+    """
+    step = _Track.step_for(speed_mps)
+    x, y, th = (np.asarray(a, dtype=np.float64) for a in path.sample(step))
+    touches = (
+        zones.shape[0] > 0
+        and not _samples_clear(x, y, step, zones)
+        and not float(path.min_clearance_m(zones)) >= 0.0
+    )
+    if touches:
+        return None
+    return _Track(path, t_s, step, x.tolist(), y.tolist(), th.tolist(), float(path.length_m))
+
+
+def _samples_clear(x: F64, y: F64, step_m: float, zones: F64) -> bool:
+    """True when every sample is farther than step_m / 2 + 1 m from every zone's disk."""
+    gap = (
+        np.hypot(x[:, None] - zones[None, :, 0], y[:, None] - zones[None, :, 1]) - zones[None, :, 2]
+    )
+    return bool(float(gap.min()) > 0.5 * step_m + 1.0)
 
 
 def _escape_course(pose: tuple[float, float, float], zones: F64) -> float:
