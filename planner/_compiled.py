@@ -30,10 +30,15 @@ support calls from several Python threads at once; the planner makes them
 from one.
 
 Compiled code is cached on disk (numba cache=True), so only the first process
-after an install compiles (about 20 s); `python -m planner._compiled` does
-that ahead of time (the Makefile's venv target and the Dockerfile run it).
-NUMBA_CACHE_DIR is pointed at a writable temporary directory when the package
-directory is not writable, so a read-only install neither warns nor fails.
+after an install compiles (30 s on the 2-core machine); `python -m
+planner._compiled` does that ahead of time (the Makefile's venv target and the
+Dockerfile run it), and a later process loads the cache in about 0.4 s.
+
+Importing this module configures numba before numba is imported (it reads its
+configuration then), the one import-time effect in planner/: NUMBA_CACHE_DIR
+is pointed at a writable temporary directory when the package directory is
+not writable, so a read-only install neither warns nor fails, and the
+threading layer is set as above unless the environment chose one.
 """
 
 from __future__ import annotations
@@ -124,29 +129,28 @@ def lengths_fused(*args: Any) -> Any:
 
 
 def warm() -> str:
-    """Compile (or load from the cache) every kernel, serial and parallel; returns BACKEND."""
-    global PARALLEL_MIN_PAIRS, DETOUR_PARALLEL_MIN_PAIRS
+    """Compile (or load from the cache) every kernel, serial and parallel; returns BACKEND.
+
+    Runs `AvoidanceMap.lengths` on batches shaped like the planner's: goal headings
+    shared by every row (the fused kernel, one version per count of airframe radii,
+    1 to 3 here) and per pair (the grouped kernels), small (serial) and large enough
+    for the parallel kernels (a wall of zones between starts and goals makes every
+    pair a detour).
+    """
     if not ENABLED:
         return BACKEND
     import numpy as np
 
     from planner.avoid import AvoidanceMap
 
-    # Two zones between the starts and the goals: every pair needs a detour. Exit headings
-    # shared by all rows (fused kernel, one version per count of airframe radii: 1 to 3
-    # compiled here) and per pair (grouped kernels), each serial and parallel.
-    amap = AvoidanceMap([[0.0, 0.0, 300.0], [0.0, 700.0, 300.0]])
-    starts = np.array([[-2500.0, 100.0 * i, 0.0] for i in range(3)])
-    goals = np.array([[2500.0, 150.0 * j] for j in range(4)])
-    saved = PARALLEL_MIN_PAIRS, DETOUR_PARALLEL_MIN_PAIRS
-    try:
-        for threshold in (saved[0], 0):
-            PARALLEL_MIN_PAIRS = DETOUR_PARALLEL_MIN_PAIRS = threshold
-            for radii in ([100.0] * 3, [100.0, 120.0, 100.0], [100.0, 120.0, 140.0]):
-                amap.lengths(starts, radii, goals, np.zeros((3, 4)))
-            amap.lengths(starts, [100.0] * 3, goals, np.arange(12.0).reshape(3, 4))
-    finally:
-        PARALLEL_MIN_PAIRS, DETOUR_PARALLEL_MIN_PAIRS = saved
+    amap = AvoidanceMap([[0.0, 400.0 * i, 190.0] for i in range(-12, 13)])
+    for n, k in ((3, 4), (60, DETOUR_PARALLEL_MIN_PAIRS // 20 + PARALLEL_MIN_PAIRS // 60)):
+        starts = np.array([[-3000.0, 80.0 * (i - n / 2), 0.0] for i in range(n)])
+        goals = np.array([[3000.0, 80.0 * (j - k / 2)] for j in range(k)])
+        for radii in ([100.0] * 3, [100.0, 120.0, 100.0], [100.0, 120.0, 140.0]):
+            r = np.resize(np.array(radii), n)
+            amap.lengths(starts, r, goals, np.zeros((n, k)))
+        amap.lengths(starts, np.full(n, 100.0), goals, np.arange(n * k).reshape(n, k) * 0.01)
     return BACKEND
 
 
