@@ -19,6 +19,7 @@ the maths convention (planner.units).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
@@ -157,6 +158,8 @@ class IdealDubins:
     def step_arrays(
         self, batch: Batch, course_cmd_rad: F64, speed_cmd_mps: F64, dt_s: float
     ) -> Batch:
+        if batch.x_m.ndim == 1 and batch.x_m.size <= SMALL_BATCH:
+            return _ideal_small(self, batch, course_cmd_rad, speed_cmd_mps, dt_s)
         speed = _approach_speed(batch.speed_mps, speed_cmd_mps, self.accel_mps2, dt_s)
         omega_max = _g_tan(self.max_bank_rad) / np.maximum(speed, 1e-6)
         err = _wrap(course_cmd_rad - batch.theta_rad)
@@ -168,6 +171,71 @@ class IdealDubins:
 
     def step(self, state: AirState, command: Command, dt_s: float) -> AirState:
         return _step_one(self, state, command, dt_s)
+
+
+SMALL_BATCH = 8
+"""Up to this many vehicles `IdealDubins` steps in plain floats (numpy's per-call cost
+dominates at a handful of vehicles); the sines, cosines and arctangents stay numpy's."""
+
+
+def _clip1(v: float, lo: float, hi: float) -> float:
+    """numpy's clip of one float64: min(max(v, lo), hi), NaN kept (numpy's _NPY_CLIP)."""
+    if v != v:
+        return v
+    v = v if v > lo else lo
+    return v if v < hi else hi
+
+
+def _ideal_small(
+    m: IdealDubins, batch: Batch, course_cmd_rad: F64, speed_cmd_mps: F64, dt_s: float
+) -> Batch:
+    """`IdealDubins.step_arrays` element by element in plain floats, bit for bit the same.
+
+    Python's float + - * / % abs and comparisons are the IEEE operations numpy's
+    float64 ufuncs apply (Python's % is numpy's remainder: fmod, then the divisor's
+    sign); clip and maximum are spelled out with numpy's NaN rules; the
+    transcendental functions are numpy's own, called on the whole batch.
+    """
+    pi = math.pi
+    lim = m.accel_mps2 * dt_s
+    g_tan = float(_g_tan(m.max_bank_rad))
+    th = batch.theta_rad.tolist()
+    cmd, spd = (
+        a.tolist() if a.shape == batch.theta_rad.shape else np.broadcast_to(a, len(th)).tolist()
+        for a in (np.asarray(course_cmd_rad), np.asarray(speed_cmd_mps))
+    )
+    speed, omega, theta1 = [], [], []
+    for sp, c, sc, t in zip(batch.speed_mps.tolist(), cmd, spd, th, strict=True):
+        sp = sp + _clip1(sc - sp, -m.accel_mps2 * dt_s, lim)
+        v = sp if (sp >= 1e-6 or sp != sp) else 1e-6  # np.maximum(speed, 1e-6)
+        w_max = g_tan / v
+        err = (c - t + pi) % _TWO_PI - pi
+        w = _clip1(err / dt_s, -w_max, w_max)
+        speed.append(sp)
+        omega.append(w)
+        theta1.append(t + w * dt_s)
+    th_a = batch.theta_rad
+    th1_a = np.array(theta1)
+    sin0, cos0 = np.sin(th_a).tolist(), np.cos(th_a).tolist()
+    sin1, cos1 = np.sin(th1_a).tolist(), np.cos(th1_a).tolist()
+    xs, ys, ts, bank_arg = [], [], [], []
+    for i, (x, y, sp, w, t1) in enumerate(
+        zip(batch.x_m.tolist(), batch.y_m.tolist(), speed, omega, theta1, strict=True)
+    ):
+        if abs(w) < 1e-9:
+            dx = sp * cos0[i] * dt_s
+            dy = sp * sin0[i] * dt_s
+        else:
+            v_w = sp / w
+            dx = v_w * (sin1[i] - sin0[i])
+            dy = -v_w * (cos1[i] - cos0[i])
+        xs.append(x + dx)
+        ys.append(y + dy)
+        ts.append((t1 + pi) % _TWO_PI - pi)
+        bank_arg.append(w * sp / G_MPS2)
+    return Batch(
+        np.array(xs), np.array(ys), np.array(ts), np.array(speed), np.arctan(np.array(bank_arg))
+    )
 
 
 @dataclass(frozen=True)

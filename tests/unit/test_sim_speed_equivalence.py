@@ -1,8 +1,8 @@
 """The simulator's fast paths give the same numbers, bit for bit, as the plain code they replace.
 
 - `kinematics.step_arrays` (one sine/cosine per angle, the clip ufunc, the straight
-  branch only when needed) against the textbook formulas of eqs 9-13 written out
-  with plain numpy, for both vehicle models;
+  branch only when needed, plain floats for small batches) against the textbook
+  formulas of eqs 9-13 written out with plain numpy, for both vehicle models;
 - `MissionMetrics.update_arrays` (what `planner.sim` feeds every physics step)
   against `MissionMetrics.update` with the equivalent samples;
 - `guidance.project` / `course_command` (per-table constants cached, min/max
@@ -74,13 +74,16 @@ def test_step_arrays_equals_the_plain_formulas_bit_for_bit(model_name: str) -> N
     rng = np.random.default_rng(7)
     offsets = [0.0, 1e-12, -1e-10, 0.3, -2.0, 3.0]
     for trial in range(300):
-        n = int(rng.integers(1, 9))
+        # Both sides of kinematics.SMALL_BATCH (plain floats below it, numpy above).
+        n = int(rng.choice([1, 2, 5, 8, 9, 30]))
         th = rng.uniform(-4.0, 4.0, n)
         # Straight flight (zero error), tiny errors and large turns, mixed in one batch.
         cmd = th + rng.choice(offsets, n) * rng.uniform(0.5, 1.5, n)
+        # Some vehicles near the origin, where the last bit of a step is not rounded away.
+        near = rng.choice([1.0, 1e-6, 0.0], n)
         batch = Batch(
-            rng.uniform(-5e3, 5e3, n),
-            rng.uniform(-5e3, 5e3, n),
+            rng.uniform(-5e3, 5e3, n) * near,
+            rng.uniform(-5e3, 5e3, n) * near,
             th,
             rng.choice([20.0, 25.0, 30.5], n),
             rng.uniform(-0.5, 0.5, n),
@@ -89,6 +92,8 @@ def test_step_arrays_equals_the_plain_formulas_bit_for_bit(model_name: str) -> N
         bank = float(rng.choice([math.radians(30.0), math.radians(45.0)]))
         dt = float(rng.choice([0.1, 1.0 / 34.0, 0.02]))
         model = make_model(model_name, bank)
+        if trial % 7 == 0:  # one command for the whole batch (broadcast)
+            cmd, spd = np.asarray(float(cmd[0])), np.asarray(float(spd[0]))
         got = model.step_arrays(batch, cmd, spd, dt)
         if isinstance(model, IdealDubins):
             want = _reference_ideal(model, batch, cmd, spd, dt)
