@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner.avoid import AvoidanceMap
-from planner.planner import _clear_track, _samples_clear, _Track
+from planner.tracks import _clear_track, _samples_clear, _Track
 
 
 def zones_for(rng: np.random.Generator) -> np.ndarray:
