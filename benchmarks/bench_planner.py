@@ -4,9 +4,11 @@
     .venv/bin/python benchmarks/bench_planner.py --profile [--uavs N --targets K
         --forbidden M] [--reps R] [--top T]
     .venv/bin/python benchmarks/bench_planner.py --table REPORT.json
+    .venv/bin/python benchmarks/bench_planner.py --compare NUMPY.json NUMBA.json
 
 --table renders a saved `uavplan-bench --sweep --json` report as the Markdown
-tables of docs/performance.md.
+tables of docs/performance.md; --compare puts two such reports (the numpy and
+the numba ETA backends) side by side.
 
 Without --profile this is exactly `uavplan-bench` (planner/bench.py). With
 --profile it runs R warm planning cycles of one case under cProfile and prints
@@ -102,10 +104,42 @@ def table(report: dict[str, Any]) -> str:
     return "\n".join(out)
 
 
+def compare(reference: dict[str, Any], other: dict[str, Any]) -> str:
+    """Markdown: two sweep reports (e.g. numpy and numba backends) case by case."""
+    rb = reference.get("environment", {}).get("eta_backend", "reference")
+    ob = other.get("environment", {}).get("eta_backend", "other")
+
+    def by_case(rep: dict[str, Any]) -> dict[str, dict[str, Any]]:
+        return {r["case"]: r for r in rep.get("sweep", []) + rep.get("cases", [])}
+
+    ra, oa = by_case(reference), by_case(other)
+    shown = [c for c in ("1x20x6", "8x20x6", "20x20x6", "50x20x6", "50x200x20", "100x500x20")
+             if c in ra and c in oa]  # fmt: skip
+    out = [
+        f"| case | wall median ms, {rb} | wall median ms, {ob} | CPU median ms, {rb} | "
+        f"CPU median ms, {ob} | speed-up (wall) | etas ms, {rb} | etas ms, {ob} |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for c in shown:
+        a, b = ra[c], oa[c]
+        wa, wb = a["cycle_ms"]["median"], b["cycle_ms"]["median"]
+        ca, cb = a["cycle_cpu_ms"]["median"], b["cycle_cpu_ms"]["median"]
+        ea, eb = a["stages_ms"]["etas"]["median"], b["stages_ms"]["etas"]["median"]
+        out.append(
+            f"| {c} | {wa:.3f} | {wb:.3f} | {ca:.3f} | {cb:.3f} | {wa / wb:.1f}x | "
+            f"{ea:.3f} | {eb:.3f} |"
+        )
+    return "\n".join(out)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if args[:1] == ["--table"] and len(args) == 2:
         print(table(json.loads(Path(args[1]).read_text())))
+        return 0
+    if args[:1] == ["--compare"] and len(args) == 3:
+        reports = [json.loads(Path(a).read_text()) for a in args[1:]]
+        print(compare(reports[0], reports[1]))
         return 0
     if "--profile" not in args:
         return bench.main(args)
