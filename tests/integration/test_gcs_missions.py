@@ -292,9 +292,9 @@ def test_every_target_is_visited(mission_a: Mission) -> None:
 def test_killed_vehicle_is_declared_lost_within_the_heartbeat_timeout(mission_a: Mission) -> None:
     lost = [t for kind, vid, t in lost_events(mission_a) if kind == "lost" and vid == 3]
     assert lost, lost_events(mission_a)
-    # The last heartbeat came up to 1 s (its period) before the kill; on top of that,
-    # 1 mission-s of slack for host lag is 33 ms of wall time at 30x, which a loaded CI
-    # machine exceeds (354.55 s seen): allow 2 mission-s (67 ms).
+    # Detection is due at most HEARTBEAT_TIMEOUT_S after the kill (the last heartbeat came
+    # before it); the rest is host lag. 1 mission-s of it is 33 ms of wall time at 30x,
+    # which a loaded machine exceeds (354.55 s seen): allow 2 mission-s (67 ms).
     assert KILL_AT_S <= lost[0] <= KILL_AT_S + HEARTBEAT_TIMEOUT_S + 2.0
 
 
