@@ -178,14 +178,6 @@ SMALL_BATCH = 8
 dominates at a handful of vehicles); the sines, cosines and arctangents stay numpy's."""
 
 
-def _clip1(v: float, lo: float, hi: float) -> float:
-    """numpy's clip of one float64: min(max(v, lo), hi), NaN kept (numpy's _NPY_CLIP)."""
-    if v != v:
-        return v
-    v = v if v > lo else lo
-    return v if v < hi else hi
-
-
 def _ideal_small(
     m: IdealDubins, batch: Batch, course_cmd_rad: F64, speed_cmd_mps: F64, dt_s: float
 ) -> Batch:
@@ -196,42 +188,50 @@ def _ideal_small(
     sign); clip and maximum are spelled out with numpy's NaN rules; the
     transcendental functions are numpy's own, called on the whole batch.
     """
-    pi = math.pi
-    lim = m.accel_mps2 * dt_s
+    pi, two_pi = math.pi, _TWO_PI
+    lim, nlim = m.accel_mps2 * dt_s, -m.accel_mps2 * dt_s
     g_tan = float(_g_tan(m.max_bank_rad))
+    shape = batch.theta_rad.shape
     th = batch.theta_rad.tolist()
     cmd, spd = (
-        a.tolist() if a.shape == batch.theta_rad.shape else np.broadcast_to(a, len(th)).tolist()
+        a.tolist() if a.shape == shape else np.broadcast_to(a, len(th)).tolist()
         for a in (np.asarray(course_cmd_rad), np.asarray(speed_cmd_mps))
     )
     speed, omega, theta1 = [], [], []
     for sp, c, sc, t in zip(batch.speed_mps.tolist(), cmd, spd, th, strict=True):
-        sp = sp + _clip1(sc - sp, -m.accel_mps2 * dt_s, lim)
+        # numpy's clip of one float64 (its _NPY_CLIP: NaN kept), for the speed change
+        # and below for the turn rate.
+        d = sc - sp
+        if d == d:
+            d = d if d > nlim else nlim
+            d = d if d < lim else lim
+        sp = sp + d
         v = sp if (sp >= 1e-6 or sp != sp) else 1e-6  # np.maximum(speed, 1e-6)
         w_max = g_tan / v
-        err = (c - t + pi) % _TWO_PI - pi
-        w = _clip1(err / dt_s, -w_max, w_max)
+        w = ((c - t + pi) % two_pi - pi) / dt_s
+        if w == w:
+            nw = -w_max
+            w = w if w > nw else nw
+            w = w if w < w_max else w_max
         speed.append(sp)
         omega.append(w)
         theta1.append(t + w * dt_s)
-    th_a = batch.theta_rad
     th1_a = np.array(theta1)
-    sin0, cos0 = np.sin(th_a).tolist(), np.cos(th_a).tolist()
+    sin0, cos0 = np.sin(batch.theta_rad).tolist(), np.cos(batch.theta_rad).tolist()
     sin1, cos1 = np.sin(th1_a).tolist(), np.cos(th1_a).tolist()
-    xs, ys, ts, bank_arg = [], [], [], []
-    for i, (x, y, sp, w, t1) in enumerate(
-        zip(batch.x_m.tolist(), batch.y_m.tolist(), speed, omega, theta1, strict=True)
-    ):
+    xs = batch.x_m.tolist()
+    ys = batch.y_m.tolist()
+    ts, bank_arg = [], []
+    for i in range(len(th)):
+        sp, w, t1 = speed[i], omega[i], theta1[i]
         if abs(w) < 1e-9:
-            dx = sp * cos0[i] * dt_s
-            dy = sp * sin0[i] * dt_s
+            xs[i] += sp * cos0[i] * dt_s
+            ys[i] += sp * sin0[i] * dt_s
         else:
             v_w = sp / w
-            dx = v_w * (sin1[i] - sin0[i])
-            dy = -v_w * (cos1[i] - cos0[i])
-        xs.append(x + dx)
-        ys.append(y + dy)
-        ts.append((t1 + pi) % _TWO_PI - pi)
+            xs[i] += v_w * (sin1[i] - sin0[i])
+            ys[i] += -v_w * (cos1[i] - cos0[i])
+        ts.append((t1 + pi) % two_pi - pi)
         bank_arg.append(w * sp / G_MPS2)
     return Batch(
         np.array(xs), np.array(ys), np.array(ts), np.array(speed), np.arctan(np.array(bank_arg))

@@ -101,7 +101,9 @@ class MissionMetrics:
         """Smallest zone clearance over alive UAVs at the latest sample (inf: no zones/UAVs)."""
         # Exponentials of eq 7 at the latest sample (`_information_at`) and at the one being
         # integrated to (`_integrate`), so each target costs one math.exp per sample.
-        self._exp_memo: dict[int, float] = {}
+        self._terms: list[tuple[int, float, float, float, float]] = []
+        """(target id, last visit, I_j, tau_j, exp(-(t - last visit) / tau_j)) of the active
+        visited targets at the latest sample t, in the order eq 7 sums them."""
         self._exp_memo_t: float | None = None
         self._exp_fresh: dict[int, float] = {}
         self._known_ids: Sequence[int] | None = None
@@ -129,31 +131,36 @@ class MissionMetrics:
         """
         total = 0.0
         fresh = self._exp_fresh
-        memo: dict[int, float] = {}
+        terms: list[tuple[int, float, float, float, float]] = []
         for tid, t_visit in self._last_visit.items():
             if self._active.get(tid, False):
                 info, tau = self._params.get(tid, (DEFAULT_INFO, DEFAULT_TAU_S))
                 got = 1.0 if t_visit == t_s else fresh.get(tid)  # exp(-0 / tau) = 1
                 e = math.exp(-(t_s - t_visit) / tau) if got is None else got
-                memo[tid] = e
+                terms.append((tid, t_visit, info, tau, e))
                 total += info * e
-        self._exp_memo, self._exp_memo_t = memo, t_s
+        self._terms, self._exp_memo_t = terms, t_s
         return total
 
     def _integrate(self, t0: float, t1: float) -> float:
         """Exact integral of eq 7 over [t0, t1] from the state at t0 (the previous sample)."""
         total = 0.0
-        memo = self._exp_memo if self._exp_memo_t == t0 else {}
         fresh: dict[int, float] = {}
-        for tid, t_visit in self._last_visit.items():
-            if self._active.get(tid, False):
-                info, tau = self._params.get(tid, (DEFAULT_INFO, DEFAULT_TAU_S))
-                e0 = memo.get(tid)
-                if e0 is None:
-                    e0 = math.exp(-(t0 - t_visit) / tau)
+        if self._exp_memo_t == t0:
+            # The terms of eq 7 at t0, as `_information_at` left them: the same targets,
+            # order, visit times and parameters (nothing changes between the two calls).
+            for tid, t_visit, info, tau, e0 in self._terms:
                 e1 = math.exp(-(t1 - t_visit) / tau)
                 fresh[tid] = e1
                 total += info * tau * (e0 - e1)
+        else:
+            for tid, t_visit in self._last_visit.items():
+                if self._active.get(tid, False):
+                    info, tau = self._params.get(tid, (DEFAULT_INFO, DEFAULT_TAU_S))
+                    e0 = math.exp(-(t0 - t_visit) / tau)
+                    e1 = math.exp(-(t1 - t_visit) / tau)
+                    fresh[tid] = e1
+                    total += info * tau * (e0 - e1)
         self._exp_fresh = fresh
         return total
 
