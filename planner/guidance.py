@@ -207,15 +207,22 @@ def _project(
             s_loc = 0.0 if s_loc < 0.0 else s_loc
             s_loc = ln if ln < s_loc else s_loc
         else:
-            # Arc: the polar angle of the point about the centre, clamped to the sweep.
+            # Arc: the polar angle of the point about the centre, clamped to the part of the
+            # sweep inside the window [lo, hi] (on a circle, the nearer point is the one
+            # nearer in angle; clamping to the whole sweep first would pick the far end of
+            # a nearly closed arc and then the window's edge, not its near start).
             sgn, rho, cx, cy, start, sweep = arc
             rel = (sgn * (math.atan2(y - cy, x - cx) - start)) % TWO_PI
-            if rel <= sweep:
+            a = (lo - s0[i]) / rho
+            a = 0.0 if a < 0.0 else a
+            b = (hi - s0[i]) / rho
+            b = sweep if sweep < b else b
+            if a <= rel <= b:
                 s_loc = rel * rho
-            elif rel - sweep < TWO_PI - rel:
-                s_loc = ln
+            elif (rel - b) % TWO_PI < (a - rel) % TWO_PI:
+                s_loc = b * rho
             else:
-                s_loc = 0.0
+                s_loc = a * rho
         # min(max(min(max(s_loc, lo - s0), hi - s0), 0), ln)
         start_i = s0[i]
         bound = lo - start_i

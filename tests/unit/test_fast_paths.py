@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from planner import guidance
@@ -60,6 +60,10 @@ def test_scalar_pose_matches_pose_at(spec: list[tuple[float, float]], queries: l
     st.floats(-60.0, 60.0),
     st.floats(-60.0, 60.0),
 )
+# Nearly closed arcs (about 0.93 of a turn), the vehicle beside their start: the arc's
+# far end is the nearest point of the whole arc, but outside the window.
+@example(spec=[(0.0125, 465.0)], frac=0.0, dx=-19.0, dy=0.0)
+@example(spec=[(-0.0125, 468.0)], frac=0.0, dx=-13.0, dy=-12.0)
 def test_projection_finds_the_nearest_point_near_the_hint(
     spec: list[tuple[float, float]], frac: float, dx: float, dy: float
 ) -> None:
