@@ -211,18 +211,19 @@ def _project(
             # sweep inside the window [lo, hi] (on a circle, the nearer point is the one
             # nearer in angle; clamping to the whole sweep first would pick the far end of
             # a nearly closed arc and then the window's edge, not its near start).
-            sgn, rho, cx, cy, start, sweep = arc
+            sgn, rho, cx, cy, start, _ = arc
             rel = (sgn * (math.atan2(y - cy, x - cx) - start)) % TWO_PI
-            a = (lo - s0[i]) / rho
-            a = 0.0 if a < 0.0 else a
-            b = (hi - s0[i]) / rho
-            b = sweep if sweep < b else b
+            a_s = lo - s0[i]  # the window on this piece, [a_s, b_s] metres of arc
+            a_s = 0.0 if a_s < 0.0 else a_s
+            b_s = hi - s0[i]
+            b_s = ln if ln < b_s else b_s
+            a, b = a_s / rho, b_s / rho
             if a <= rel <= b:
                 s_loc = rel * rho
             elif (rel - b) % TWO_PI < (a - rel) % TWO_PI:
-                s_loc = b * rho
+                s_loc = b_s
             else:
-                s_loc = a * rho
+                s_loc = a_s
         # min(max(min(max(s_loc, lo - s0), hi - s0), 0), ln)
         start_i = s0[i]
         bound = lo - start_i

@@ -234,13 +234,13 @@ def _ref_project(
             rho = 1.0 / abs(k)
             cx, cy = x0 - math.sin(th0) / k, y0 + math.cos(th0) / k
             rel = (sgn * (math.atan2(y - cy, x - cx) - (th0 - sgn * math.pi / 2))) % two_pi
-            sweep = ln / rho
-            if rel <= sweep:
+            a_s, b_s = max(lo - s0[i], 0.0), min(hi - s0[i], ln)  # the window on this arc
+            if a_s / rho <= rel <= b_s / rho:
                 s_loc = rel * rho
-            elif rel - sweep < two_pi - rel:
-                s_loc = ln
+            elif (rel - b_s / rho) % two_pi < (a_s / rho - rel) % two_pi:
+                s_loc = b_s
             else:
-                s_loc = 0.0
+                s_loc = a_s
         s_loc = min(max(min(max(s_loc, lo - s0[i]), hi - s0[i]), 0.0), ln)
         px, py, _ = _ref_pose(t, s0[i] + s_loc)
         d2 = (px - x) ** 2 + (py - y) ** 2
