@@ -43,7 +43,8 @@ def record(uavs: int, targets: int, forbidden: int, seed: int) -> dict[str, list
 
     def spy(name: str) -> Callable[..., Any]:
         def call(*args: Any) -> Any:
-            calls[name].append(args)
+            # Recorded without the parallel kernels' trailing thread count.
+            calls[name].append(args[:-1] if name.endswith("_parallel") else args)
             return saved[name](*args)
 
         return call
@@ -91,13 +92,18 @@ def run(uavs: int, targets: int, forbidden: int, reps: int, seed: int) -> dict[s
     ms = out["kernels_ms_per_cycle"]
     if fused:
         ms["lengths_fused"] = _time(kernels.lengths_fused, fused, reps)
+    threads = _compiled.threads()["threads"]
     ms["first_pass"] = _time(kernels.first_pass, first, reps)
-    ms["first_pass_parallel"] = _time(kernels.first_pass_parallel, first, reps)
+    ms["first_pass_parallel"] = _time(
+        kernels.first_pass_parallel, [(*a, threads) for a in first], reps
+    )
     if detour:
         out["unsafe_pairs"] = int(sum(a[5].size for a in detour))
         out["groups"] = len(detour)
         ms["detour_group"] = _time(kernels.detour_group, detour, reps)
-        ms["detour_group_parallel"] = _time(kernels.detour_group_parallel, detour, reps)
+        ms["detour_group_parallel"] = _time(
+            kernels.detour_group_parallel, [(*a, threads) for a in detour], reps
+        )
     return out
 
 

@@ -82,9 +82,9 @@ BACKEND = f"numba {_numba.__version__}" if _numba is not None else "numpy"
 """Which implementation `AvoidanceMap.lengths` uses in this process."""
 
 
-PARALLEL_MIN_PAIRS = 4000
+PARALLEL_MIN_PAIRS = 20000
 """Pairs per first-pass call from which the work is split over all cores."""
-DETOUR_PARALLEL_MIN_PAIRS = 1000
+DETOUR_PARALLEL_MIN_PAIRS = 3000
 """Unsafe pairs per detour call from which it is split (a detour pair costs ~3x more)."""
 
 
@@ -112,19 +112,21 @@ def parallel_for(pairs: int) -> bool:
 def first_pass(*args: Any) -> Any:
     """planner._kernels.first_pass (only called when ENABLED); args[0] are the starts."""
     if parallel_for(args[0].shape[0] * args[3].shape[0]):
-        return _kernels.first_pass_parallel(*args)
+        return _kernels.first_pass_parallel(*args, _THREADS)
     return _kernels.first_pass(*args)
 
 
 def detour_group(*args: Any) -> Any:
     """planner._kernels.detour_group (only called when ENABLED); args[5] indexes the pairs."""
     if args[5].size >= DETOUR_PARALLEL_MIN_PAIRS and _THREADS > 1:
-        return _kernels.detour_group_parallel(*args)
+        return _kernels.detour_group_parallel(*args, _THREADS)
     return _kernels.detour_group(*args)
 
 
 def lengths_fused(*args: Any) -> Any:
-    """planner._kernels.lengths_fused (only called when ENABLED), always one thread."""
+    """planner._kernels.lengths_fused[_parallel] (only called when ENABLED) by batch size."""
+    if parallel_for(args[0].shape[0] * args[3].shape[0]):
+        return _kernels.lengths_fused_parallel(*args, _THREADS)
     return _kernels.lengths_fused(*args)
 
 

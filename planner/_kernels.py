@@ -112,51 +112,103 @@ def _free_sweep(phi: float, d: float, bc: np.ndarray, bh: np.ndarray) -> float:
 
 
 @njit(cache=True)
+def _csc(
+    w: int,
+    x0: float,
+    y0: float,
+    th0: float,
+    s0: float,
+    c0: float,
+    x1: float,
+    y1: float,
+    th1: float,
+    s1: float,
+    c1: float,
+    r: float,
+    out: np.ndarray,
+) -> None:
+    """Segments of CSC word w (0-3: LSL LSR RSL RSR) into out[w]; inf where absent."""
+    d0 = 1.0 if w < 2 else -1.0
+    d1 = 1.0 if w % 2 == 0 else -1.0
+    ax, ay = x0 - d0 * r * s0, y0 + d0 * r * c0
+    bx, by = x1 - d1 * r * s1, y1 + d1 * r * c1
+    psi, length, _, _ = _bitangent(ax, ay, r, d0, bx, by, r, d1)
+    if math.isnan(length):
+        out[w, 0] = out[w, 1] = out[w, 2] = INF
+        return
+    if d0 == d1 and math.hypot(bx - ax, by - ay) <= 1e-9 * max(r, 1.0):
+        psi = th0
+    out[w, 0] = r * _mod2pi(d0 * (psi - th0))
+    out[w, 1] = length
+    out[w, 2] = r * _mod2pi(d1 * (th1 - psi))
+
+
+@njit(cache=True)
+def _ccc(
+    w: int,
+    x0: float,
+    y0: float,
+    th0: float,
+    s0: float,
+    c0: float,
+    x1: float,
+    y1: float,
+    th1: float,
+    s1: float,
+    c1: float,
+    r: float,
+    out: np.ndarray,
+) -> None:
+    """Segments of CCC word w (4: RLR, 5: LRL) into out[w]; inf where absent."""
+    out[w, 0] = out[w, 1] = out[w, 2] = INF
+    d = -1.0 if w == 4 else 1.0
+    ax, ay = x0 - d * r * s0, y0 + d * r * c0
+    bx, by = x1 - d * r * s1, y1 + d * r * c1
+    vx, vy = bx - ax, by - ay
+    dist = math.hypot(vx, vy)
+    if not dist <= 4.0 * r:
+        return
+    gamma = math.atan2(vy, vx)
+    delta = math.acos(min(max(dist / (4.0 * r), -1.0), 1.0))
+    best = INF
+    for sign in (1.0, -1.0):
+        a01 = gamma + sign * delta
+        mx = ax + 2.0 * r * math.cos(a01)
+        my = ay + 2.0 * r * math.sin(a01)
+        a12 = math.atan2(by - my, bx - mx)
+        h1 = a01 + d * HALF_PI
+        h2 = a12 - d * HALF_PI
+        t = r * _mod2pi(d * (h1 - th0))
+        u = r * _mod2pi(-d * (h2 - h1))
+        q = r * _mod2pi(d * (th1 - h2))
+        if t + u + q < best:
+            best = t + u + q
+            out[w, 0], out[w, 1], out[w, 2] = t, u, q
+
+
+@njit(cache=True)
+def _one_word(
+    w: int, x0: float, y0: float, th0: float, x1: float, y1: float, th1: float, r: float,
+    out: np.ndarray,
+) -> None:  # fmt: skip
+    """Segments of word w alone into out[w] (the same values `_word_segments` gives)."""
+    s0, c0, s1, c1 = math.sin(th0), math.cos(th0), math.sin(th1), math.cos(th1)
+    if w < 4:
+        _csc(w, x0, y0, th0, s0, c0, x1, y1, th1, s1, c1, r, out)
+    else:
+        _ccc(w, x0, y0, th0, s0, c0, x1, y1, th1, s1, c1, r, out)
+
+
+@njit(cache=True)
 def _word_segments(
     x0: float, y0: float, th0: float, x1: float, y1: float, th1: float, r: float, out: np.ndarray
 ) -> None:
     """dubins.dubins_word_segments for one pair into out (6, 3); inf where absent."""
-    for w in range(6):
-        for j in range(3):
-            out[w, j] = INF
     s0, c0, s1, c1 = math.sin(th0), math.cos(th0), math.sin(th1), math.cos(th1)
     for w in range(4):
-        d0 = 1.0 if w < 2 else -1.0
-        d1 = 1.0 if w % 2 == 0 else -1.0
-        ax, ay = x0 - d0 * r * s0, y0 + d0 * r * c0
-        bx, by = x1 - d1 * r * s1, y1 + d1 * r * c1
-        psi, length, _, _ = _bitangent(ax, ay, r, d0, bx, by, r, d1)
-        if math.isnan(length):
-            continue
-        if d0 == d1 and math.hypot(bx - ax, by - ay) <= 1e-9 * max(r, 1.0):
-            psi = th0
-        out[w, 0] = r * _mod2pi(d0 * (psi - th0))
-        out[w, 1] = length
-        out[w, 2] = r * _mod2pi(d1 * (th1 - psi))
+        _csc(w, x0, y0, th0, s0, c0, x1, y1, th1, s1, c1, r, out)
     for w in range(4, 6):
-        d = -1.0 if w == 4 else 1.0
-        ax, ay = x0 - d * r * s0, y0 + d * r * c0
-        bx, by = x1 - d * r * s1, y1 + d * r * c1
-        vx, vy = bx - ax, by - ay
-        dist = math.hypot(vx, vy)
-        if not dist <= 4.0 * r:
-            continue
-        gamma = math.atan2(vy, vx)
-        delta = math.acos(min(max(dist / (4.0 * r), -1.0), 1.0))
-        best = INF
-        for sign in (1.0, -1.0):
-            a01 = gamma + sign * delta
-            mx = ax + 2.0 * r * math.cos(a01)
-            my = ay + 2.0 * r * math.sin(a01)
-            a12 = math.atan2(by - my, bx - mx)
-            h1 = a01 + d * HALF_PI
-            h2 = a12 - d * HALF_PI
-            t = r * _mod2pi(d * (h1 - th0))
-            u = r * _mod2pi(-d * (h2 - h1))
-            q = r * _mod2pi(d * (th1 - h2))
-            if t + u + q < best:
-                best = t + u + q
-                out[w, 0], out[w, 1], out[w, 2] = t, u, q
+        _ccc(w, x0, y0, th0, s0, c0, x1, y1, th1, s1, c1, r, out)
 
 
 @njit(cache=True)
@@ -353,8 +405,10 @@ def _first_row(
     out: np.ndarray,
     unsafe: np.ndarray,
     word: np.ndarray,
+    lens6: np.ndarray,
 ) -> None:
-    """Row i of first_pass: every goal's shortest word and whether it is safe."""
+    """Row i of first_pass: every goal's shortest word and whether it is safe; an unsafe
+    pair's six word lengths go to lens6[i, j] (its detour re-checks the longer words)."""
     segs = np.empty((6, 3))
     geo = np.empty((3, 7))
     ri = r[i]
@@ -374,6 +428,8 @@ def _first_row(
             segs[w_best], best, zones, ds[i], dg[j], cs[i], cg[j], geo,
         ):  # fmt: skip
             unsafe[i, j] = True
+            for w in range(6):
+                lens6[i, j, w] = segs[w, 0] + segs[w, 1] + segs[w, 2]
 
 
 @njit(cache=True)
@@ -385,7 +441,8 @@ def _first_setup(s: np.ndarray, g: np.ndarray, zones: np.ndarray) -> tuple[np.nd
     out = np.full((n, k), INF)
     unsafe = np.zeros((n, k), dtype=np.bool_)
     word = np.zeros((n, k), dtype=np.int64)
-    return ds, cs, s_ok, dg, cg, g_ok, loiter, out, unsafe, word
+    lens6 = np.empty((n, k, 6))  # written for the unsafe pairs only
+    return ds, cs, s_ok, dg, cg, g_ok, loiter, out, unsafe, word, lens6
 
 
 @njit(cache=True)
@@ -396,20 +453,20 @@ def first_pass(
     g: np.ndarray,
     gth: np.ndarray,
     zones: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(length (N, K) with inf where infeasible, unsafe (N, K), word, ds, dg, cs, cg).
+) -> tuple[np.ndarray, ...]:
+    """(length (N, K) with inf where infeasible, unsafe (N, K), word, ds, dg, cs, cg, lens6).
 
     avoid.AvoidanceMap._solve up to the detours: shortest word, feasibility, the
     clearance check of that word. One thread; `first_pass_parallel` splits it.
     """
-    ds, cs, s_ok, dg, cg, g_ok, loiter, out, unsafe, word = _first_setup(s, g, zones)
+    ds, cs, s_ok, dg, cg, g_ok, loiter, out, unsafe, word, lens6 = _first_setup(s, g, zones)
     for j in range(g.shape[0]):
         if g_ok[j]:
             _loiter_column(j, r, g, gth, zones, loiter)
     for i in range(s.shape[0]):
         if s_ok[i]:
-            _first_row(i, s, r, m, g, gth, zones, ds, dg, cs, cg, loiter, out, unsafe, word)
-    return out, unsafe, word, ds, dg, cs, cg
+            _first_row(i, s, r, m, g, gth, zones, ds, dg, cs, cg, loiter, out, unsafe, word, lens6)
+    return out, unsafe, word, ds, dg, cs, cg, lens6
 
 
 @njit(cache=True, parallel=True)
@@ -420,16 +477,26 @@ def first_pass_parallel(
     g: np.ndarray,
     gth: np.ndarray,
     zones: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """first_pass with goals, then UAV rows, spread over threads (the same results)."""
-    ds, cs, s_ok, dg, cg, g_ok, loiter, out, unsafe, word = _first_setup(s, g, zones)
-    for j in prange(g.shape[0]):
-        if g_ok[j]:
-            _loiter_column(j, r, g, gth, zones, loiter)
-    for i in prange(s.shape[0]):
-        if s_ok[i]:
-            _first_row(i, s, r, m, g, gth, zones, ds, dg, cs, cg, loiter, out, unsafe, word)
-    return out, unsafe, word, ds, dg, cs, cg
+    n_t: int,
+) -> tuple[np.ndarray, ...]:
+    """first_pass with goals, then UAV rows, spread over n_t threads (the same results).
+
+    n_t is passed in: numba.get_num_threads() inside a kernel would stop it being cached."""
+    ds, cs, s_ok, dg, cg, g_ok, loiter, out, unsafe, word, lens6 = _first_setup(s, g, zones)
+    # Thread t takes every T-th goal, then every T-th row: rows differ in cost (how many
+    # of their words need exact checks), so interleaving balances the threads better
+    # than contiguous blocks.
+    for t in prange(n_t):
+        for j in range(t, g.shape[0], n_t):
+            if g_ok[j]:
+                _loiter_column(j, r, g, gth, zones, loiter)
+    for t in prange(n_t):
+        for i in range(t, s.shape[0], n_t):
+            if s_ok[i]:
+                _first_row(
+                    i, s, r, m, g, gth, zones, ds, dg, cs, cg, loiter, out, unsafe, word, lens6
+                )
+    return out, unsafe, word, ds, dg, cs, cg, lens6
 
 
 @njit(cache=True)
@@ -669,6 +736,7 @@ def _pair_range(
     dg: np.ndarray,
     cs: np.ndarray,
     cg: np.ndarray,
+    lens6: np.ndarray,
     graph: tuple[np.ndarray, ...],
     legs: tuple[np.ndarray, ...],
     st_cost: np.ndarray,
@@ -723,11 +791,11 @@ def _pair_range(
             c += l_cost[leg]
             if c < best:
                 best = c
-        # Direct words, shortest first, only below the graph's cost.
+        # Direct words, shortest first, only below the graph's cost; their lengths are the
+        # first pass's, each checked word's segments computed alone.
         k = pk[p]
-        _word_segments(s[i, 0], s[i, 1], s[i, 2], g[k, 0], g[k, 1], pth[p], r, segs)
         for w in range(6):  # stable insertion sort of the six words by length
-            lens[w] = segs[w, 0] + segs[w, 1] + segs[w, 2]
+            lens[w] = lens6[i, k, w]
             q = w
             while q > 0 and lens[order6[q - 1]] > lens[w]:
                 order6[q] = order6[q - 1]
@@ -739,6 +807,7 @@ def _pair_range(
                 break
             if rank == 0 and w == first_word[p]:
                 continue
+            _one_word(w, s[i, 0], s[i, 1], s[i, 2], g[k, 0], g[k, 1], pth[p], r, segs)
             if _word_is_safe(
                 s[i, 0], s[i, 1], s[i, 2], g[k, 0], g[k, 1], pth[p], r, m, w, segs[w],
                 lens[w], zones, ds[i], dg[k], cs[i], cg[k], geo,
@@ -778,6 +847,7 @@ def detour_group(
     dg: np.ndarray,
     cs: np.ndarray,
     cg: np.ndarray,
+    lens6: np.ndarray,
     graph: tuple[np.ndarray, ...],
     legs: tuple[np.ndarray, ...],
 ) -> np.ndarray:
@@ -796,7 +866,7 @@ def detour_group(
         if p == 0 or pv[p] != pv[p - 1]:
             _uav_side(pv[p], s, r, m, zones, cs, graph, st_cost, st_pos, st_ext, dist, row_min)
     _pair_range(
-        0, n_p, s, r, m, g, zones, pv, pk, pth, ppose, first_word, ds, dg, cs, cg,
+        0, n_p, s, r, m, g, zones, pv, pk, pth, ppose, first_word, ds, dg, cs, cg, lens6,
         graph, legs, st_cost, st_pos, st_ext, dist, row_min, out,
     )  # fmt: skip
     return out
@@ -818,21 +888,26 @@ def detour_group_parallel(
     dg: np.ndarray,
     cs: np.ndarray,
     cg: np.ndarray,
+    lens6: np.ndarray,
     graph: tuple[np.ndarray, ...],
     legs: tuple[np.ndarray, ...],
+    n_t: int,
 ) -> np.ndarray:
-    """detour_group with UAVs, then chunks of pairs, spread over threads (same results)."""
+    """detour_group with UAVs, then chunks of pairs, spread over n_t threads (same results)."""
     n, n_u, n_pts, n_p = s.shape[0], graph[2].size, graph[8].size, pv.size
     st_cost, st_pos, st_ext, dist, row_min, out = _detour_arrays(n, n_u, n_pts, n_p)
     uavs = np.unique(pv)
-    for v in prange(uavs.size):
-        _uav_side(uavs[v], s, r, m, zones, cs, graph, st_cost, st_pos, st_ext, dist, row_min)
-    for c in prange((n_p + PAIR_CHUNK - 1) // PAIR_CHUNK):
-        _pair_range(
-            c * PAIR_CHUNK, min(n_p, (c + 1) * PAIR_CHUNK), s, r, m, g, zones, pv, pk,
-            pth, ppose, first_word, ds, dg, cs, cg, graph, legs, st_cost, st_pos, st_ext,
-            dist, row_min, out,
-        )  # fmt: skip
+    for t in prange(n_t):  # thread t takes every n_t-th UAV, then every n_t-th chunk
+        for v in range(t, uavs.size, n_t):
+            _uav_side(uavs[v], s, r, m, zones, cs, graph, st_cost, st_pos, st_ext, dist, row_min)
+    n_chunks = (n_p + PAIR_CHUNK - 1) // PAIR_CHUNK
+    for t in prange(n_t):
+        for c in range(t, n_chunks, n_t):
+            _pair_range(
+                c * PAIR_CHUNK, min(n_p, (c + 1) * PAIR_CHUNK), s, r, m, g, zones, pv, pk,
+                pth, ppose, first_word, ds, dg, cs, cg, lens6, graph, legs, st_cost, st_pos,
+                st_ext, dist, row_min, out,
+            )  # fmt: skip
     return out
 
 
@@ -851,7 +926,7 @@ def lengths_fused(
     """avoid.AvoidanceMap.lengths whole, for goal headings shared by every row (gth rows
     alike): first_pass, then detour_group for each (r, margin) group of rows (group
     row_group[i] of row i uses graphs[gi] and, pose = target, legs[gi])."""
-    out, unsafe, word, ds, dg, cs, cg = first_pass(s, r, m, g, gth, zones)
+    out, unsafe, word, ds, dg, cs, cg, lens6 = first_pass(s, r, m, g, gth, zones)
     n, k = out.shape
     for gi in range(len(graphs)):
         count = 0
@@ -873,8 +948,53 @@ def lengths_fused(
                         pv[p], pk[p], pth[p], fw[p] = i, j, gth[i, j], word[i, j]
                         p += 1
         cost = detour_group(
-            s, r[pv[0]], m[pv[0]], g, zones, pv, pk, pth, pk, fw, ds, dg, cs, cg,
+            s, r[pv[0]], m[pv[0]], g, zones, pv, pk, pth, pk, fw, ds, dg, cs, cg, lens6,
             graphs[gi], legs[gi],
+        )  # fmt: skip
+        for p in range(count):
+            out[pv[p], pk[p]] = cost[p]
+    return out
+
+
+@njit(cache=True)
+def lengths_fused_parallel(
+    s: np.ndarray,
+    r: np.ndarray,
+    m: np.ndarray,
+    g: np.ndarray,
+    gth: np.ndarray,
+    zones: np.ndarray,
+    row_group: np.ndarray,
+    graphs: tuple[tuple[np.ndarray, ...], ...],
+    legs: tuple[tuple[np.ndarray, ...], ...],
+    n_t: int,
+) -> np.ndarray:
+    """lengths_fused with the parallel kernels, in one call: the worker threads wake once
+    per planning cycle, not once per kernel (waking them can cost a millisecond here)."""
+    out, unsafe, word, ds, dg, cs, cg, lens6 = first_pass_parallel(s, r, m, g, gth, zones, n_t)
+    n, k = out.shape
+    for gi in range(len(graphs)):
+        count = 0
+        for i in range(n):
+            if row_group[i] == gi:
+                for j in range(k):
+                    count += unsafe[i, j]
+        if count == 0:
+            continue
+        pv = np.empty(count, dtype=np.int64)
+        pk = np.empty(count, dtype=np.int64)
+        pth = np.empty(count)
+        fw = np.empty(count, dtype=np.int64)
+        p = 0
+        for i in range(n):
+            if row_group[i] == gi:
+                for j in range(k):
+                    if unsafe[i, j]:
+                        pv[p], pk[p], pth[p], fw[p] = i, j, gth[i, j], word[i, j]
+                        p += 1
+        cost = detour_group_parallel(
+            s, r[pv[0]], m[pv[0]], g, zones, pv, pk, pth, pk, fw, ds, dg, cs, cg, lens6,
+            graphs[gi], legs[gi], n_t,
         )  # fmt: skip
         for p in range(count):
             out[pv[p], pk[p]] = cost[p]

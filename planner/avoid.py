@@ -363,10 +363,10 @@ class AvoidanceMap:
         z = self.zones
         # One exit heading per target (every row alike) is the usual case: goal pose = target.
         shared = gth.shape[0] == 1 or bool((gth == gth[0]).all())
-        if shared and not _compiled.parallel_for(s.shape[0] * g.shape[0]):
+        if shared:
             return self._solve_fused(s, r, m, g, gth)
         groups = _groups(r, m)
-        out, unsafe, word, ds, dg, cs, cg = _compiled.first_pass(s, r, m, g, gth, z)
+        out, unsafe, word, ds, dg, cs, cg, lens6 = _compiled.first_pass(s, r, m, g, gth, z)
         pi, pk = np.nonzero(unsafe)
         if pi.size == 0:
             return np.asarray(out)
@@ -394,18 +394,20 @@ class AvoidanceMap:
                 ppose[by] = np.cumsum(new) - 1
                 legs = self._flat_legs(gr, r_k, m_k, g, sk[by][new], sth[by][new], cg)
             cost = _compiled.detour_group(
-                s, r_k, m_k, g, z, si, sk, sth, ppose, word[si, sk], ds, dg, cs, cg,
+                s, r_k, m_k, g, z, si, sk, sth, ppose, word[si, sk], ds, dg, cs, cg, lens6,
                 self._kernel_graph(gr, r_k, m_k), legs,
             )  # fmt: skip
             out[si, sk] = cost
         return np.asarray(out)
 
     def _solve_fused(self, s: F64, r: F64, m: F64, g: F64, gth: F64) -> F64:
-        """Small batches with shared exit headings: every kernel in one call.
+        """Shared exit headings (the planner's case): every kernel in one call.
 
         At a few hundred pairs the Python between kernel calls (finding the
-        unsafe pairs, grouping them) costs as much as the kernels; here one
-        compiled call does the first pass and every group's detours, with the
+        unsafe pairs, grouping them) costs as much as the kernels, and at many
+        thousands the worker threads of the parallel kernels are woken once, not
+        once per kernel; one compiled call does the first pass and every group's
+        detours, with the
         groups' static graphs and leg tables passed as tuples (one compiled
         version per number of groups). They and the row groups are kept while the
         fleet's radii and margins and the goal poses stay the same, which is most
