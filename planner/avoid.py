@@ -56,6 +56,7 @@ enters well before the centre, so this rarely matters to the planner.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -244,12 +245,50 @@ class AvoidanceMap:
         margin_m: float | None = None,
     ) -> SafePath | None:
         """The safe path for one pair (same length as `lengths`), or None if infeasible."""
+        if _compiled.ENABLED and self.zones.shape[0]:
+            direct = self._direct_path(start, r_min, goal_xy, goal_th, margin_m)
+            if direct is not None:
+                return direct[0]
         margin = None if margin_m is None else [margin_m]
         length, found = self._solve(
             f64(start).reshape(1, 3), [r_min], f64(goal_xy).reshape(1, 2), [goal_th], margin,
             True,
         )  # fmt: skip
         return found if np.isfinite(length[0, 0]) else None
+
+    def _direct_path(
+        self,
+        start: ArrayLike,
+        r_min: float,
+        goal_xy: ArrayLike,
+        goal_th: float,
+        margin_m: float | None,
+    ) -> tuple[SafePath | None] | None:
+        """`path` when the pair is infeasible or its shortest Dubins word is safe (most
+        paths the planner asks for), from the compiled first pass; None to ask numpy.
+
+        The numpy `_solve` reaches the same answer through ~60 array calls (0.3 ms);
+        here one 1 x 1 kernel call decides, and the word's segments still come from
+        numpy's `dubins_shortest`, so the path is the one `_solve` would build.
+        """
+        s = np.require(f64(start).reshape(1, 3), np.float64, ("C", "W"))
+        g = np.require(f64(goal_xy).reshape(1, 2), np.float64, ("C", "W"))
+        if not (np.isfinite(s).all() and np.isfinite(g).all() and math.isfinite(goal_th)):
+            return None  # numpy raises the error
+        if not r_min > 0 or (margin_m is not None and not margin_m >= 0):
+            return None
+        r = np.array([float(r_min)])
+        m = r.copy() if margin_m is None else np.array([float(margin_m)])
+        gth = np.array([[float(goal_th)]])
+        length, unsafe, word = _compiled.first_pass(s, r, m, g, gth, self.zones)[:3]
+        if not np.isfinite(length[0, 0]):
+            return (None,)
+        if unsafe[0, 0]:
+            return None
+        _, w_np, seg = dubins_shortest(s[:, 0:1], s[:, 1:2], s[:, 2:3], g[:, 0], g[:, 1], gth, r)
+        if int(w_np[0, 0]) != int(word[0, 0]):
+            return None  # a tie the two broke differently: numpy decides
+        return (SafePath((_dubins(s[0], float(r[0]), int(word[0, 0]), seg[0, 0]),)),)
 
     # ------------------------------------------------------------------ the batch
     def _solve(

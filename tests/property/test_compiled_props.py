@@ -134,3 +134,26 @@ def test_parallel_kernels_equal_the_numpy_reference(monkeypatch: pytest.MonkeyPa
         reference, compiled = _both(am, starts, r, goals, gth)
         assert np.isfinite(reference).sum() > 0.9 * reference.size
         _assert_same(reference, compiled)
+
+
+@settings(max_examples=100)
+@given(world=worlds())
+def test_paths_with_the_kernels_equal_the_numpy_paths(world: tuple[np.ndarray, ...]) -> None:
+    # `path` takes the compiled first pass for infeasible pairs and safe direct words:
+    # the same SafePath as the numpy code, or None where it gives None.
+    z, starts, r, goals, gth, _ = world
+    am = AvoidanceMap(z)
+    for i in range(starts.shape[0]):
+        for j in range(goals.shape[0]):
+            th = float(gth[i, j] if gth.ndim == 2 else gth[j])
+            args = (starts[i], float(r[i]), goals[j], th)
+            saved = _compiled.ENABLED
+            try:
+                _compiled.ENABLED = False
+                reference = am.path(*args)
+            finally:
+                _compiled.ENABLED = saved
+            fast = am.path(*args)
+            assert (fast is None) == (reference is None)
+            if fast is not None and reference is not None:
+                assert fast.primitives == reference.primitives
