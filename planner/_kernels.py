@@ -678,6 +678,7 @@ PAIR_CHUNK = 32
 
 @njit(cache=True)
 def _uav_side(
+    v: int,
     i: int,
     s: np.ndarray,
     r: float,
@@ -691,31 +692,32 @@ def _uav_side(
     dist: np.ndarray,
     row_min: np.ndarray,
 ) -> None:
-    """UAV i: start legs to every orbit, then its costs over the whole chain (row i)."""
+    """UAV i (s[i]): start legs to every orbit, then its costs over the whole chain, into
+    row v of the per-UAV arrays (one row per UAV of the call, not per UAV of the fleet)."""
     cx, cy, rho, odir, cut, block_c, block_h, off, pos, _, nxt, nxt_w, tan, tan_w, orb = graph
     _start_legs(
         s[i, 0], s[i, 1], s[i, 2], r, m, zones, cs[i], cx, cy, rho, odir, cut,
-        block_c, block_h, st_cost[i], st_pos[i], st_ext[i],
+        block_c, block_h, st_cost[v], st_pos[v], st_ext[v],
     )  # fmt: skip
     # Seed the first chain point downstream of each start arrival.
     for u in range(rho.size):
         lo, hi = off[u], off[u + 1]
         for a in range(2):
-            c = st_cost[i, a, u]
-            row_min[i, u] = min(row_min[i, u], c)
+            c = st_cost[v, a, u]
+            row_min[v, u] = min(row_min[v, u], c)
             if c == INF or hi == lo:
                 continue
-            p0 = st_pos[i, a, u]
+            p0 = st_pos[v, a, u]
             j = _first_from(pos, lo, hi, p0)
             sw = pos[j] - p0
             if sw < 0.0:
                 sw += TWO_PI
-            if sw <= st_ext[i, a, u] + SWEEP_TOL_RAD:
-                dist[i, j] = min(dist[i, j], c + rho[u] * sw)
-    _chain_relax(dist[i], off, nxt, nxt_w, tan, tan_w, orb)
+            if sw <= st_ext[v, a, u] + SWEEP_TOL_RAD:
+                dist[v, j] = min(dist[v, j], c + rho[u] * sw)
+    _chain_relax(dist[v], off, nxt, nxt_w, tan, tan_w, orb)
     for u in range(rho.size):
         for j in range(off[u], off[u + 1]):
-            row_min[i, u] = min(row_min[i, u], dist[i, j])
+            row_min[v, u] = min(row_min[v, u], dist[v, j])
 
 
 @njit(cache=True)
@@ -728,6 +730,7 @@ def _pair_range(
     g: np.ndarray,
     zones: np.ndarray,
     pv: np.ndarray,
+    lv: np.ndarray,
     pk: np.ndarray,
     pth: np.ndarray,
     ppose: np.ndarray,
@@ -760,7 +763,7 @@ def _pair_range(
         max_legs = max(max_legs, leg_off[pose + 1] - leg_off[pose])
     lbs = np.empty(max_legs)
     for p in range(p0, p1):
-        v = i = pv[p]
+        v, i = lv[p], pv[p]  # this call's UAV row, the fleet row
         sx, sy = s[i, 0], s[i, 1]
         best = INF
         pose = ppose[p]
@@ -818,6 +821,22 @@ def _pair_range(
 
 
 @njit(cache=True)
+def _call_rows(pv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the distinct UAV rows of sorted pv, each pair's index among them): per-UAV work
+    arrays get one row per UAV of the call, not per UAV of the fleet."""
+    lv = np.empty(pv.size, dtype=np.int64)
+    nv = 0
+    for p in range(pv.size):
+        if p == 0 or pv[p] != pv[p - 1]:
+            nv += 1
+        lv[p] = nv - 1
+    uavs = np.empty(nv, dtype=np.int64)
+    for p in range(pv.size):
+        uavs[lv[p]] = pv[p]
+    return uavs, lv
+
+
+@njit(cache=True)
 def _detour_arrays(
     nv: int, n_u: int, n_pts: int, n_p: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -860,13 +879,13 @@ def detour_group(
     next_node, next_w, tan_node, tan_w, orbit). tangent_graph.detour_costs over the chain,
     then avoid.AvoidanceMap._direct. One thread; `detour_group_parallel` splits it.
     """
-    n, n_u, n_pts, n_p = s.shape[0], graph[2].size, graph[8].size, pv.size
-    st_cost, st_pos, st_ext, dist, row_min, out = _detour_arrays(n, n_u, n_pts, n_p)
-    for p in range(n_p):
-        if p == 0 or pv[p] != pv[p - 1]:
-            _uav_side(pv[p], s, r, m, zones, cs, graph, st_cost, st_pos, st_ext, dist, row_min)
+    n_u, n_pts, n_p = graph[2].size, graph[8].size, pv.size
+    uavs, lv = _call_rows(pv)
+    st_cost, st_pos, st_ext, dist, row_min, out = _detour_arrays(uavs.size, n_u, n_pts, n_p)
+    for v in range(uavs.size):
+        _uav_side(v, uavs[v], s, r, m, zones, cs, graph, st_cost, st_pos, st_ext, dist, row_min)
     _pair_range(
-        0, n_p, s, r, m, g, zones, pv, pk, pth, ppose, first_word, ds, dg, cs, cg, lens6,
+        0, n_p, s, r, m, g, zones, pv, lv, pk, pth, ppose, first_word, ds, dg, cs, cg, lens6,
         graph, legs, st_cost, st_pos, st_ext, dist, row_min, out,
     )  # fmt: skip
     return out
@@ -894,17 +913,17 @@ def detour_group_parallel(
     n_t: int,
 ) -> np.ndarray:
     """detour_group with UAVs, then chunks of pairs, spread over n_t threads (same results)."""
-    n, n_u, n_pts, n_p = s.shape[0], graph[2].size, graph[8].size, pv.size
-    st_cost, st_pos, st_ext, dist, row_min, out = _detour_arrays(n, n_u, n_pts, n_p)
-    uavs = np.unique(pv)
+    n_u, n_pts, n_p = graph[2].size, graph[8].size, pv.size
+    uavs, lv = _call_rows(pv)
+    st_cost, st_pos, st_ext, dist, row_min, out = _detour_arrays(uavs.size, n_u, n_pts, n_p)
     for t in prange(n_t):  # thread t takes every n_t-th UAV, then every n_t-th chunk
         for v in range(t, uavs.size, n_t):
-            _uav_side(uavs[v], s, r, m, zones, cs, graph, st_cost, st_pos, st_ext, dist, row_min)
+            _uav_side(v, uavs[v], s, r, m, zones, cs, graph, st_cost, st_pos, st_ext, dist, row_min)
     n_chunks = (n_p + PAIR_CHUNK - 1) // PAIR_CHUNK
     for t in prange(n_t):
         for c in range(t, n_chunks, n_t):
             _pair_range(
-                c * PAIR_CHUNK, min(n_p, (c + 1) * PAIR_CHUNK), s, r, m, g, zones, pv, pk,
+                c * PAIR_CHUNK, min(n_p, (c + 1) * PAIR_CHUNK), s, r, m, g, zones, pv, lv, pk,
                 pth, ppose, first_word, ds, dg, cs, cg, lens6, graph, legs, st_cost, st_pos,
                 st_ext, dist, row_min, out,
             )  # fmt: skip
