@@ -8,7 +8,8 @@ flown for a few cycles; the arguments of every kernel call of the next cycle
 are recorded, and each kernel is then re-run on them R times: `first_pass`
 (every pair's shortest Dubins word and its clearance) and `detour_group` (the
 tangent-graph detours of the unsafe pairs), each in its serial and parallel
-build, plus `lengths_fused` (both in one call, the path small batches take).
+build, plus `lengths_fused` (both in one call: the planner's path, its exit
+headings being shared by every UAV), serial and parallel.
 Prints JSON: per kernel the median wall and process-CPU milliseconds per cycle,
 the pairs, the unsafe pairs and the groups. Needs numba (not UAVPLAN_NO_JIT).
 """
@@ -37,7 +38,7 @@ def record(uavs: int, targets: int, forbidden: int, seed: int) -> dict[str, list
     for _ in range(3):
         world = mission.advance(planner.step(world).decisions)
     names = ("first_pass", "first_pass_parallel", "detour_group", "detour_group_parallel",
-             "lengths_fused")  # fmt: skip
+             "lengths_fused", "lengths_fused_parallel")  # fmt: skip
     calls: dict[str, list[tuple[Any, ...]]] = {n: [] for n in names}
     saved = {n: getattr(kernels, n) for n in names}
 
@@ -78,7 +79,7 @@ def _time(f: Callable[..., Any], calls: Sequence[tuple[Any, ...]], reps: int) ->
 def run(uavs: int, targets: int, forbidden: int, reps: int, seed: int) -> dict[str, Any]:
     kernels = _compiled._kernels
     calls = record(uavs, targets, forbidden, seed)
-    fused = calls["lengths_fused"]
+    fused = calls["lengths_fused"] + calls["lengths_fused_parallel"]
     first = calls["first_pass"] + calls["first_pass_parallel"]
     if fused:  # the fused call's own first pass, for the split
         first = [a[:6] for a in fused]
@@ -90,9 +91,12 @@ def run(uavs: int, targets: int, forbidden: int, reps: int, seed: int) -> dict[s
         "kernels_ms_per_cycle": {},
     }
     ms = out["kernels_ms_per_cycle"]
+    threads = _compiled.threads()["threads"]
     if fused:
         ms["lengths_fused"] = _time(kernels.lengths_fused, fused, reps)
-    threads = _compiled.threads()["threads"]
+        ms["lengths_fused_parallel"] = _time(
+            kernels.lengths_fused_parallel, [(*a, threads) for a in fused], reps
+        )
     ms["first_pass"] = _time(kernels.first_pass, first, reps)
     ms["first_pass_parallel"] = _time(
         kernels.first_pass_parallel, [(*a, threads) for a in first], reps
