@@ -931,6 +931,31 @@ def detour_group_parallel(
 
 
 @njit(cache=True)
+def _group_pairs(
+    gi: int, row_group: np.ndarray, unsafe: np.ndarray, word: np.ndarray, gth: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, targets, headings, first words) of the unsafe pairs of row group gi, row-major."""
+    n, k = unsafe.shape
+    count = 0
+    for i in range(n):
+        if row_group[i] == gi:
+            for j in range(k):
+                count += unsafe[i, j]
+    pv = np.empty(count, dtype=np.int64)
+    pk = np.empty(count, dtype=np.int64)
+    pth = np.empty(count)
+    fw = np.empty(count, dtype=np.int64)
+    p = 0
+    for i in range(n):
+        if row_group[i] == gi:
+            for j in range(k):
+                if unsafe[i, j]:
+                    pv[p], pk[p], pth[p], fw[p] = i, j, gth[i, j], word[i, j]
+                    p += 1
+    return pv, pk, pth, fw
+
+
+@njit(cache=True)
 def lengths_fused(
     s: np.ndarray,
     r: np.ndarray,
@@ -946,32 +971,15 @@ def lengths_fused(
     alike): first_pass, then detour_group for each (r, margin) group of rows (group
     row_group[i] of row i uses graphs[gi] and, pose = target, legs[gi])."""
     out, unsafe, word, ds, dg, cs, cg, lens6 = first_pass(s, r, m, g, gth, zones)
-    n, k = out.shape
     for gi in range(len(graphs)):
-        count = 0
-        for i in range(n):
-            if row_group[i] == gi:
-                for j in range(k):
-                    count += unsafe[i, j]
-        if count == 0:
-            continue
-        pv = np.empty(count, dtype=np.int64)
-        pk = np.empty(count, dtype=np.int64)
-        pth = np.empty(count)
-        fw = np.empty(count, dtype=np.int64)
-        p = 0
-        for i in range(n):
-            if row_group[i] == gi:
-                for j in range(k):
-                    if unsafe[i, j]:
-                        pv[p], pk[p], pth[p], fw[p] = i, j, gth[i, j], word[i, j]
-                        p += 1
-        cost = detour_group(
-            s, r[pv[0]], m[pv[0]], g, zones, pv, pk, pth, pk, fw, ds, dg, cs, cg, lens6,
-            graphs[gi], legs[gi],
-        )  # fmt: skip
-        for p in range(count):
-            out[pv[p], pk[p]] = cost[p]
+        pv, pk, pth, fw = _group_pairs(gi, row_group, unsafe, word, gth)
+        if pv.size:
+            cost = detour_group(
+                s, r[pv[0]], m[pv[0]], g, zones, pv, pk, pth, pk, fw, ds, dg, cs, cg, lens6,
+                graphs[gi], legs[gi],
+            )  # fmt: skip
+            for p in range(pv.size):
+                out[pv[p], pk[p]] = cost[p]
     return out
 
 
@@ -991,30 +999,13 @@ def lengths_fused_parallel(
     """lengths_fused with the parallel kernels, in one call: the worker threads wake once
     per planning cycle, not once per kernel (waking them can cost a millisecond here)."""
     out, unsafe, word, ds, dg, cs, cg, lens6 = first_pass_parallel(s, r, m, g, gth, zones, n_t)
-    n, k = out.shape
     for gi in range(len(graphs)):
-        count = 0
-        for i in range(n):
-            if row_group[i] == gi:
-                for j in range(k):
-                    count += unsafe[i, j]
-        if count == 0:
-            continue
-        pv = np.empty(count, dtype=np.int64)
-        pk = np.empty(count, dtype=np.int64)
-        pth = np.empty(count)
-        fw = np.empty(count, dtype=np.int64)
-        p = 0
-        for i in range(n):
-            if row_group[i] == gi:
-                for j in range(k):
-                    if unsafe[i, j]:
-                        pv[p], pk[p], pth[p], fw[p] = i, j, gth[i, j], word[i, j]
-                        p += 1
-        cost = detour_group_parallel(
-            s, r[pv[0]], m[pv[0]], g, zones, pv, pk, pth, pk, fw, ds, dg, cs, cg, lens6,
-            graphs[gi], legs[gi], n_t,
-        )  # fmt: skip
-        for p in range(count):
-            out[pv[p], pk[p]] = cost[p]
+        pv, pk, pth, fw = _group_pairs(gi, row_group, unsafe, word, gth)
+        if pv.size:
+            cost = detour_group_parallel(
+                s, r[pv[0]], m[pv[0]], g, zones, pv, pk, pth, pk, fw, ds, dg, cs, cg, lens6,
+                graphs[gi], legs[gi], n_t,
+            )  # fmt: skip
+            for p in range(pv.size):
+                out[pv[p], pk[p]] = cost[p]
     return out
