@@ -152,7 +152,9 @@ def warm() -> str:
         for radii in ([100.0] * 3, [100.0, 120.0, 100.0], [100.0, 120.0, 140.0]):
             r = np.resize(np.array(radii), n)
             amap.lengths(starts, r, goals, np.zeros((n, k)))
-        amap.lengths(starts, np.full(n, 100.0), goals, np.arange(n * k).reshape(n, k) * 0.01)
+        # Headings per pair (two poses per goal, rows alternating): the grouped kernels.
+        per_pair = np.add.outer(np.arange(n) % 2 * 0.01, np.zeros(k))
+        amap.lengths(starts, np.full(n, 100.0), goals, per_pair)
     return BACKEND
 
 
