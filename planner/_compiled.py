@@ -14,8 +14,13 @@ pair at a time) in one call per (r_min, margin) group plus one:
   its OrbitChain form, the cached goal legs) and the shortest safe direct word
   below it.
 
-Paths (`AvoidanceMap.path`) always use the numpy code. Selection: the kernels
-are used when numba imports, unless the environment sets UAVPLAN_NO_JIT=1.
+- `lengths_fused`: both in one call, the planner's case (exit headings shared
+  by every UAV).
+
+A path (`AvoidanceMap.path`) is built by the numpy code; the first pass only
+decides, for one pair, whether it is infeasible or its shortest word is safe.
+Selection: the kernels are used when numba imports, unless the environment
+sets UAVPLAN_NO_JIT=1.
 
 Threads: a call of at least PARALLEL_MIN_PAIRS pairs (DETOUR_PARALLEL_MIN_PAIRS
 unsafe pairs for a detour call) runs the `*_parallel` kernels, split over all
