@@ -109,9 +109,10 @@ def threads() -> dict[str, Any]:
     }
 
 
-def parallel_for(pairs: int) -> bool:
-    """Whether a call of this many pairs runs the parallel kernels."""
-    return pairs >= PARALLEL_MIN_PAIRS and _THREADS > 1
+def parallel_for(pairs: int, minimum: int | None = None) -> bool:
+    """Whether a call of this many pairs runs the parallel kernels (from `minimum` pairs,
+    PARALLEL_MIN_PAIRS when None)."""
+    return pairs >= (PARALLEL_MIN_PAIRS if minimum is None else minimum) and _THREADS > 1
 
 
 def first_pass(*args: Any) -> Any:
@@ -123,7 +124,7 @@ def first_pass(*args: Any) -> Any:
 
 def detour_group(*args: Any) -> Any:
     """planner._kernels.detour_group (only called when ENABLED); args[5] indexes the pairs."""
-    if args[5].size >= DETOUR_PARALLEL_MIN_PAIRS and _THREADS > 1:
+    if parallel_for(args[5].size, DETOUR_PARALLEL_MIN_PAIRS):
         return _kernels.detour_group_parallel(*args, _THREADS)
     return _kernels.detour_group(*args)
 

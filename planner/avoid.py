@@ -307,7 +307,11 @@ class AvoidanceMap:
         r = np.broadcast_to(f64(r_min), (n,)).astype(np.float64)
         m = r.copy() if margin_m is None else np.broadcast_to(f64(margin_m), (n,)).astype(float)
         gth_in = f64(goal_th)
-        gth = np.broadcast_to(gth_in if gth_in.ndim == 2 else gth_in.reshape(1, -1), (n, k))
+        gth = (
+            gth_in
+            if gth_in.shape == (n, k)  # as given: a broadcast view would be copied below
+            else np.broadcast_to(gth_in if gth_in.ndim == 2 else gth_in.reshape(1, -1), (n, k))
+        )
         if not (np.isfinite(s).all() and np.isfinite(g).all() and np.isfinite(gth).all()):
             raise ValueError("starts, goals and goal headings must be finite")
         if (r <= 0).any() or (m < 0).any():
@@ -422,16 +426,13 @@ class AvoidanceMap:
                 continue
             gr = self.graph(r_k, m_k)
             sth = np.ascontiguousarray(gth[si, sk])
-            if shared:
-                ppose = sk
-                legs = self._flat_legs(gr, r_k, m_k, g, np.arange(g.shape[0]), gth[0], cg)
-            else:
-                by = np.lexsort((sth, sk))
-                new = np.ones(by.size, dtype=bool)
-                new[1:] = (sk[by][1:] != sk[by][:-1]) | (sth[by][1:] != sth[by][:-1])
-                ppose = np.empty(by.size, dtype=np.intp)
-                ppose[by] = np.cumsum(new) - 1
-                legs = self._flat_legs(gr, r_k, m_k, g, sk[by][new], sth[by][new], cg)
+            # Headings differ between rows here: the goal poses are the distinct (goal, heading).
+            by = np.lexsort((sth, sk))
+            new = np.ones(by.size, dtype=bool)
+            new[1:] = (sk[by][1:] != sk[by][:-1]) | (sth[by][1:] != sth[by][:-1])
+            ppose = np.empty(by.size, dtype=np.intp)
+            ppose[by] = np.cumsum(new) - 1
+            legs = self._flat_legs(gr, r_k, m_k, g, sk[by][new], sth[by][new], cg)
             cost = _compiled.detour_group(
                 s, r_k, m_k, g, z, si, sk, sth, ppose, word[si, sk], ds, dg, cs, cg, lens6,
                 self._kernel_graph(gr, r_k, m_k), legs,
