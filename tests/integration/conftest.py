@@ -88,6 +88,16 @@ class MockProcess:
                 break
         return out
 
+    def trace_until(self, t_s: float, timeout_s: float = 60.0) -> list[dict[str, Any]]:
+        """The trace once its simulated time reaches t_s (TimeoutError after timeout_s)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            lines = self.trace()
+            if lines and lines[-1]["t"] >= t_s:
+                return lines
+            time.sleep(0.1)
+        raise TimeoutError(f"simulation never reached t={t_s}")
+
     def stop(self, timeout_s: float = 10.0) -> int:
         """SIGTERM, wait, SIGKILL if needed; returns the exit status."""
         if self.proc.poll() is None:

@@ -14,16 +14,6 @@ pytestmark = pytest.mark.integration
 GPI = "GLOBAL_POSITION_INT"
 
 
-def _wait_sim(proc, t_s: float, timeout_s: float = 60.0) -> list[dict]:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        lines = proc.trace()
-        if lines and lines[-1]["t"] >= t_s:
-            return lines
-        time.sleep(0.1)
-    raise TimeoutError(f"simulation never reached t={t_s}")
-
-
 def _times_ms(msgs: list) -> list[int]:
     return [m.time_boot_ms for m in msgs if m.get_type() == GPI]
 
@@ -46,7 +36,7 @@ def test_kill_lose_uav_event_and_outage_silence_exactly_their_vehicles(
     clients = [mav_client(proc.port(i)) for i in range(4)]
     for c in clients:
         c.wait_heartbeat()
-    lines = _wait_sim(proc, 42.0)
+    lines = proc.trace_until(42.0)
     got = [_times_ms(c.collect(1.0)) for c in clients]
 
     assert max(got[0]) >= 40_000  # the healthy vehicle keeps talking

@@ -15,16 +15,6 @@ pytestmark = pytest.mark.integration
 SITL_HOME = Origin(-35.363261, 149.165230, 584.0)
 
 
-def _wait_sim(proc, t_s: float, timeout_s: float = 60.0) -> list[dict]:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        lines = proc.trace()
-        if lines and lines[-1]["t"] >= t_s:
-            return lines
-        time.sleep(0.1)
-    raise TimeoutError(f"simulation never reached t={t_s}")
-
-
 def test_takeoff_mode_climbs_to_tkoff_alt_then_loiters_ahead(mock, mav_client) -> None:
     proc = mock(["--vehicles", "1", "--speedup", "40", "--trace-interval", "0.5"])
     c = mav_client(proc.port(0))
@@ -39,7 +29,7 @@ def test_takeoff_mode_climbs_to_tkoff_alt_then_loiters_ahead(mock, mav_client) -
     gpi = c.recv("GLOBAL_POSITION_INT")
     assert gpi.relative_alt / 1000 == pytest.approx(50.0, abs=3.0)  # TKOFF_ALT
     t0 = proc.trace()[-1]["t"]
-    lines = _wait_sim(proc, t0 + 150)
+    lines = proc.trace_until(t0 + 150)
     # Loiter around the point TKOFF_DIST (200 m) north of the launch point (heading 0).
     pts = [(u["x"], u["y"]) for ln in lines if ln["t"] > t0 + 60 for u in ln["uavs"]]
     dist = [math.hypot(x - 0.0, y - 200.0) for x, y in pts]
@@ -134,7 +124,7 @@ def test_mission_item_int_current_2_is_a_guided_point_answered_by_mission_ack(
     assert c.set_mode(15).result == 0
     assert goto() == mav.MAV_MISSION_ACCEPTED
     t0 = proc.trace()[-1]["t"]
-    lines = _wait_sim(proc, t0 + 120)
+    lines = proc.trace_until(t0 + 120)
     late = [u for ln in lines if ln["t"] > t0 + 80 for u in ln["uavs"]]
     dist = [math.hypot(u["x"] + 600.0, u["y"] - 900.0) for u in late]
     assert sum(dist) / len(dist) == pytest.approx(60.0, rel=0.15)  # WP_LOITER_RAD

@@ -116,18 +116,6 @@ def _circle_stats(points: list[tuple[float, float]], cx: float, cy: float) -> tu
     return sum(d) / len(d), swept
 
 
-def _wait_sim(proc, t_s: float) -> list[dict]:
-    import time
-
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        lines = proc.trace()
-        if lines and lines[-1]["t"] >= t_s:
-            return lines
-        time.sleep(0.1)
-    raise TimeoutError(f"simulation never reached t={t_s}")
-
-
 def test_do_reposition_ends_in_a_loiter_of_the_requested_radius(mock, mav_client) -> None:
     proc = mock(["--vehicles", "1", "--airborne", "--speed", "22", "--speedup", "50"])
     frame = LocalFrame(SITL_HOME)
@@ -142,7 +130,7 @@ def test_do_reposition_ends_in_a_loiter_of_the_requested_radius(mock, mav_client
     assert c.command_int(192, -1, 1, 250, 0, frame=6, x=x, y=y, z=120).result == 0
     assert c.recv("HEARTBEAT", lambda hb: hb.custom_mode == 15).custom_mode == 15
     t0 = proc.trace()[-1]["t"]
-    lines = _wait_sim(proc, t0 + 200)
+    lines = proc.trace_until(t0 + 200)
     pts = [(u["x"], u["y"]) for ln in lines if ln["t"] >= t0 + 120 for u in ln["uavs"]]
     radius, swept = _circle_stats(pts, cx, cy)
     assert radius == pytest.approx(250.0, rel=0.05)
@@ -152,7 +140,7 @@ def test_do_reposition_ends_in_a_loiter_of_the_requested_radius(mock, mav_client
     # param4 != 0 asks for a counter-clockwise loiter; GUIDED already, so no flag needed.
     assert c.command_int(192, -1, 0, 150, 1, frame=6, x=x, y=y, z=120).result == 0
     t1 = lines[-1]["t"]
-    lines = _wait_sim(proc, t1 + 160)
+    lines = proc.trace_until(t1 + 160)
     pts = [(u["x"], u["y"]) for ln in lines if ln["t"] >= t1 + 100 for u in ln["uavs"]]
     radius, swept = _circle_stats(pts, cx, cy)
     assert radius == pytest.approx(150.0, rel=0.05)
