@@ -174,12 +174,32 @@ class AutopilotStrategy(ABC):
             await self._wake.wait()
             self._wake.clear()
             g, self._pending = self._pending, None
-            if g is None:
-                continue
-            try:
-                await self.guide(g)
-            except LinkError as exc:
-                log.warning("vehicle %d: guidance not applied: %s", self.vehicle.system_id, exc)
+            if g is not None:
+                await self._guide_until_superseded(g)
+
+    async def _guide_until_superseded(self, g: Guidance) -> None:
+        """Send g, but drop it the moment newer guidance is requested.
+
+        Waiting out a lost ACK takes a command timeout per resend (1 s of host time,
+        20 s of flight at a 20x mock); meanwhile the vehicle holds the old course. The
+        newest guidance replaces the old anyway, so it is sent at once instead.
+        """
+        send = asyncio.create_task(self.guide(g), name=f"guide-{self.vehicle.system_id}")
+        newer = asyncio.create_task(self._wake.wait())
+        try:
+            await asyncio.wait((send, newer), return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for task in (send, newer):
+                task.cancel()
+            await asyncio.gather(send, newer, return_exceptions=True)
+        if send.cancelled():
+            log.debug("vehicle %d: guidance superseded before its ACK", self.vehicle.system_id)
+            return
+        exc = send.exception()
+        if isinstance(exc, LinkError):
+            log.warning("vehicle %d: guidance not applied: %s", self.vehicle.system_id, exc)
+        elif exc is not None:
+            raise exc
 
     @abstractmethod
     async def start(self) -> StartupReport:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import math
 from typing import Any
 
@@ -149,3 +150,37 @@ async def test_loiter_exit_falls_back_to_loiter_mode_when_the_reposition_is_refu
     conn, ap = setup({MavCmd.DO_REPOSITION: MavResult.DENIED}, on_exit="loiter")
     await ap.shutdown(LoiterCircle(1000.0, 2180.0, 180.0, ccw=False))
     assert commands(conn)[-1].command == MavCmd.DO_SET_MODE and commands(conn)[-1].param2 == 12
+
+
+class SilentFirstAutopilot(ScriptedAutopilot):
+    """Loses the ACK of the first command (a lossy link), ACKs the rest."""
+
+    def send(self, msg: Any, system_id: int | None = None) -> None:
+        if not any(m.get_type() == "COMMAND_INT" for m in self.sent):
+            self.gcs.encode(msg)
+            self.sent.append(msg)
+            return
+        super().send(msg, system_id)
+
+
+async def test_newer_guidance_is_sent_at_once_while_an_older_one_waits_for_its_ack() -> None:
+    conn = SilentFirstAutopilot({})
+    v = Vehicle(1, conn, FRAME, command_timeout_s=30.0, command_retries=1)
+    cfg = {"id": 1, "connection": "tcp:127.0.0.1:5760", "speed_mps": 22.0}
+    cfg |= {"max_bank_deg": 30.0, "altitude_m": 150.0}
+    ap = make_strategy(VehicleConfig.model_validate(cfg), v)
+    loop = asyncio.create_task(ap._steer_loop())
+    try:
+        ap.request(Guidance(course_deg=10.0))
+        await asyncio.sleep(0.05)  # sent; its ACK never comes, a resend is 30 s away
+        ap.request(Guidance(course_deg=200.0))
+        for _ in range(100):
+            if len(commands(conn)) >= 2:
+                break
+            await asyncio.sleep(0.01)
+        courses = [round(c.param2) for c in commands(conn)]
+        assert courses == [10, 200]  # the newer course went out without waiting 30 s
+        assert ap.last_guidance == Guidance(course_deg=200.0)
+    finally:
+        loop.cancel()
+        await asyncio.gather(loop, return_exceptions=True)
