@@ -28,6 +28,20 @@ from planner.world import Target, Vehicle, World
 
 
 @dataclass(frozen=True)
+class Freshness:
+    """Coverage and worst idle time so far, for the live status line (DESIGN §5 keys)."""
+
+    visited: int
+    """Targets visited at least once."""
+    appeared: int
+    """Targets that have appeared."""
+    worst_idle_s: float
+    """Largest idle time of any target so far (its current one included), seconds."""
+    worst_target: int | None
+    """The target with that idle time (None: no target has appeared)."""
+
+
+@dataclass(frozen=True)
 class VehicleSample:
     """One vehicle as the GCS last heard it, in the mission frame."""
 
@@ -132,6 +146,11 @@ class MissionState:
         self._inside: set[tuple[int, int]] = set()
         """(vehicle id, target id) pairs inside a target disk at the last observation."""
         self._appeared = {t.id for t in self._targets if t.active(start_s)}
+        self._watch_from_s: float | None = None
+        """Mission time of this run's first observation: a never-visited target idles from
+        the later of it and its appearance (as the summary counts from the trace's start)."""
+        self._worst_gap: dict[int, float] = {}
+        """Target id -> the largest idle time a visit ended so far in this run, seconds."""
 
     @property
     def t_s(self) -> float:
@@ -160,6 +179,8 @@ class MissionState:
         a disk it was not inside at the previous observation).
         """
         t = self._t_s
+        if self._watch_from_s is None:
+            self._watch_from_s = t
         inside: set[tuple[int, int]] = set()
         visited: dict[int, float] = {}
         for s in samples:
@@ -172,6 +193,10 @@ class MissionState:
                     inside.add((s.id, tgt.id))
                     visited[tgt.id] = t
         started = sorted((tid, vid) for vid, tid in inside - self._inside)
+        before = {tid for _, tid in self._inside}
+        for tid in {tid for _, tid in inside} - before:
+            gap = self._idle_s(self._target(tid), t)
+            self._worst_gap[tid] = max(self._worst_gap.get(tid, 0.0), gap)
         self._inside = inside
         if visited:
             self._targets = tuple(
@@ -202,6 +227,34 @@ class MissionState:
             targets=self._targets,
             zones=self.scenario.forbidden,
         )
+
+    def _target(self, tid: int) -> Target:
+        return next(t for t in self._targets if t.id == tid)
+
+    def _idle_s(self, target: Target, t_s: float) -> float:
+        """t_s minus the later of its appearance and last visit (or this run's first look)."""
+        if target.last_visit_s is None:
+            since = max(target.appears_s, t_s if self._watch_from_s is None else self._watch_from_s)
+        else:
+            since = max(target.last_visit_s, target.appears_s)
+        return max(0.0, t_s - since)
+
+    def freshness(self) -> Freshness:
+        """Coverage and worst idle so far, from this run's observations (`observe`)."""
+        t = self._t_s
+        now = {tid for _, tid in self._inside}
+        worst, worst_id, visited, appeared = 0.0, None, 0, 0
+        for tgt in self._targets:
+            if not tgt.active(t):
+                continue
+            appeared += 1
+            visited += tgt.last_visit_s is not None
+            idle = self._worst_gap.get(tgt.id, 0.0)
+            if tgt.id not in now:
+                idle = max(idle, self._idle_s(tgt, t))
+            if worst_id is None or idle > worst:
+                worst, worst_id = idle, tgt.id
+        return Freshness(visited, appeared, worst, worst_id)
 
     def total_information(self) -> float:
         return float(sum(t.collected_info(self._t_s) for t in self._targets))

@@ -561,9 +561,14 @@ class GcsService:
             return "-" if t is None else str(t)
 
         tgts = " ".join(f"{vid}->{tgt(f)}" for vid, f in sorted(self._follow.items()))
+        fresh = state.freshness()
+        idle = "-"
+        if fresh.worst_target is not None:
+            idle = f"{fresh.worst_idle_s:.0f} s (target {fresh.worst_target})"
         self._say(
             f"  t={now:7.1f} s  alive {n_alive}/{len(self._vehicles)}  "
-            f"information {state.total_information():6.3f}  targets {tgts}"
+            f"information {state.total_information():6.3f}  "
+            f"coverage {fresh.visited}/{fresh.appeared}  worst idle {idle}  targets {tgts}"
         )
 
     def _say(self, line: str) -> None:

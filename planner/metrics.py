@@ -18,6 +18,19 @@ Conventions:
   zone at a sample is charged the interval that ends there.
 - `min_fr_clearance_m` is min over samples and alive UAVs of (distance to a
   zone centre - its radius); None when the mission has no zones.
+
+Fairness (DESIGN §5 "Fairness keys"), on the same samples and conventions:
+- Target j appears at its `appears_s` from the registry (clamped to [first sample,
+  first sample where it is active]), else at the first sample where it is active.
+- Idle time is t minus the later of the appearance and the last visit, 0 while
+  visited. A visit that starts inside an interval counts from its end (as for the
+  information), so a gap closed by a visit at t1 is t1 - (last visit or appearance);
+  a target still unvisited at the last sample counts its open gap up to then.
+- share_j integrates CI_j / I_j = exp(-(t - t_last)/tau_j) from the appearance to
+  the last sample, per stretch between visit samples in closed form (the same
+  integral as the information's interval by interval), divided by that span.
+- With no target ever active the fairness values are None (like the clearance
+  without zones). `jain` is 0 when no target was ever visited (k = 0 of K).
 """
 
 from __future__ import annotations
@@ -32,6 +45,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.motion import advance_targets
 from planner.world import ForbiddenZone
 
 if TYPE_CHECKING:
@@ -66,6 +80,58 @@ class TargetSample:
 
 
 @dataclass(frozen=True)
+class TargetFairness:
+    """One target's share of attention over the mission (DESIGN §5 `per_target`)."""
+
+    visits: int
+    """Entries into its disk."""
+    share: float
+    """Time average of CI_j / I_j from its appearance to the end, in [0, 1]."""
+    worst_idle_s: float
+    """Its largest idle time, seconds."""
+    tau_s: float
+    """Its information time constant, seconds."""
+
+
+@dataclass(frozen=True)
+class Fairness:
+    """The DESIGN §5 fairness keys over the targets that appeared (values None: none did)."""
+
+    per_target: Mapping[int, TargetFairness]
+    coverage: float | None
+    """Targets visited at least once / targets that appeared."""
+    worst_idle_s: float | None
+    """Largest idle time of any target at any time, seconds."""
+    worst_idle_tau: float | None
+    """The worst target's worst idle time / its tau (of ties, the largest ratio)."""
+    jain: float | None
+    """Jain's index of the shares: (sum s)^2 / (K sum s^2); 0 when every share is 0."""
+    min_share: float | None
+
+
+def fairness_of(per_target: Mapping[int, TargetFairness], visited: Iterable[int]) -> Fairness:
+    """Aggregate per-target figures into the summary's fairness keys."""
+    if not per_target:
+        return Fairness({}, None, None, None, None, None)
+    seen = set(visited)
+    shares = [f.share for f in per_target.values()]
+    worst = max(f.worst_idle_s for f in per_target.values())
+    worst_tau = max(
+        f.worst_idle_s / f.tau_s for f in per_target.values() if f.worst_idle_s == worst
+    )
+    squares = sum(v * v for v in shares)
+    k = len(per_target)
+    return Fairness(
+        per_target=per_target,
+        coverage=sum(1 for tid in per_target if tid in seen) / k,
+        worst_idle_s=worst,
+        worst_idle_tau=worst_tau,
+        jain=sum(shares) ** 2 / (k * squares) if squares > 0.0 else 0.0,
+        min_share=min(shares),
+    )
+
+
+@dataclass(frozen=True)
 class Visit:
     """UAV `uav_id` entered target `target_id` at `t_s`."""
 
@@ -81,8 +147,13 @@ class MissionMetrics:
         self,
         zones: Sequence[ForbiddenZone],
         target_params: Mapping[int, tuple[float, float]] | None = None,
+        appears_s: Mapping[int, float] | None = None,
     ) -> None:
-        """`target_params` maps target id -> (I_j, tau_j s); unknown ids use the samples' own."""
+        """`target_params` maps target id -> (I_j, tau_j s); unknown ids use the samples' own.
+
+        `appears_s` maps target id -> its appearance time (the scenario's `appears_s`);
+        targets without one appear at the first sample that has them active.
+        """
         self._zones = np.array([(z.x_m, z.y_m, z.radius_m) for z in zones], dtype=np.float64)
         self._zones = self._zones.reshape(-1, 3)
         self._params = dict(target_params or {})
@@ -114,10 +185,21 @@ class MissionMetrics:
         self._slack_m = -math.inf
         """How far every UAV-target distance is from its disk's edge at the last exact test,
         less the motion bounds given since (`update_arrays(max_move_m=...)`)."""
+        self._appears_s = dict(appears_s or {})
+        self._appeared: dict[int, float] = {}
+        """Target id -> its appearance time, for the targets active at some sample."""
+        self._worst_gap: dict[int, float] = {}
+        """Target id -> its largest idle time closed by a visit so far."""
+        self._share_s: dict[int, float] = {}
+        """Target id -> integral of CI_j / I_j up to its last visit, seconds."""
 
     @classmethod
     def for_scenario(cls, scenario: Scenario) -> MissionMetrics:
-        return cls(scenario.forbidden, {t.id: (t.info, t.tau_s) for t in scenario.targets})
+        return cls(
+            scenario.forbidden,
+            {t.id: (t.info, t.tau_s) for t in scenario.targets},
+            {t.id: t.appears_s for t in scenario.targets},
+        )
 
     def _param(self, t: TargetSample) -> tuple[float, float]:
         info, tau = self._params.get(t.id, (DEFAULT_INFO, DEFAULT_TAU_S))
@@ -302,8 +384,12 @@ class MissionMetrics:
             and uav_ids is self._uav_ids
         )
         if not same:
+            appeared = self._appeared
             for tid, a in zip(target_ids, flags, strict=True):
                 self._active[tid] = a
+                if a and tid not in appeared:
+                    t_first = t_s if self._t_first is None else self._t_first
+                    appeared[tid] = max(t_first, min(self._appears_s.get(tid, t_s), t_s))
             self._active_flags, self._active_ids = flags, target_ids
             self._alive_flags, self._uav_ids = alive_flags, uav_ids
         all_alive = all(alive_flags)
@@ -347,11 +433,77 @@ class MissionMetrics:
                     visits.append(Visit(t_s, uav_id, target_id))
                     self._visits[target_id] = self._visits.get(target_id, 0) + 1
                     self._sequence.setdefault(uav_id, []).append(target_id)
-        for _uav_id, target_id in inside_now:
-            self._last_visit[target_id] = t_s
+        if inside_now:
+            self._mark_visited(t_s, inside_now, bool(visits))
         self._inside = inside_now
         self._last_info = self._information_at(t_s)
         return visits
+
+    def _mark_visited(self, t_s: float, inside_now: set[tuple[int, int]], entered: bool) -> None:
+        """Last-visit times of the targets visited at `t_s`; close their idle and share stretches.
+
+        `entered`: some pair entered a disk at `t_s` (else every target visited now was
+        visited at the previous sample too, and no idle gap ends). Targets are taken in
+        the order of `inside_now`, so `_last_visit` gains new ids in the same order as
+        ever (eq 7 sums in that order). The share adds the integral of exp(-(t - lv)/tau)
+        over [lv, t_s], tau (1 - e1), with e1 the exponential `_integrate` left for t_s.
+        """
+        last, fresh, share, params = self._last_visit, self._exp_fresh, self._share_s, self._params
+        if not entered:
+            # Every sample while UAVs stay inside: keep this loop lean (the simulator's hot path).
+            for _uav_id, tid in inside_now:
+                lv = last[tid]
+                if lv != t_s:  # else a second UAV in the same disk
+                    tau = params[tid][1]
+                    e1 = fresh.get(tid)
+                    if e1 is None:
+                        e1 = math.exp(-(t_s - lv) / tau)
+                    share[tid] += tau * (1.0 - e1)
+                    last[tid] = t_s
+            return
+        before = {j for _, j in self._inside}
+        for _uav_id, tid in inside_now:
+            prev = last.get(tid)
+            if prev == t_s:
+                continue
+            if tid not in before:
+                start = self._appeared.get(tid, t_s)
+                gap = t_s - (start if prev is None or prev < start else prev)
+                if gap > self._worst_gap.get(tid, 0.0):
+                    self._worst_gap[tid] = gap
+            if prev is None:
+                share[tid] = 0.0
+            else:
+                tau = params[tid][1]
+                e1 = fresh.get(tid)
+                if e1 is None:
+                    e1 = math.exp(-(t_s - prev) / tau)
+                share[tid] += tau * (1.0 - e1)
+            last[tid] = t_s
+
+    def fairness(self) -> Fairness:
+        """DESIGN §5 fairness keys over the samples so far (the latest sample is the end)."""
+        t_end = self._t_last
+        if t_end is None:
+            return fairness_of({}, ())
+        now = {j for _, j in self._inside}
+        per: dict[int, TargetFairness] = {}
+        for tid in sorted(self._appeared):
+            start = self._appeared[tid]
+            tau = self._params.get(tid, (DEFAULT_INFO, DEFAULT_TAU_S))[1]
+            lv = self._last_visit.get(tid)
+            worst = self._worst_gap.get(tid, 0.0)
+            integral = self._share_s.get(tid, 0.0)
+            if lv is not None:
+                integral += tau * -math.expm1(-(t_end - lv) / tau)
+            if tid not in now:
+                worst = max(worst, t_end - (start if lv is None or lv < start else lv))
+            span = t_end - start
+            # appeared at the last sample: its instantaneous CI_j / I_j
+            instant = 1.0 if tid in now else 0.0
+            share = min(1.0, integral / span) if span > 0.0 else instant
+            per[tid] = TargetFairness(self._visits.get(tid, 0), share, worst, tau)
+        return fairness_of(per, self._last_visit)
 
     @property
     def last_visit_s(self) -> Mapping[int, float]:
@@ -413,7 +565,31 @@ class MissionMetrics:
             "visit_sequence": {str(k): list(v) for k, v in sorted(self._sequence.items())},
             "plan_time_ms": plan,
             "replans": int(replans),
+            **fairness_keys(self.fairness()),
         }
+
+
+def _r6(v: float | None) -> float | None:
+    return None if v is None else round(v, 6)
+
+
+def fairness_keys(f: Fairness) -> dict[str, Any]:
+    """The summary JSON's fairness keys (DESIGN §5), rounded like the other figures."""
+    return {
+        "coverage": _r6(f.coverage),
+        "worst_idle_s": _r6(f.worst_idle_s),
+        "worst_idle_tau": _r6(f.worst_idle_tau),
+        "jain": _r6(f.jain),
+        "min_share": _r6(f.min_share),
+        "per_target": {
+            str(tid): {
+                "visits": t.visits,
+                "share": round(t.share, 6),
+                "worst_idle_s": round(t.worst_idle_s, 6),
+            }
+            for tid, t in sorted(f.per_target.items())
+        },
+    }
 
 
 def samples_from_row(row: Mapping[str, Any]) -> tuple[float, list[UavSample], list[TargetSample]]:
@@ -449,16 +625,21 @@ def summary_from_trace(
     """Recompute the summary JSON from a DESIGN §5 trace (plan timings are not in a trace).
 
     Rows whose `targets` list is empty (the mock's ground truth) take the
-    scenario's stationary targets, active from their appearance time.
+    scenario's targets, active from their appearance time and moved between rows
+    by the scenario's motion model (`planner.motion`, as the GCS moves them).
     """
     metrics = MissionMetrics.for_scenario(scenario)
-    fallback = [t for t in scenario.targets if t.speed_mps == 0.0]
+    fallback = scenario.initial_world().targets
+    t_moved = 0.0
     objective = objective or str(scenario.planner.get("objective", ""))
     for row in read_trace(trace_path):
         t_s, uavs, targets = samples_from_row(row)
         if not row.get("targets"):
+            if t_s > t_moved:
+                fallback = advance_targets(fallback, scenario.region, t_s - t_moved, t_s=t_moved)
+                t_moved = t_s
             targets = [
-                TargetSample(t.id, t.x_m, t.y_m, t.radius_m, t_s >= t.appears_s) for t in fallback
+                TargetSample(t.id, t.x_m, t.y_m, t.radius_m, t.active(t_s)) for t in fallback
             ]
         metrics.update(t_s, uavs, targets)
     return metrics.summary(scenario.name, objective)

@@ -18,6 +18,7 @@ one target when that pays more, and these checks need UAVs that cycle through ta
 from __future__ import annotations
 
 import json
+import re
 import signal
 import socket
 import sqlite3
@@ -33,7 +34,14 @@ import pytest
 import yaml
 
 from link.missionlog import DB_NAME, read_events, read_missions, read_targets, read_visits
-from planner.metrics import MissionMetrics, TargetSample, UavSample, Visit, read_trace
+from planner.metrics import (
+    MissionMetrics,
+    TargetSample,
+    UavSample,
+    Visit,
+    read_trace,
+    summary_from_trace,
+)
 from planner.motion import advance_targets
 from planner.scenario import Scenario, load_scenario
 from sitl_mock.ports import free_base_port
@@ -50,7 +58,7 @@ CYCLE = {"objective": "gain"}
 SUMMARY_KEYS = {
     "scenario", "duration_s", "objective", "mean_information", "final_information",
     "fr_violation_s", "min_fr_clearance_m", "visits", "visit_sequence", "plan_time_ms",
-    "replans",
+    "replans", "coverage", "worst_idle_s", "worst_idle_tau", "jain", "min_share", "per_target",
 }  # fmt: skip
 
 
@@ -275,6 +283,13 @@ def test_gcs_exits_zero_and_writes_the_summary_and_record(mission_a: Mission) ->
     assert summary["replans"] >= 0.7 * (END_A_S - t_start)
     assert (mission_a.log_dir / "paths.png").stat().st_size > 10_000
     assert "alive 3/3" in mission_a.gcs_out  # progress lines
+    assert re.search(r"coverage [0-4]/4  worst idle \d+ s \(target [1-4]\)", mission_a.gcs_out)
+    # the summary's fairness keys are the GCS trace's, recomputed independently
+    again = summary_from_trace(mission_a.log_dir / "trace.jsonl", mission_a.scenario, "gain")
+    fairness = ("coverage", "worst_idle_s", "worst_idle_tau", "jain", "min_share", "per_target")
+    assert {k: summary[k] for k in fairness} == {k: again[k] for k in fairness}
+    assert set(summary["per_target"]) == {str(t.id) for t in mission_a.scenario.targets}
+    assert summary["coverage"] == len(summary["visits"]) / 4 and 0.0 < summary["jain"] <= 1.0
 
 
 def test_three_vehicles_fly_600_s_without_entering_a_zone(mission_a: Mission) -> None:

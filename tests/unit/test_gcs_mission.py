@@ -121,3 +121,39 @@ def test_trace_survives_a_kill_mid_line_and_stays_in_time_order(tmp_path: Path) 
     rows = [json.loads(line) for line in path.read_text().splitlines()]
     assert [r["t"] for r in rows] == [1.0, 3.0]
     assert rows[1]["uavs"][0]["target"] == 2
+
+
+def test_freshness_reports_coverage_and_the_worst_idle_so_far() -> None:
+    still = SCENARIO.replace("speed_mps: 10, heading_deg: 90", "speed_mps: 0")
+    st = MissionState(parse_scenario(still), {1: 150.0}, {1: 30.0})
+    assert st.freshness().appeared == 2  # target 2 pops up at 10 s
+    on_1 = VehicleSample(1, 500.0, 500.0, 0.0, 25.0, 0.0)
+    st.observe([VehicleSample(1, 100.0, 100.0, 0.0, 25.0, 0.0)])  # watching from t = 0
+    st.advance_to(25.0)
+    st.observe([on_1])  # target 1 first visited after 25 s
+    st.advance_to(30.0)
+    st.observe([on_1])
+    f = st.freshness()
+    assert (f.visited, f.appeared) == (1, 3)
+    assert (f.worst_idle_s, f.worst_target) == (30.0, 3)  # 3 idles from 0, 2 from 10
+    st.advance_to(50.0)
+    st.observe([VehicleSample(1, 100.0, 100.0, 0.0, 25.0, 50.0)])  # target 1 left after 30 s
+    st.advance_to(60.0)
+    st.observe([on_1])  # back: a 30 s gap closed
+    f = st.freshness()
+    assert (f.visited, f.appeared, f.worst_idle_s, f.worst_target) == (1, 3, 60.0, 3)
+    st.advance_to(70.0)
+    st.observe([VehicleSample(1, 900.0, 500.0, 0.0, 25.0, 70.0)])
+    f = st.freshness()
+    # target 3's first visit closed a 70 s gap; target 2 has idled 60 s since it appeared
+    assert (f.visited, f.worst_idle_s, f.worst_target) == (2, 70.0, 3)
+
+
+def test_freshness_of_a_resumed_mission_counts_from_the_carried_last_visits() -> None:
+    st = _state(start_s=200.0, targets={1: TargetRecord(1, 500.0, 500.0, 0.0, 150.0)})
+    st.observe([])  # this run's first look, at 200 s
+    st.advance_to(210.0)
+    f = st.freshness()
+    assert (f.visited, f.appeared) == (1, 3)
+    # target 1 last seen at 150 s; the others only since this run began watching (200 s)
+    assert (f.worst_idle_s, f.worst_target) == (60.0, 1)

@@ -92,8 +92,10 @@ def test_summary_shape_and_plan_times() -> None:
     assert set(s) == {
         "scenario", "duration_s", "objective", "mean_information", "final_information",
         "fr_violation_s", "min_fr_clearance_m", "visits", "visit_sequence", "plan_time_ms",
-        "replans",
+        "replans", "coverage", "worst_idle_s", "worst_idle_tau", "jain", "min_share",
+        "per_target",
     }  # fmt: skip
+    assert s["per_target"] == {"2": {"visits": 0, "share": 0.0, "worst_idle_s": 2.0}}
     assert s["plan_time_ms"]["median"] == 2.5 and s["plan_time_ms"]["max"] == 10.0
     assert s["duration_s"] == 2.0 and s["replans"] == 4
     json.dumps(s, allow_nan=False)
