@@ -5,7 +5,7 @@ Pydantic validates the file at the boundary; every problem becomes one
 (``x``), e.g. ``configs/x.yaml: uavs[1] (id 2), x: starts inside forbidden zone 3``.
 Beyond the field-level checks the loader enforces the cross-entry rules:
 unique ids per kind, UAVs and targets inside the region, and neither starting
-inside a forbidden zone, lost UAVs that exist.
+inside a forbidden zone, lost UAVs that exist, a known `planner.objective`.
 
 Headings are compass degrees in the file and become radians (CCW from east)
 only in `initial_world`.
@@ -25,6 +25,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from planner.errors import ScenarioError
 from planner.geodesy import Origin
+from planner.reward import OBJECTIVES
 from planner.units import compass_deg_to_theta
 from planner.world import ForbiddenZone, Region, Target, Vehicle, World
 
@@ -293,6 +294,16 @@ def _cross_checks(path: str, m: _ScenarioModel) -> None:
             raise ScenarioError(
                 path, f"events[{index}]", "lose_uav", f"no UAV with id {ev.lose_uav}"
             )
+    objective = m.planner.get("objective")
+    if objective is not None and objective not in OBJECTIVES:
+        # Checked here too (PlannerConfig checks it again) so that every program reading the
+        # file, uavplan-gcs before it connects to any vehicle, rejects it at once.
+        raise ScenarioError(
+            path,
+            "planner",
+            "objective",
+            f"unknown {objective!r}: use one of {', '.join(OBJECTIVES)}",
+        )
 
 
 def parse_scenario(text: str, path: str = "<string>") -> Scenario:

@@ -60,6 +60,28 @@ def test_bad_scenario_behind_the_fleet_is_bad_input(
     assert rc == 2 and len(err) == 1 and "s.yaml" in err[0]
 
 
+def test_unknown_objective_in_the_mission_is_bad_input_before_connecting(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], scenarios_dir: Path
+) -> None:
+    from planner.reward import OBJECTIVES
+
+    scenario = tmp_path / "s.yaml"
+    text = (scenarios_dir / "scenario-1.yaml").read_text()
+    scenario.write_text(text + "\nplanner: {objective: fastest}\n")
+    fleet = tmp_path / "fleet.yaml"
+    # nothing listens on port 9: were the file accepted, start-up would fail on the link
+    fleet.write_text(
+        "mission: s.yaml\nvehicles:\n"
+        '  - {id: 1, connection: "tcp:127.0.0.1:9", speed_mps: 25, max_bank_deg: 30,'
+        " altitude_m: 100}\n"
+    )
+    rc, err = _run(["--fleet", str(fleet), "--log-dir", str(tmp_path / "log")], capsys)
+    assert rc == 2 and len(err) == 1
+    assert "planner, objective: unknown 'fastest'" in err[0]
+    assert all(name in err[0] for name in OBJECTIVES)
+    assert not (tmp_path / "log").exists()
+
+
 def test_non_positive_duration_is_bad_input(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], repo_root: Path
 ) -> None:

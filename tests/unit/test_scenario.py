@@ -160,3 +160,11 @@ def test_scenario_is_frozen(tmp_path: Path) -> None:
     with pytest.raises(TypeError):
         s.planner["objective"] = "paper"  # type: ignore[index]
     assert s.planner["objective"] == "gain"
+
+
+def test_unknown_objective_names_the_valid_ones(tmp_path: Path) -> None:
+    from planner.reward import OBJECTIVES
+
+    e = error_of(tmp_path, BASE + "planner: {objective: fastest}\n")
+    assert (e.entry, e.field) == ("planner", "objective")
+    assert "'fastest'" in e.reason and all(name in e.reason for name in OBJECTIVES)

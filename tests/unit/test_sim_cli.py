@@ -12,6 +12,7 @@ import pytest
 
 from planner import cli, sim
 from planner.metrics import summary_from_trace
+from planner.reward import OBJECTIVES
 from planner.scenario import parse_scenario
 from planner.world import World
 
@@ -175,6 +176,7 @@ def test_cli_bad_scenario_names_entry_and_field(
 def test_cli_bad_option_exits_2_with_one_line(capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = run_main(["x.yaml", "--objective", "nope"], capsys)
     assert code == 2 and err.count("\n") == 1 and "--objective" in err
+    assert all(name in err for name in OBJECTIVES)  # the valid ones are listed
     code, _, err = run_main(["x.yaml", "--duration", "-5"], capsys)
     assert code == 2 and "--duration" in err
     code, _, err = run_main(["x.yaml", "--vehicle-model", "px4"], capsys)
@@ -215,8 +217,12 @@ def test_cli_runs_writes_json_trace_and_figures(
     rows = trace.read_text().splitlines()
     assert len(rows) == 251 and max(json.loads(r)["t"] for r in rows) == 25.0
     again = summary_from_trace(trace, parse_scenario(SCEN), "greedy")
-    for key in ("mean_information", "final_information", "visits", "visit_sequence"):
-        assert again[key] == summary[key]
+    fairness = ["coverage", "worst_idle_s", "worst_idle_tau", "jain", "min_share", "per_target"]
+    for key in ["mean_information", "final_information", "visits", "visit_sequence", *fairness]:
+        assert again[key] == summary[key], key
+    # every target that appeared in the 25 s (the pop-up at 10.55 s too) has its entry
+    assert set(summary["per_target"]) == {"1", "2", "3"}
+    assert summary["per_target"]["2"]["worst_idle_s"] <= 25.0 - 10.55
     # Deterministic: the same run again gives the same summary (timings aside).
     code, _, _ = run_main(
         [str(scen), "--json", str(tmp_path / "b.json"), "--objective", "greedy"], capsys
@@ -242,6 +248,20 @@ def test_cli_unknown_planner_key_exits_2(
     scen.write_text(SCEN + "planner: {objektive: gain}\n")
     code, _, err = run_main([str(scen), "--duration", "2"], capsys)
     assert code == 2 and err.count("\n") == 1 and f"{scen}: planner" in err and "objektive" in err
+
+
+def test_cli_unknown_objective_in_the_file_exits_2_listing_the_valid_ones(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scen = tmp_path / "s.yaml"
+    scen.write_text(SCEN + "planner: {objective: fastest}\n")
+    code, _, err = run_main([str(scen), "--duration", "2"], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert f"{scen}: planner, objective: unknown 'fastest'" in err
+    assert all(name in err for name in OBJECTIVES)
+    # --objective overrides the file's, but the file itself must be right
+    code, _, err = run_main([str(scen), "--duration", "2", "--objective", "gain"], capsys)
+    assert code == 2 and "fastest" in err
 
 
 def test_arduplane_runs_plan_with_the_radius_the_model_really_turns_at() -> None:
