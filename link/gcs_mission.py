@@ -117,6 +117,18 @@ class MissionClock:
         self._now_s = max(self._now_s, t)
         return t
 
+    def earlier_time(self, vehicle_id: int, boot_s: float) -> float | None:
+        """Mission time of a reading older than the vehicle's latest, changing nothing.
+
+        None for a vehicle not anchored yet, and for a reading from before its reboot
+        (that would map beyond the mission time reached).
+        """
+        off = self._offset.get(vehicle_id)
+        if off is None:
+            return None
+        t = boot_s - off
+        return t if t <= self._now_s + 1e-6 else None
+
     def records(self) -> dict[int, ClockRecord]:
         return {
             vid: ClockRecord(off, self._last_boot.get(vid, 0.0))
@@ -173,36 +185,67 @@ class MissionState:
         return popped
 
     def observe(self, samples: Iterable[VehicleSample]) -> list[tuple[int, int]]:
-        """Update last-visit times from vehicle positions at the current time.
+        """`observe_tracks` with one position per vehicle, at the current time.
 
-        Returns the (target id, vehicle id) visits that start now (a vehicle entered
-        a disk it was not inside at the previous observation).
+        Returns the (target id, vehicle id) visits that start now; vehicles absent from
+        `samples` or not alive leave every disk.
         """
-        t = self._t_s
-        if self._watch_from_s is None:
-            self._watch_from_s = t
-        inside: set[tuple[int, int]] = set()
-        visited: dict[int, float] = {}
-        for s in samples:
-            if not s.alive:
-                continue
-            for tgt in self._targets:
-                if not tgt.active(t):
+        given = list(samples)
+        tracks = {s.id: [(self._t_s, s.x_m, s.y_m)] for s in given}
+        return [
+            (tid, vid)
+            for _, tid, vid in self.observe_tracks(tracks, {s.id: s.alive for s in given})
+        ]
+
+    def observe_tracks(
+        self,
+        tracks: Mapping[int, Sequence[tuple[float, float, float]]],
+        alive: Mapping[int, bool],
+    ) -> list[tuple[float, int, int]]:
+        """Visits and last-visit times from every position report since the last call.
+
+        `tracks` maps vehicle id -> its (mission t_s, x_m, y_m) reports, each tested at
+        its own time against the targets moved on to that time (reports older than the
+        state's time see them where they are now). Testing every report, not only the
+        latest when the GCS gets round to it, makes the record independent of how late a
+        loaded host or a long planning cycle leaves the loop. Vehicles not in `alive` (or
+        not alive) visit nothing and leave every disk. Returns (t_s, target id, vehicle
+        id) of the visits that start, in time order.
+        """
+        reports = sorted(
+            (t, vid, x, y)
+            for vid, pts in tracks.items()
+            if alive.get(vid, False)
+            for t, x, y in pts
+        )
+        inside = {(v, j) for v, j in self._inside if alive.get(v, False)}
+        if reports and self._watch_from_s is None:
+            self._watch_from_s = min(reports[0][0], self._t_s)
+        last = {tg.id: tg.last_visit_s for tg in self._targets}
+        work, t_work = self._targets, self._t_s
+        started: list[tuple[float, int, int]] = []
+        for t, vid, x, y in reports:
+            if t > t_work:
+                work = advance_targets(work, self.scenario.region, t - t_work, t_s=t_work)
+                t_work = t
+            for tgt in work:
+                key = (vid, tgt.id)
+                if not (tgt.active(t) and math.hypot(x - tgt.x_m, y - tgt.y_m) <= tgt.radius_m):
+                    inside.discard(key)
                     continue
-                if math.hypot(s.x_m - tgt.x_m, s.y_m - tgt.y_m) <= tgt.radius_m:
-                    inside.add((s.id, tgt.id))
-                    visited[tgt.id] = t
-        started = sorted((tid, vid) for vid, tid in inside - self._inside)
-        before = {tid for _, tid in self._inside}
-        for tid in {tid for _, tid in inside} - before:
-            gap = self._idle_s(self._target(tid), t)
-            self._worst_gap[tid] = max(self._worst_gap.get(tid, 0.0), gap)
+                if key not in inside:
+                    if all(j != tgt.id for _, j in inside):  # nobody was on it: a gap ends
+                        gap = t - self._idle_since(tgt, last[tgt.id])
+                        self._worst_gap[tgt.id] = max(self._worst_gap.get(tgt.id, 0.0), gap)
+                    inside.add(key)
+                    started.append((t, tgt.id, vid))
+                prev = last[tgt.id]
+                last[tgt.id] = t if prev is None else max(prev, t)
         self._inside = inside
-        if visited:
-            self._targets = tuple(
-                replace(tg, last_visit_s=visited[tg.id]) if tg.id in visited else tg
-                for tg in self._targets
-            )
+        self._targets = tuple(
+            tg if last[tg.id] == tg.last_visit_s else replace(tg, last_visit_s=last[tg.id])
+            for tg in self._targets
+        )
         return started
 
     def world(self, samples: Sequence[VehicleSample]) -> World:
@@ -228,16 +271,13 @@ class MissionState:
             zones=self.scenario.forbidden,
         )
 
-    def _target(self, tid: int) -> Target:
-        return next(t for t in self._targets if t.id == tid)
-
-    def _idle_s(self, target: Target, t_s: float) -> float:
-        """t_s minus the later of its appearance and last visit (or this run's first look)."""
-        if target.last_visit_s is None:
-            since = max(target.appears_s, t_s if self._watch_from_s is None else self._watch_from_s)
-        else:
-            since = max(target.last_visit_s, target.appears_s)
-        return max(0.0, t_s - since)
+    def _idle_since(self, target: Target, last_visit_s: float | None) -> float:
+        """When the target's idle time started: the later of its appearance and last visit
+        (for a target never visited: of its appearance and this run's first look)."""
+        if last_visit_s is None:
+            watch = self._t_s if self._watch_from_s is None else self._watch_from_s
+            return max(target.appears_s, watch)
+        return max(last_visit_s, target.appears_s)
 
     def freshness(self) -> Freshness:
         """Coverage and worst idle so far, from this run's observations (`observe`)."""
@@ -251,7 +291,7 @@ class MissionState:
             visited += tgt.last_visit_s is not None
             idle = self._worst_gap.get(tgt.id, 0.0)
             if tgt.id not in now:
-                idle = max(idle, self._idle_s(tgt, t))
+                idle = max(idle, t - self._idle_since(tgt, tgt.last_visit_s))
             if worst_id is None or idle > worst:
                 worst, worst_id = idle, tgt.id
         return Freshness(visited, appeared, worst, worst_id)

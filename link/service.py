@@ -368,6 +368,7 @@ class GcsService:
         every = self.options.progress_every_s
         next_progress = math.floor(clock.now_s / every + 1) * every
         alive = dict.fromkeys(self._vehicles, True)
+        self._positions(clock)  # reports from start-up are not the mission's
         last_now, frozen_since = clock.now_s, time.monotonic()
         # Host seconds without any vehicle clock advancing after which the mission ends.
         silent_limit_s = max(10.0, 3.0 * self.fleet.gcs.heartbeat_timeout_s)
@@ -407,14 +408,16 @@ class GcsService:
                 record.add_event(now, "error", detail="every vehicle silent; ending the mission")
                 self._say(f"uavplan-gcs: every vehicle silent for {silent_limit_s:g} s; ending")
                 return "stopped"
+            # Every position report since the last pass, at its own time (before the targets
+            # move on to now): a pass that comes late loses no visit and dates it right.
+            for t_visit, tid, vid in state.observe_tracks(self._positions(clock), alive):
+                record.add_visit(t_visit, tid, vid)
+                replan_reason = replan_reason or f"visit {tid}"
             for tid in state.advance_to(now):
                 record.add_event(now, "popup", target_id=tid, detail=f"target {tid} appeared")
                 self._say(f"  t={now:7.1f} s  target {tid} popped up")
                 replan_reason = replan_reason or f"pop-up target {tid}"
             samples = self._samples(now, alive)
-            for tid, vid in state.observe(samples.values()):
-                record.add_visit(now, tid, vid)
-                replan_reason = replan_reason or f"visit {tid}"
             if now >= next_plan or replan_reason:
                 self._plan(now, planner, state, samples)
                 next_plan = (math.floor(now / step + 1e-9) + 1) * step
@@ -436,6 +439,18 @@ class GcsService:
             if c.mav_system_id == system_id:
                 return vid
         return None
+
+    def _positions(self, clock: MissionClock) -> dict[int, list[tuple[float, float, float]]]:
+        """Each vehicle's position reports since the last call, as (mission t_s, x_m, y_m)."""
+        out: dict[int, list[tuple[float, float, float]]] = {}
+        for vid, v in self._vehicles.items():
+            track = []
+            for boot_s, x, y in v.take_positions():
+                t = clock.earlier_time(vid, boot_s)
+                if t is not None:
+                    track.append((t, x, y))
+            out[vid] = track
+        return out
 
     def _samples(self, now: float, alive: dict[int, bool]) -> dict[int, VehicleSample]:
         """Every vehicle's telemetry, dead-reckoned from its own clock's time to now."""

@@ -55,6 +55,8 @@ log = logging.getLogger(__name__)
 
 Clock = Callable[[], float]
 Listener = Callable[[Any], None]
+POSITIONS_KEPT = 4096
+"""Position reports a Vehicle keeps for `take_positions` (800 s of vehicle time at 5 Hz)."""
 
 
 class EventKind(StrEnum):
@@ -238,6 +240,7 @@ class Vehicle:
         self._dirty = False
         self._state = VehicleState(system_id)
         self.home_alt_amsl_m: float | None = None
+        self._positions: deque[tuple[float, float, float]] = deque(maxlen=POSITIONS_KEPT)
         self.events: list[VehicleEvent] = []
         """Every event this vehicle produced, in order (also sent to `on_event`)."""
         self.handler_errors = 0
@@ -270,6 +273,18 @@ class Vehicle:
     def state(self) -> VehicleState:
         """The latest telemetry snapshot."""
         return self._state
+
+    def take_positions(self) -> list[tuple[float, float, float]]:
+        """(boot_s, x_m, y_m) of every position report since the last call, oldest first.
+
+        `state` holds only the latest report; a consumer that wakes up late (a loaded
+        host, a long planning cycle) still sees every position the vehicle reported,
+        each with the vehicle's own time (GLOBAL_POSITION_INT.time_boot_ms). At most
+        POSITIONS_KEPT are kept between calls (the oldest go first).
+        """
+        out = list(self._positions)
+        self._positions.clear()
+        return out
 
     @property
     def alive(self) -> bool:
@@ -466,6 +481,7 @@ class Vehicle:
     def _on_global_position(self, msg: Any) -> None:
         lat, lon = msg.lat / 1e7, msg.lon / 1e7
         x, y = self.frame.to_local(lat, lon)
+        self._positions.append((msg.time_boot_ms / 1000.0, x, y))
         vn, ve = msg.vx / 100.0, msg.vy / 100.0
         speed = math.hypot(vn, ve)
         if speed > 0.5:

@@ -6,6 +6,8 @@ import json
 import math
 from pathlib import Path
 
+import pytest
+
 from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSample
 from link.missionlog import ClockRecord, TargetRecord
 from planner.scenario import parse_scenario
@@ -157,3 +159,40 @@ def test_freshness_of_a_resumed_mission_counts_from_the_carried_last_visits() ->
     assert (f.visited, f.appeared) == (1, 3)
     # target 1 last seen at 150 s; the others only since this run began watching (200 s)
     assert (f.worst_idle_s, f.worst_target) == (60.0, 1)
+
+
+def test_a_visit_between_two_passes_is_recorded_at_its_own_time() -> None:
+    """The GCS looks late (a long planning cycle): the reports it missed still count."""
+    st = _state()
+    st.advance_to(10.0)
+    # vehicle 1 crosses target 1 (500, 500, r 50) between two passes 10 s apart
+    track = [(10.0 + 0.2 * k, 400.0 + 5.0 * k, 500.0) for k in range(50)]  # x 400 .. 645
+    started = st.observe_tracks({1: track}, {1: True, 2: True})
+    assert started == [(12.0, 1, 1)]  # x = 450 m
+    assert {t.id: t.last_visit_s for t in st.targets}[1] == pytest.approx(16.0)  # x = 550 m
+    st.advance_to(20.0)
+    # a later pass with no new report changes nothing; a lost vehicle's reports count not
+    assert st.observe_tracks({1: []}, {1: True}) == []
+    assert st.observe_tracks({2: [(20.0, 500.0, 500.0)]}, {1: True, 2: False}) == []
+    assert st.freshness().visited == 1
+
+
+def test_reports_see_a_moving_target_where_it_was_at_their_time() -> None:
+    st = _state()
+    st.advance_to(0.0)
+    # target 3 starts at (900, 500) and moves east at 10 m/s, folding back at x = 1000 at
+    # 10 s; a vehicle parked at (865, 500) is inside its disk (r 50) at 0-1 s and from 19 s
+    parked = [(float(t), 865.0, 500.0) for t in range(0, 21)]
+    started = st.observe_tracks({1: parked}, {1: True})
+    assert [(t, tid) for t, tid, _ in started] == [(0.0, 3), (19.0, 3)]
+    # and a report older than the state's time sees the targets where they are now
+    st.advance_to(30.0)
+    assert st.observe_tracks({2: [(25.0, 100.0, 100.0)]}, {2: True}) == []
+
+
+def test_clock_maps_earlier_readings_without_moving() -> None:
+    clock = MissionClock(anchor_at_zero=False, start_s=40.0)
+    assert clock.earlier_time(1, 500.0) is None  # not anchored yet
+    clock.mission_time(1, 510.0)
+    assert clock.earlier_time(1, 505.5) == 35.5 and clock.now_s == 40.0
+    assert clock.earlier_time(1, 530.0) is None  # beyond the time reached: before a reboot

@@ -123,6 +123,19 @@ def test_telemetry_becomes_local_state_with_course_from_velocity() -> None:
     assert (st.mode, st.armed, st.time_boot_ms) == (12, True, 4242)
 
 
+def test_every_position_report_is_kept_until_taken_with_its_vehicle_time() -> None:
+    s = Sim()
+    s.heartbeat()
+    for k in range(5):
+        s.boot_ms = 1000 + 200 * k
+        s.position(100.0 * k, 50.0, 100.0, vn=0.0, ve=20.0)
+    got = s.v.take_positions()
+    assert [t for t, _, _ in got] == [1.0, 1.2, 1.4, 1.6, 1.8]
+    assert [x for _, x, _ in got] == pytest.approx([0.0, 100.0, 200.0, 300.0, 400.0], abs=0.05)
+    assert s.v.state.x_m == pytest.approx(400.0, abs=0.05)  # the state has only the latest
+    assert s.v.take_positions() == []
+
+
 @pytest.mark.parametrize("rate", [1.0, 10.0, 50.0])
 def test_silence_is_judged_on_the_vehicle_clock_at_any_speedup(rate: float) -> None:
     s = Sim(rate)
