@@ -393,8 +393,10 @@ def test_vehicle_rejoins_the_plan_after_a_link_outage(mission_b: Mission) -> Non
 
 # ---- mission C: SIGKILL and restart ----------------------------------------------------
 
-RUN_ON_AFTER_RESTART_S = 250.0
-"""Mission-s the restarted GCS flies (its --duration is set from where the first stopped)."""
+RUN_ON_AFTER_RESTART_S = 400.0
+"""Mission-s after the kill at which the restarted GCS ends (its --duration). The restart
+itself costs mission time, the new GCS's start-up at 30x (up to 290 s seen at load average
+20; with 250 the resumed run once began after its own end), so this leaves it time to fly."""
 
 
 def _ready_to_kill(db: Path) -> bool:
@@ -421,7 +423,9 @@ def mission_c(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, An
         # UAV 2 is steered by look-ahead points (MAV_CMD_DO_REPOSITION), UAV 1 by course
         fleet = write_fleet(tmp / "fleet.yaml", sc_path, base, 2, reposition=[2])
         first = runner.gcs(fleet, 3000.0, log_dir)
-        deadline = time.monotonic() + 60.0
+        # Guards against a hang only: under load (average 25 on 2 cores) the first planning
+        # cycle, which loads the compiled kernels, alone took over 40 s of wall time.
+        deadline = time.monotonic() + 240.0
         while not _ready_to_kill(log_dir / DB_NAME):
             assert first.poll() is None, runner.wait_gcs(first, 5.0)
             assert time.monotonic() < deadline, "first GCS did not reach t=200 s and a visit"
@@ -436,11 +440,12 @@ def mission_c(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, An
         # the user may give the resumed mission a new end; here: a fixed time after the kill
         end_s = killed["mission"].elapsed_s + RUN_ON_AFTER_RESTART_S
         second = runner.gcs(fleet, end_s, log_dir)
-        out = runner.wait_gcs(second, 90.0)
+        out = runner.wait_gcs(second, 240.0)
     finally:
         runner.close()
     yield {
         "killed": killed,
+        "end_s": end_s,
         "rc": second.returncode,
         "out": out,
         "db": log_dir / DB_NAME,
@@ -482,7 +487,10 @@ def test_restart_loses_no_visit(mission_c: dict[str, Any]) -> None:
     t_start = next(e.t_s for e in events if e.kind == "start")
     t_resume = next(e.t_s for e in events if e.kind == "resume")
     t_kill = killed["mission"].elapsed_s
-    t_end = read_missions(mission_c["db"])[0].elapsed_s
+    # The GCS watches until the end it was given; the record's elapsed time goes on through
+    # the hand-over after it (LOITER/RTL commands), when no visit is watched for any more
+    # (seen under load: end 788 s, elapsed 889 s, a true visit at 811 s).
+    t_end = min(mission_c["end_s"], read_missions(mission_c["db"])[0].elapsed_s)
     up = [(t_start + 5.0, t_kill - 5.0), (t_resume + 5.0, t_end - 5.0)]
     truth = ground_truth(mission_c["mission"])
     recorded = [(v.t_s, v.target_id) for v in after]
