@@ -106,7 +106,8 @@ def _human_summary(s: dict[str, Any]) -> str:
     return (
         f"{s['scenario']} [{s['objective']}]: mean_information {s['mean_information']:.3f}, "
         f"final {s['final_information']:.3f}, fr_violation_s {s['fr_violation_s']:.1f}, "
-        f"min_fr_clearance_m {s['min_fr_clearance_m']}, replans {s['replans']}, "
+        f"min_fr_clearance_m {s['min_fr_clearance_m']}, coverage {s['coverage']}, "
+        f"worst_idle_s {s['worst_idle_s']}, jain {s['jain']}, replans {s['replans']}, "
         f"plan_time_ms median {plan['median']} p95 {plan['p95']} max {plan['max']}"
     )
 

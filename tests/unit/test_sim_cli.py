@@ -212,7 +212,7 @@ def test_cli_runs_writes_json_trace_and_figures(
     assert summary["scenario"] == "loop" and summary["objective"] == "greedy"
     assert summary["duration_s"] == 25.0 and summary["fr_violation_s"] == 0.0
     assert summary["replans"] >= 25 and summary["plan_time_ms"]["median"] > 0
-    assert "mean_information" in out
+    assert "mean_information" in out and f"coverage {summary['coverage']}," in out
     assert (figs / "paths.png").exists() and (figs / "information.png").exists()
     rows = trace.read_text().splitlines()
     assert len(rows) == 251 and max(json.loads(r)["t"] for r in rows) == 25.0
