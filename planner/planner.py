@@ -53,6 +53,7 @@ from planner import rules as R
 from planner.assign import assign, assign_rounds
 from planner.errors import PlannerError
 from planner.exits import distance_order, exit_headings, next_headings
+from planner.patrol import PatrolState
 from planner.reward import (
     OBJECTIVES,
     RewardModel,
@@ -276,6 +277,7 @@ class Planner:
         self._heading: F64 = np.zeros((0, 0))
         self._pingpong = R.EMPTY_PINGPONG
         self._locks: list[R.Lock] = []
+        self._patrol = PatrolState()
 
     @property
     def oracle(self) -> PathOracle:
@@ -293,6 +295,8 @@ class Planner:
         t = float(world.t_s)
         self._track_fleet(snap, events)
         self._track_visits(snap, t, events)
+        if self.config.objective == "patrol":
+            return self._patrol_step(snap, world.region, t, events, marks)
         prev_col = self._prev_cols(snap)
         marks.append(clock())
 
@@ -356,6 +360,55 @@ class Planner:
         decisions = self._decide(choice, hold, goal_th, goals, snap, t)
         marks.append(clock())
 
+        timings = {name: (marks[i + 1] - marks[i]) * 1000.0 for i, name in enumerate(STAGES[:-1])}
+        timings["total"] = (marks[-1] - marks[0]) * 1000.0
+        return PlanResult(t_s=t, decisions=decisions, timings_ms=timings, events=tuple(events))
+
+    def _patrol_step(
+        self, snap: Snapshot, region: Region, t: float, events: list[str], marks: list[float]
+    ) -> PlanResult:
+        """`objective: patrol`: fly planner.patrol's tours (its module doc); the decisions,
+        paths and their safety checks are the same `_decide` as every objective's.
+
+        Stages: 'etas' is the re-plan (legs, joins, tours), 'assign' the tour progress.
+        """
+        clock = self._clock
+        marks.append(clock())
+        n, k = len(snap.vids), len(snap.tids)
+        state = self._patrol
+        moving = (snap.tvx != 0.0) | (snap.tvy != 0.0)
+        if n and k and state.due(snap.vids, snap.tids, snap.txy, moving, snap.trad,
+                                 float(np.median(snap.v))):  # fmt: skip
+            plan = state.replan(self.oracle, snap.vids, snap.tids, snap.starts, snap.rmin,
+                                snap.v, snap.txy, snap.zones)  # fmt: skip
+            events.append(f"patrol {plan.shape} {len(plan.tours)} {plan.worst_idle_s:.1f}")
+        marks.append(clock())
+        marks.append(clock())
+        choice = np.full(n, -1, dtype=np.int64)
+        goal_th = np.zeros((n, k))
+        goals = snap.txy
+        if n and k:
+            choice, heading = state.advance(snap.vids, snap.x, snap.y, snap.txy, snap.trad)
+            got = np.flatnonzero(choice >= 0)
+            goal_th[got, choice[got]] = heading[got]
+            aim = got[moving[choice[got]]]
+            if aim.size:
+                # Legs to a moving target aim where it will be when its nearest vehicle
+                # gets there (the same one-step prediction as `intercept`).
+                cols = np.unique(choice[aim])
+                eta = self.oracle.lengths(
+                    snap.starts[aim], snap.rmin[aim], snap.txy[cols], goal_th[np.ix_(aim, cols)],
+                    snap.zones,
+                ) / np.maximum(snap.v[aim], 1e-9)[:, None]  # fmt: skip
+                mine = choice[aim][:, None] == cols[None, :]
+                lead = np.zeros(k)
+                best = np.where(mine & np.isfinite(eta), eta, np.inf).min(axis=0)
+                lead[cols] = np.where(np.isfinite(best), best, 0.0)
+                goals = predict_positions(snap.txy, snap.tvx, snap.tvy, lead, region)
+        marks.append(clock())
+        marks.append(clock())
+        decisions = self._decide(choice, np.zeros(n), goal_th, goals, snap, t)
+        marks.append(clock())
         timings = {name: (marks[i + 1] - marks[i]) * 1000.0 for i, name in enumerate(STAGES[:-1])}
         timings["total"] = (marks[-1] - marks[0]) * 1000.0
         return PlanResult(t_s=t, decisions=decisions, timings_ms=timings, events=tuple(events))

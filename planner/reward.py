@@ -65,8 +65,9 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 B = NDArray[np.bool_]
 
-Objective = Literal["paper", "gain", "rate", "greedy"]
-OBJECTIVES: tuple[str, ...] = ("paper", "gain", "rate", "greedy")
+Objective = Literal["paper", "gain", "rate", "greedy", "patrol"]
+OBJECTIVES: tuple[str, ...] = ("paper", "gain", "rate", "greedy", "patrol")
+"""'patrol' (planner.patrol) flies closed tours and prices no reward matrix."""
 
 NEVER = float("-inf")
 """Reward of an infeasible pair: the assignment must never choose it."""
