@@ -505,34 +505,46 @@ def place(tours: Sequence[Tour], join_s: F64, shape: str) -> PatrolPlan:
     return PatrolPlan(tuple(tours), tuple(tour_row.tolist()), tuple(stop.tolist()), worst, shape)
 
 
-def plan_patrol(cost: F64, join_s: F64, loiter_s: float) -> PatrolPlan:
-    """The plan with the smaller computed worst idle of the two shapes (module doc).
-
-    `cost` (K, H, K, H) legs, `join_s` (N, K, H) each vehicle's ETA to each stop,
-    `loiter_s` the cost of a tour of one target (one loiter circle).
-    """
-    k, n = cost.shape[0], join_s.shape[0]
-    parts = min(n, k)
+def candidate_tours(cost: F64, parts: int, loiter_s: float) -> tuple[Tour, list[Tour]]:
+    """The two shapes' tours: one cycle over every target, and at most `parts` min-max
+    sub-tours (empty list for parts < 2). Exact for K <= DP_MAX_TARGETS, else OR-Tools."""
+    k = cost.shape[0]
+    parts = min(parts, k)
+    subs: list[Tour] = []
     if k <= DP_MAX_TARGETS:
         closed, tables = subset_tours(cost, loiter_s)
         cycle = subset_tour(cost, tables, (1 << k) - 1, loiter_s)
-        subs = []
         if parts > 1:
             _, masks = min_max_partition(closed, parts)
             subs = [subset_tour(cost, tables, mk, loiter_s) for mk in masks]
     else:
         arcs = cheapest_legs(cost)
         cycle = cycle_headings(cost, ortools_cycle(arcs), loiter_s)
-        subs = []
         if parts > 1:
             routes = ortools_subtours(arcs, parts, cycle.targets)
             subs = [cycle_headings(cost, r, loiter_s) for r in routes]
+    return cycle, subs
+
+
+def choose_plan(cycle: Tour, subs: Sequence[Tour], join_s: F64) -> PatrolPlan:
+    """Both shapes placed; the one with the smaller computed worst idle (the cycle on a
+    tie). `join_s` (N, K, H): each vehicle's ETA to each stop."""
     best = place([cycle], join_s, "cycle")
     if len(subs) > 1:
         alt = place(subs, join_s, "subtours")
         if alt.worst_idle_s < best.worst_idle_s:
             best = alt
     return best
+
+
+def plan_patrol(cost: F64, join_s: F64, loiter_s: float) -> PatrolPlan:
+    """The plan with the smaller computed worst idle of the two shapes (module doc).
+
+    `cost` (K, H, K, H) legs, `join_s` (N, K, H) each vehicle's ETA to each stop,
+    `loiter_s` the cost of a tour of one target (one loiter circle).
+    """
+    cycle, subs = candidate_tours(cost, join_s.shape[0], loiter_s)
+    return choose_plan(cycle, subs, join_s)
 
 
 # --- flying a plan -------------------------------------------------------------------------
@@ -553,6 +565,8 @@ class PatrolState:
         self._plan_xy: F64 = np.zeros((0, 2))
         self._legs_key: tuple[bytes, ...] | None = None
         self._legs: F64 = np.zeros((0, 0, 0, 0))
+        self._tours: dict[int, tuple[Tour, list[Tour]]] = {}
+        """Tours per vehicle count, kept while the legs are the same (a loss, a rejoin)."""
         self._at: dict[int, tuple[int, int]] = {}
         """Vehicle id -> (tour, stop it is heading for)."""
 
@@ -584,6 +598,7 @@ class PatrolState:
         if key != self._legs_key:
             self._legs = leg_costs(oracle, txy, self.headings, v, r, zones)
             self._legs_key = key
+            self._tours = {}
         k = txy.shape[0]
         goal_th = np.ascontiguousarray(
             np.broadcast_to(np.tile(self.headings, k), (len(vids), k * h))
@@ -593,7 +608,10 @@ class PatrolState:
         )
         join_s = np.asarray(join, dtype=np.float64).reshape(len(vids), k, h)
         join_s = join_s / np.maximum(speed, 1e-9)[:, None, None]
-        plan = plan_patrol(self._legs, join_s, 2.0 * math.pi * r / max(v, 1e-9))
+        n = len(vids)
+        if n not in self._tours:
+            self._tours[n] = candidate_tours(self._legs, n, 2.0 * math.pi * r / max(v, 1e-9))
+        plan = choose_plan(*self._tours[n], join_s)
         self.plan, self._key, self._plan_xy = plan, (vids, tids), txy.copy()
         self._at = {
             vid: (plan.tour[i], plan.stop[i]) for i, vid in enumerate(vids) if plan.tour[i] >= 0
