@@ -39,7 +39,8 @@ included).
 to the following one as soon as it is inside that stop's disk. It re-plans on
 a pop-up (or a target gone), a loss or a rejoin, and when a moving target has
 drifted by more than `DRIFT_SHARE` of the plan's worst idle times the speed
-from where the plan put it (its legs are then that much off).
+from where the plan put it (its legs are then that much off); such a re-plan
+keeps the tours being flown, re-priced, unless new ones idle `KEEP_GAIN` less.
 
 Written by hand: the Held-Karp and partition DPs with entry headings (no
 library solves this generalised, heading-dependent tour exactly); the routing
@@ -71,6 +72,9 @@ before (at a local optimum, deterministically), the cap only binds on a starved 
 DRIFT_SHARE = 0.025
 """Re-plan once a moving target is farther than DRIFT_SHARE x worst idle x speed from
 where the plan saw it: its two legs are then up to 5 % of the worst idle off."""
+KEEP_GAIN = 0.05
+"""A re-plan for moving targets alone keeps the tours being flown unless the new ones
+cut the worst idle by more than this share."""
 _COST_SCALE = 1000.0
 """OR-Tools takes integer arc costs: milliseconds."""
 _BIG_S = 1.0e6
@@ -584,12 +588,15 @@ class PatrolState:
 
     def replan(
         self, oracle: object, vids: tuple[int, ...], tids: tuple[int, ...], starts: F64,
-        rmin: F64, speed: F64, txy: F64, zones: F64,
+        rmin: F64, speed: F64, txy: F64, zones: F64, recent: I64 | None = None,
     ) -> PatrolPlan:  # fmt: skip
         """New tours and places for the alive vehicles (rows of `starts`) over `txy`.
 
         The fleet is priced with its median speed and largest turn radius (the paths
-        actually flown are each vehicle's own: these only order the tours).
+        actually flown are each vehicle's own: these only order the tours). `recent`
+        (N,): the target column each vehicle is in or last left (-1 none); it does not
+        join its tour there (it would circle back to a target it has just served, and a
+        vehicle re-planned every few stops would never get round its tour).
         """
         v = float(np.median(speed))
         r = float(rmin.max())
@@ -608,10 +615,28 @@ class PatrolState:
         )
         join_s = np.asarray(join, dtype=np.float64).reshape(len(vids), k, h)
         join_s = join_s / np.maximum(speed, 1e-9)[:, None, None]
+        if recent is not None and k > 1:
+            has = np.flatnonzero(recent >= 0)
+            join_s[has, recent[has], :] = np.inf
         n = len(vids)
+        loiter = 2.0 * math.pi * r / max(v, 1e-9)
         if n not in self._tours:
-            self._tours[n] = candidate_tours(self._legs, n, 2.0 * math.pi * r / max(v, 1e-9))
+            self._tours[n] = candidate_tours(self._legs, n, loiter)
         plan = choose_plan(*self._tours[n], join_s)
+        old = self.plan
+        if old is not None and (vids, tids) == self._key:
+            # Only targets moved: the tours flown so far, re-priced, are kept with every
+            # vehicle's progress unless the new ones idle clearly less (a new plan would
+            # send each vehicle to its nearest stop again, and a vehicle re-planned every
+            # few stops, in whichever direction the new tour runs, could starve a target).
+            tours = tuple(cycle_headings(self._legs, t.targets, loiter) for t in old.tours)
+            on = np.bincount(np.asarray(old.tour)[np.asarray(old.tour) >= 0], minlength=len(tours))
+            idle = max(t.cycle_s / max(int(c), 1) for t, c in zip(tours, on, strict=True))
+            if not plan.worst_idle_s < (1.0 - KEEP_GAIN) * idle:
+                self.plan = PatrolPlan(tours, old.tour, old.stop, idle, old.shape)
+                self._plan_xy = txy.copy()
+                self.replans += 1
+                return self.plan
         self.plan, self._key, self._plan_xy = plan, (vids, tids), txy.copy()
         self._at = {
             vid: (plan.tour[i], plan.stop[i]) for i, vid in enumerate(vids) if plan.tour[i] >= 0

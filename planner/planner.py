@@ -379,8 +379,10 @@ class Planner:
         moving = (snap.tvx != 0.0) | (snap.tvy != 0.0)
         if n and k and state.due(snap.vids, snap.tids, snap.txy, moving, snap.trad,
                                  float(np.median(snap.v))):  # fmt: skip
+            col = self._col_map(snap)
+            recent = np.array([col.get(self._mem[v].recent, -1) for v in snap.vids])
             plan = state.replan(self.oracle, snap.vids, snap.tids, snap.starts, snap.rmin,
-                                snap.v, snap.txy, snap.zones)  # fmt: skip
+                                snap.v, snap.txy, snap.zones, recent)  # fmt: skip
             events.append(f"patrol {plan.shape} {len(plan.tours)} {plan.worst_idle_s:.1f}")
         marks.append(clock())
         marks.append(clock())
