@@ -1,7 +1,7 @@
 """`uavplan-bench`: how long one full planning cycle takes, per stage, at fleet scale.
 
     uavplan-bench [--uavs N --targets K --forbidden M | --sweep] [--json PATH|-]
-                  [--reps R] [--budget S] [--seed N]
+                  [--reps R] [--budget S] [--seed N] [--objective NAME]
 
 A case is a seeded random world drawn as a realistic mission (`random_world`):
 forbidden zones that do not cover the targets, UAVs spread out over the region
@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.errors import PlannerError
+from planner.reward import OBJECTIVES
 from planner.world import ForbiddenZone, Region, Target, Vehicle, World
 
 F64 = NDArray[np.float64]
@@ -298,13 +299,15 @@ def stats_ms(values: Sequence[float]) -> dict[str, float]:
     }
 
 
-def _make_planner() -> Any:
-    from planner.planner import Planner  # the heavy module, imported at use
+def _make_planner(objective: str | None = None) -> Any:
+    from planner.planner import Planner, PlannerConfig  # the heavy module, imported at use
 
-    return Planner()
+    return Planner() if objective is None else Planner(PlannerConfig(objective=objective))
 
 
-def peak_memory_mb(case: Case, seed: int = 0, cycles: int = 4) -> float:
+def peak_memory_mb(
+    case: Case, seed: int = 0, cycles: int = 4, objective: str | None = None
+) -> float:
     """tracemalloc peak (MB) over building the world and planning `cycles` periods."""
     gc.collect()
     was = tracemalloc.is_tracing()
@@ -313,7 +316,7 @@ def peak_memory_mb(case: Case, seed: int = 0, cycles: int = 4) -> float:
     tracemalloc.reset_peak()
     try:
         mission = Mission(random_world(case.uavs, case.targets, case.forbidden, seed))
-        planner = _make_planner()
+        planner = _make_planner(objective)
         world = mission.world
         for _ in range(cycles):
             world = mission.advance(planner.step(world).decisions)
@@ -339,6 +342,7 @@ def run_case(
     memory: bool = True,
     clock: Callable[[], float] = time.perf_counter,
     cpu_clock: Callable[[], float] = time.process_time,
+    objective: str | None = None,
 ) -> dict[str, Any]:
     """Time `reps` warm planning cycles of one case (adaptive to `budget_s` when None).
 
@@ -347,7 +351,7 @@ def run_case(
     less sensitive to other processes on a busy machine.
     """
     mission = Mission(random_world(case.uavs, case.targets, case.forbidden, seed))
-    planner = _make_planner()
+    planner = _make_planner(objective)
     world = mission.world
     gc.collect()
     c0 = clock()
@@ -383,6 +387,7 @@ def run_case(
     infeasible = sum(1 for d in res.decisions if d.target_id is None)
     out: dict[str, Any] = {
         "case": case.label,
+        "objective": planner.config.objective,
         "uavs": case.uavs,
         "targets": case.targets,
         "forbidden": case.forbidden,
@@ -398,7 +403,7 @@ def run_case(
     }
     if memory:
         out["memory"] = {
-            "tracemalloc_peak_mb": round(peak_memory_mb(case, seed), 2),
+            "tracemalloc_peak_mb": round(peak_memory_mb(case, seed, objective=objective), 2),
             "ru_maxrss_mb": round(ru_maxrss_mb(), 1),
         }
     return out
@@ -472,19 +477,28 @@ def sweep(
     budget_s: float = 1.0,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    objective: str | None = None,
 ) -> dict[str, Any]:
     """The paper's Figure 32 sweep plus the issue-4 target cases, with the fitted exponents."""
     rows: list[dict[str, Any]] = []
     for n in SWEEP_UAVS:
         rows.append(
-            run_case(Case(n, SWEEP_TARGETS, SWEEP_ZONES), reps=reps, budget_s=budget_s, seed=seed)
+            run_case(
+                Case(n, SWEEP_TARGETS, SWEEP_ZONES),
+                reps=reps,
+                budget_s=budget_s,
+                seed=seed,
+                objective=objective,
+            )
         )
         if progress:
             progress(f"{rows[-1]['case']}: {rows[-1]['cycle_ms']['median']} ms")
     big: list[dict[str, Any]] = []
     checks = []
     for n, k, m, goal_ms in TARGET_CASES:
-        r = run_case(Case(n, k, m), reps=reps, budget_s=max(budget_s, 2.0), seed=seed)
+        r = run_case(
+            Case(n, k, m), reps=reps, budget_s=max(budget_s, 2.0), seed=seed, objective=objective
+        )
         big.append(r)
         if progress:
             progress(f"{r['case']}: {r['cycle_ms']['median']} ms")
@@ -579,6 +593,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="wall seconds per case when --reps is not given (default 2, sweep 1)",
     )
     p.add_argument("--seed", type=_count(0), default=0, help="world seed (default 0)")
+    p.add_argument(
+        "--objective",
+        choices=OBJECTIVES,
+        help="planner objective to time (default: the planner's default)",
+    )
     p.add_argument("--no-memory", action="store_true", help="skip the tracemalloc run")
     return p
 
@@ -618,6 +637,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     reps=args.reps,
                     budget_s=args.budget or 1.0,
                     seed=args.seed,
+                    objective=args.objective,
                     progress=lambda s: print(s, file=sys.stderr, flush=True),
                 )
             )
@@ -634,6 +654,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     budget_s=args.budget or 2.0,
                     seed=args.seed,
                     memory=not args.no_memory,
+                    objective=args.objective,
                 )
             ]
         text = json.dumps(report, indent=1)

@@ -171,3 +171,16 @@ def test_cli_flies_patrol_and_names_it(
 def test_scenario_file_selects_patrol() -> None:
     cfg = PlannerConfig.from_overrides({"objective": "patrol"})
     assert cfg.objective == "patrol"
+
+
+def test_bench_times_the_objective_it_is_given(capsys: pytest.CaptureFixture[str]) -> None:
+    from planner import bench
+
+    argv = ["--uavs", "2", "--targets", "5", "--forbidden", "1", "--reps", "3", "--no-memory"]
+    assert bench.main([*argv, "--objective", "patrol"]) == 0
+    (case,) = json.loads(capsys.readouterr().out)["cases"]
+    assert case["objective"] == "patrol" and case["repetitions"] == 3
+    assert case["decision_modes"].get("target", 0) > 0
+    assert bench.main([*argv, "--objective", "tour"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "patrol" in err and "rate" in err
