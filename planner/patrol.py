@@ -75,6 +75,8 @@ where the plan saw it: its two legs are then up to 5 % of the worst idle off."""
 KEEP_GAIN = 0.05
 """A re-plan for moving targets alone keeps the tours being flown unless the new ones
 cut the worst idle by more than this share."""
+NEIGHBOURS = 16
+"""Above DP_MAX_TARGETS, legs are exact from each target to its 16 nearest (LegTable)."""
 _COST_SCALE = 1000.0
 """OR-Tools takes integer arc costs: milliseconds."""
 _BIG_S = 1.0e6
@@ -97,19 +99,70 @@ def leg_costs(
     `oracle` is a planner.tracks.PathOracle (its `lengths`); inf where no safe path
     exists and between two stops of the same target.
     """
-    k, h = txy.shape[0], headings.size
-    starts = np.column_stack(
-        [np.repeat(txy[:, 0], h), np.repeat(txy[:, 1], h), np.tile(headings, k)]
-    )
-    goals = np.repeat(txy, h, axis=0)
-    goal_th = np.broadcast_to(np.tile(headings, k), (k * h, k * h))
-    length = oracle.lengths(  # type: ignore[attr-defined]
-        starts, np.full(k * h, r_min_m), goals, np.ascontiguousarray(goal_th), zones
-    )
-    cost = np.asarray(length, dtype=np.float64).reshape(k, h, k, h) / max(speed_mps, 1e-9)
-    idx = np.arange(k)
-    cost[idx, :, idx, :] = np.inf
-    return cost
+    return LegTable(oracle, txy, headings, speed_mps, r_min_m, zones, near=txy.shape[0]).cost
+
+
+class LegTable:
+    """Leg costs (`leg_costs`), exact between each target and its `near` nearest others.
+
+    All (K H)^2 safe paths would cost minutes at K = 500, and a good tour's legs join
+    near targets. The other legs hold the straight-line time, a lower bound of every
+    safe path (so a search is never put off them), and `price` makes the ones a tour
+    takes exact before the tour is costed.
+    """
+
+    def __init__(
+        self, oracle: object, txy: F64, headings: F64, speed_mps: float, r_min_m: float,
+        zones: F64, near: int = NEIGHBOURS,
+    ) -> None:  # fmt: skip
+        self._oracle, self._txy, self._headings = oracle, txy, headings
+        self._v, self._r, self._zones = max(speed_mps, 1e-9), r_min_m, zones
+        k, h = txy.shape[0], headings.size
+        dist = np.hypot(*(txy[:, None, :] - txy[None, :, :]).transpose(2, 0, 1))
+        self.cost = np.repeat(np.repeat((dist / self._v)[:, None, :, None], h, 1), h, 3)
+        self.exact = np.zeros((k, k), dtype=bool)
+        np.fill_diagonal(self.exact, True)
+        idx = np.arange(k)
+        self.cost[idx, :, idx, :] = np.inf
+        if near >= k - 1:
+            self._all()
+        else:
+            order = np.argsort(dist, axis=1, kind="stable")[:, 1 : near + 1]
+            pairs = {(int(i), int(j)) for i in range(k) for j in order[i]}
+            self.price(sorted(pairs | {(j, i) for i, j in pairs}))
+
+    def _all(self) -> None:
+        k, h = self._txy.shape[0], self._headings.size
+        th = self._headings
+        starts = np.column_stack([np.repeat(self._txy[:, 0], h), np.repeat(self._txy[:, 1], h),
+                                  np.tile(th, k)])  # fmt: skip
+        goal_th = np.ascontiguousarray(np.broadcast_to(np.tile(th, k), (k * h, k * h)))
+        length = self._oracle.lengths(  # type: ignore[attr-defined]
+            starts, np.full(k * h, self._r), np.repeat(self._txy, h, axis=0), goal_th,
+            self._zones,
+        )  # fmt: skip
+        cost = np.asarray(length, dtype=np.float64).reshape(k, h, k, h) / self._v
+        idx = np.arange(k)
+        cost[idx, :, idx, :] = np.inf
+        self.cost = cost
+        self.exact[:] = True
+
+    def price(self, pairs: Sequence[tuple[int, int]]) -> None:
+        """Make the legs i -> j of `pairs` exact (one oracle call per source target)."""
+        by_source: dict[int, list[int]] = {}
+        for i, j in pairs:
+            if not self.exact[i, j]:
+                by_source.setdefault(i, []).append(j)
+        h, th = self._headings.size, self._headings
+        for i, js in by_source.items():
+            goals = np.repeat(self._txy[js], h, axis=0)
+            starts = np.column_stack([np.full(h, self._txy[i, 0]), np.full(h, self._txy[i, 1]), th])
+            goal_th = np.ascontiguousarray(np.broadcast_to(np.tile(th, len(js)), (h, h * len(js))))
+            length = self._oracle.lengths(  # type: ignore[attr-defined]
+                starts, np.full(h, self._r), goals, goal_th, self._zones
+            )
+            self.cost[i][:, js, :] = np.asarray(length).reshape(h, len(js), h) / self._v
+            self.exact[i, js] = True
 
 
 # --- exact tours (Held-Karp) -----------------------------------------------------------
@@ -509,9 +562,20 @@ def place(tours: Sequence[Tour], join_s: F64, shape: str) -> PatrolPlan:
     return PatrolPlan(tuple(tours), tuple(tour_row.tolist()), tuple(stop.tolist()), worst, shape)
 
 
-def candidate_tours(cost: F64, parts: int, loiter_s: float) -> tuple[Tour, list[Tour]]:
+def candidate_tours(
+    cost: F64, parts: int, loiter_s: float, legs: LegTable | None = None
+) -> tuple[Tour, list[Tour]]:
     """The two shapes' tours: one cycle over every target, and at most `parts` min-max
-    sub-tours (empty list for parts < 2). Exact for K <= DP_MAX_TARGETS, else OR-Tools."""
+    sub-tours (empty list for parts < 2). Exact for K <= DP_MAX_TARGETS, else OR-Tools.
+
+    `legs`: the table `cost` is from, when not every leg is exact (`LegTable.price` is
+    asked for the legs of each tour before it is costed)."""
+
+    def exact(order: Sequence[int]) -> Sequence[int]:
+        if legs is not None:
+            legs.price([(order[i], order[(i + 1) % len(order)]) for i in range(len(order))])
+        return order
+
     k = cost.shape[0]
     parts = min(parts, k)
     subs: list[Tour] = []
@@ -523,10 +587,10 @@ def candidate_tours(cost: F64, parts: int, loiter_s: float) -> tuple[Tour, list[
             subs = [subset_tour(cost, tables, mk, loiter_s) for mk in masks]
     else:
         arcs = cheapest_legs(cost)
-        cycle = cycle_headings(cost, ortools_cycle(arcs), loiter_s)
+        cycle = cycle_headings(cost, exact(ortools_cycle(arcs)), loiter_s)
         if parts > 1:
             routes = ortools_subtours(arcs, parts, cycle.targets)
-            subs = [cycle_headings(cost, r, loiter_s) for r in routes]
+            subs = [cycle_headings(cost, exact(r), loiter_s) for r in routes]
     return cycle, subs
 
 
@@ -569,6 +633,7 @@ class PatrolState:
         self._plan_xy: F64 = np.zeros((0, 2))
         self._legs_key: tuple[bytes, ...] | None = None
         self._legs: F64 = np.zeros((0, 0, 0, 0))
+        self._table: LegTable | None = None
         self._tours: dict[int, tuple[Tour, list[Tour]]] = {}
         """Tours per vehicle count, kept while the legs are the same (a loss, a rejoin)."""
         self._at: dict[int, tuple[int, int]] = {}
@@ -603,7 +668,10 @@ class PatrolState:
         h = self.headings.size
         key = (txy.tobytes(), zones.tobytes(), np.float64(v).tobytes(), np.float64(r).tobytes())
         if key != self._legs_key:
-            self._legs = leg_costs(oracle, txy, self.headings, v, r, zones)
+            k = txy.shape[0]
+            near = k if k <= DP_MAX_TARGETS else NEIGHBOURS
+            self._table = LegTable(oracle, txy, self.headings, v, r, zones, near=near)
+            self._legs = self._table.cost
             self._legs_key = key
             self._tours = {}
         k = txy.shape[0]
@@ -621,7 +689,7 @@ class PatrolState:
         n = len(vids)
         loiter = 2.0 * math.pi * r / max(v, 1e-9)
         if n not in self._tours:
-            self._tours[n] = candidate_tours(self._legs, n, loiter)
+            self._tours[n] = candidate_tours(self._legs, n, loiter, self._table)
         plan = choose_plan(*self._tours[n], join_s)
         old = self.plan
         if old is not None and (vids, tids) == self._key:
@@ -629,6 +697,10 @@ class PatrolState:
             # vehicle's progress unless the new ones idle clearly less (a new plan would
             # send each vehicle to its nearest stop again, and a vehicle re-planned every
             # few stops, in whichever direction the new tour runs, could starve a target).
+            for t in old.tours:
+                if self._table is not None:
+                    o = t.targets
+                    self._table.price([(o[i], o[(i + 1) % len(o)]) for i in range(len(o))])
             tours = tuple(cycle_headings(self._legs, t.targets, loiter) for t in old.tours)
             on = np.bincount(np.asarray(old.tour)[np.asarray(old.tour) >= 0], minlength=len(tours))
             idle = max(t.cycle_s / max(int(c), 1) for t, c in zip(tours, on, strict=True))

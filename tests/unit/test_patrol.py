@@ -202,3 +202,24 @@ def test_tour_gaps_counts_the_way_back() -> None:
     tour = P.Tour((0, 1, 2), (0, 0, 0), (10.0, 20.0, 30.0))
     assert P.tour_gaps(tour, np.array([5.0])) == 60.0
     assert P.tour_gaps(tour, np.array([0.0, 10.0])) == 50.0
+
+
+def test_leg_table_is_exact_near_and_a_lower_bound_far() -> None:
+    from planner.tracks import AvoidOracle
+
+    rng = np.random.default_rng(5)
+    txy = rng.uniform(0.0, 8000.0, (14, 2))
+    zones = np.array([[4000.0, 4000.0, 500.0]])
+    txy = txy[np.hypot(txy[:, 0] - 4000.0, txy[:, 1] - 4000.0) > 900.0]
+    th = P.entry_headings()
+    oracle = AvoidOracle()
+    full = P.leg_costs(oracle, txy, th, 25.0, 110.0, zones)
+    table = P.LegTable(oracle, txy, th, 25.0, 110.0, zones, near=3)
+    near = table.exact
+    assert near.sum(axis=1).min() >= 4  # itself and its 3 nearest (or more: symmetric)
+    np.testing.assert_allclose(table.cost[near[:, None, :, None].repeat(4, 1).repeat(4, 3)],
+                               full[near[:, None, :, None].repeat(4, 1).repeat(4, 3)])  # fmt: skip
+    far = ~near
+    assert (table.cost.transpose(0, 2, 1, 3)[far] <= full.transpose(0, 2, 1, 3)[far] + 1e-9).all()
+    table.price([(0, j) for j in range(1, txy.shape[0])])
+    np.testing.assert_allclose(table.cost[0], full[0])
