@@ -33,7 +33,9 @@ the longest sub-tour). Both are placed (`place_on_tour`, linear_sum_assignment
 on the join ETAs) and the one whose computed worst idle is smaller is kept:
 the worst idle of a tour is the largest gap, in time along the tour, between
 successive vehicles on it (the whole tour for a vehicle alone, coming back
-included).
+included), or, if larger, a target's age now plus the wait for its first visit
+from where the vehicles join (so a re-plan does not leave a stale target for
+last).
 
 `PatrolState` flies a plan: each vehicle heads for its next stop and moves on
 to the following one as soon as it is inside that stop's disk. It re-plans on
@@ -479,44 +481,69 @@ def tour_gaps(tour: Tour, phases: F64) -> float:
     return float(max(np.diff(p).max(initial=0.0), c - p[-1] + p[0]))
 
 
-def place_on_tour(tour: Tour, join_s: F64) -> tuple[I64, float]:
-    """Where each of n vehicles gets on a tour, and the worst idle that gives.
+def first_visits(tour: Tour, stops: I64, eta_s: F64) -> F64:
+    """(L,) seconds until each stop is first reached: vehicle i joins at stops[i] after
+    eta_s[i] and flies on along the tour (visits on the way to the join not counted)."""
+    arrival, c = tour.arrival_s(), tour.cycle_s
+    ahead = np.mod(arrival[None, :] - arrival[stops][:, None], c) if c > 0 else 0.0
+    return np.asarray((eta_s[:, None] + ahead).min(axis=0), dtype=np.float64)
 
-    `join_s` (n, L): each vehicle's ETA to each stop (with the stop's entry heading).
-    A vehicle that reaches stop s at ETA e flies the tour at phase arrival(s) - e; the
-    n phases should be C / n apart. For a few offsets phi of the evenly spaced slots
-    phi + i C / n, linear_sum_assignment pairs vehicles with slots (each vehicle at its
-    stop nearest the slot, cost the squared phase error); the offset whose phases
-    leave the smallest largest gap is kept. One vehicle alone joins at its nearest stop.
+
+def _score(tour: Tour, stops: I64, eta_s: F64, phases: F64, age_s: F64) -> tuple[float, float]:
+    """(worst idle, steady-state gap): the larger of the steady gap and each stop's age
+    now plus the time until it is first reached."""
+    gap = tour_gaps(tour, phases)
+    return max(gap, float((age_s + first_visits(tour, stops, eta_s)).max())), gap
+
+
+def place_on_tour(tour: Tour, join_s: F64, age_s: F64 | None = None) -> tuple[I64, float, float]:
+    """Where each of n vehicles gets on a tour: (join stops, worst idle, steady gap).
+
+    `join_s` (n, L): each vehicle's ETA to each stop (with the stop's entry heading);
+    `age_s` (L,): how long each stop's target has gone unvisited now (0 if omitted).
+    A vehicle that reaches stop s at ETA e flies the tour at phase arrival(s) - e; in
+    steady state the n phases should be C / n apart. Candidates: for a few offsets phi
+    of the evenly spaced slots phi + i C / n, linear_sum_assignment pairs vehicles with
+    slots (each vehicle at its stop nearest the slot, cost the squared phase error);
+    and every vehicle at its nearest stop. A lone vehicle may join at any stop. The
+    candidate with the smallest worst idle (`_score`: the steady gap, or a target's
+    age plus the wait for its first visit, whichever is larger) is kept.
     """
     n, stops = join_s.shape
     c = tour.cycle_s
+    age = np.zeros(stops) if age_s is None else np.asarray(age_s, dtype=np.float64)
     finite = np.where(np.isfinite(join_s), join_s, 1.0e12)
-    if n == 1 or not math.isfinite(c) or c <= 0.0:
-        best = np.argmin(finite, axis=1).astype(np.int64)
-        phases = tour.arrival_s()[best] - join_s[np.arange(n), best]
-        return best, (tour_gaps(tour, phases) if math.isfinite(c) else math.inf)
     arrival = tour.arrival_s()
-    phase = np.mod(arrival[None, :] - finite, c)  # (n, L)
-    gap = c / n
-    tries = int(max(1, min(16, 2_000_000 // max(n * n * stops, 1))))
-    phis = np.unique(np.quantile(np.mod(phase, gap), np.linspace(0.0, 1.0, tries)))
-    slots = np.arange(n) * gap
-    best_stop, best_idle, best_eta = np.zeros(n, dtype=np.int64), math.inf, math.inf
     rows = np.arange(n)
-    for phi in phis.tolist():
-        d = np.abs(np.mod(phase[:, :, None] - (phi + slots)[None, None, :] + c / 2, c) - c / 2)
-        d = np.where(np.isfinite(join_s)[:, :, None], d, 1.0e12)
-        arg = np.argmin(d, axis=1)  # (n, slots): the stop nearest each slot
-        err = np.take_along_axis(d, arg[:, None, :], axis=1)[:, 0]
-        r, slot = linear_sum_assignment(err**2)
-        stop = np.empty(n, dtype=np.int64)
-        stop[r] = arg[r, slot]
-        idle = tour_gaps(tour, phase[rows, stop])
-        eta = float(finite[rows, stop].sum())
-        if idle < best_idle - 1e-9 or (idle <= best_idle + 1e-9 and eta < best_eta):
-            best_stop, best_idle, best_eta = stop, idle, eta
-    return best_stop, best_idle
+    if not math.isfinite(c) or c <= 0.0:
+        best = np.argmin(finite, axis=1).astype(np.int64)
+        return best, math.inf, math.inf
+    candidates: list[I64] = [np.argmin(finite, axis=1).astype(np.int64)]
+    if n == 1:
+        candidates = [np.array([s], dtype=np.int64) for s in range(stops)]
+    else:
+        phase = np.mod(arrival[None, :] - finite, c)  # (n, L)
+        gap = c / n
+        tries = int(max(1, min(16, 2_000_000 // max(n * n * stops, 1))))
+        phis = np.unique(np.quantile(np.mod(phase, gap), np.linspace(0.0, 1.0, tries)))
+        slots = np.arange(n) * gap
+        for phi in phis.tolist():
+            d = np.abs(np.mod(phase[:, :, None] - (phi + slots)[None, None, :] + c / 2, c) - c / 2)
+            d = np.where(np.isfinite(join_s)[:, :, None], d, 1.0e12)
+            arg = np.argmin(d, axis=1)  # (n, slots): the stop nearest each slot
+            err = np.take_along_axis(d, arg[:, None, :], axis=1)[:, 0]
+            r, slot = linear_sum_assignment(err**2)
+            stop = np.empty(n, dtype=np.int64)
+            stop[r] = arg[r, slot]
+            candidates.append(stop)
+    best_stop, best = candidates[0], (math.inf, math.inf, math.inf)
+    for stop in candidates:
+        eta = finite[rows, stop]
+        worst, steady = _score(tour, stop, eta, arrival[stop] - eta, age)
+        key = (worst, steady, float(eta.sum()))
+        if key < best:
+            best_stop, best = stop, key
+    return best_stop, best[0], best[1]
 
 
 @dataclass(frozen=True)
@@ -529,15 +556,22 @@ class PatrolPlan:
     stop: tuple[int, ...]
     """Per vehicle row: the stop it joins its tour at."""
     worst_idle_s: float
-    """Computed steady-state worst idle: the largest gap between vehicles on any tour."""
+    """Computed worst idle: each target's age plus the wait for its first visit, or the
+    steady-state gap between the vehicles on its tour, whichever is larger."""
+    steady_idle_s: float
+    """The steady-state part: the largest gap between successive vehicles on any tour."""
     shape: str
     """'cycle' (one tour, the vehicles spaced evenly in time) or 'subtours' (one each)."""
 
 
-def place(tours: Sequence[Tour], join_s: F64, shape: str) -> PatrolPlan:
+def place(tours: Sequence[Tour], join_s: F64, shape: str, age_s: F64 | None = None) -> PatrolPlan:
     """Vehicles onto tours: each tour gets one (extras go where cycle / count is largest),
-    linear_sum_assignment on the nearest-stop join ETAs, then `place_on_tour` per tour."""
-    n = join_s.shape[0]
+    linear_sum_assignment on the nearest-stop join ETAs, then `place_on_tour` per tour.
+
+    `join_s` (N, K, H) each vehicle's ETA to each stop; `age_s` (K,) how long each
+    target has gone unvisited now."""
+    n, k = join_s.shape[0], join_s.shape[1]
+    age = np.zeros(k) if age_s is None else np.asarray(age_s, dtype=np.float64)
     count = [1] * len(tours) if len(tours) <= n else [0] * len(tours)
     for _ in range(n - sum(count)):
         g = max(range(len(tours)), key=lambda i: tours[i].cycle_s / max(count[i], 1e-9))
@@ -550,16 +584,20 @@ def place(tours: Sequence[Tour], join_s: F64, shape: str) -> PatrolPlan:
     tour_row = np.full(n, -1, dtype=np.int64)
     tour_row[r] = np.asarray(cols)[col]
     stop = np.zeros(n, dtype=np.int64)
-    worst = 0.0
+    worst, steady = 0.0, 0.0
     for g, tr in enumerate(tours):
         members = np.flatnonzero(tour_row == g)
         if members.size == 0:
-            worst = math.inf
+            worst = steady = math.inf
             continue
-        got, idle = place_on_tour(tr, join_s[members][:, tr.targets, tr.headings])
+        got, w, st = place_on_tour(
+            tr, join_s[members][:, tr.targets, tr.headings], age[list(tr.targets)]
+        )
         stop[members] = got
-        worst = max(worst, idle)
-    return PatrolPlan(tuple(tours), tuple(tour_row.tolist()), tuple(stop.tolist()), worst, shape)
+        worst, steady = max(worst, w), max(steady, st)
+    return PatrolPlan(
+        tuple(tours), tuple(tour_row.tolist()), tuple(stop.tolist()), worst, steady, shape
+    )
 
 
 def candidate_tours(
@@ -594,25 +632,29 @@ def candidate_tours(
     return cycle, subs
 
 
-def choose_plan(cycle: Tour, subs: Sequence[Tour], join_s: F64) -> PatrolPlan:
+def choose_plan(
+    cycle: Tour, subs: Sequence[Tour], join_s: F64, age_s: F64 | None = None
+) -> PatrolPlan:
     """Both shapes placed; the one with the smaller computed worst idle (the cycle on a
-    tie). `join_s` (N, K, H): each vehicle's ETA to each stop."""
-    best = place([cycle], join_s, "cycle")
+    tie). `join_s` (N, K, H): each vehicle's ETA to each stop; `age_s` (K,) how long
+    each target has gone unvisited now."""
+    best = place([cycle], join_s, "cycle", age_s)
     if len(subs) > 1:
-        alt = place(subs, join_s, "subtours")
+        alt = place(subs, join_s, "subtours", age_s)
         if alt.worst_idle_s < best.worst_idle_s:
             best = alt
     return best
 
 
-def plan_patrol(cost: F64, join_s: F64, loiter_s: float) -> PatrolPlan:
+def plan_patrol(cost: F64, join_s: F64, loiter_s: float, age_s: F64 | None = None) -> PatrolPlan:
     """The plan with the smaller computed worst idle of the two shapes (module doc).
 
     `cost` (K, H, K, H) legs, `join_s` (N, K, H) each vehicle's ETA to each stop,
-    `loiter_s` the cost of a tour of one target (one loiter circle).
+    `loiter_s` the cost of a tour of one target (one loiter circle), `age_s` (K,) how
+    long each target has gone unvisited now.
     """
     cycle, subs = candidate_tours(cost, join_s.shape[0], loiter_s)
-    return choose_plan(cycle, subs, join_s)
+    return choose_plan(cycle, subs, join_s, age_s)
 
 
 # --- flying a plan -------------------------------------------------------------------------
@@ -645,15 +687,16 @@ class PatrolState:
         (`moving` (K,) True for a moving target) farther than the module doc's bound."""
         if self.plan is None or (vids, tids) != self._key:
             return True
-        if not moving.any() or not math.isfinite(self.plan.worst_idle_s):
+        if not moving.any() or not math.isfinite(self.plan.steady_idle_s):
             return False
         far = np.hypot(*(txy - self._plan_xy).T)
-        bound = np.maximum(trad, DRIFT_SHARE * self.plan.worst_idle_s * speed_mps)
+        bound = np.maximum(trad, DRIFT_SHARE * self.plan.steady_idle_s * speed_mps)
         return bool((moving & (far > bound)).any())
 
     def replan(
         self, oracle: object, vids: tuple[int, ...], tids: tuple[int, ...], starts: F64,
         rmin: F64, speed: F64, txy: F64, zones: F64, recent: I64 | None = None,
+        age_s: F64 | None = None,
     ) -> PatrolPlan:  # fmt: skip
         """New tours and places for the alive vehicles (rows of `starts`) over `txy`.
 
@@ -661,7 +704,9 @@ class PatrolState:
         actually flown are each vehicle's own: these only order the tours). `recent`
         (N,): the target column each vehicle is in or last left (-1 none); it does not
         join its tour there (it would circle back to a target it has just served, and a
-        vehicle re-planned every few stops would never get round its tour).
+        vehicle re-planned every few stops would never get round its tour). `age_s` (K,):
+        how long each target has gone unvisited now (the placement serves stale ones
+        first).
         """
         v = float(np.median(speed))
         r = float(rmin.max())
@@ -690,7 +735,7 @@ class PatrolState:
         loiter = 2.0 * math.pi * r / max(v, 1e-9)
         if n not in self._tours:
             self._tours[n] = candidate_tours(self._legs, n, loiter, self._table)
-        plan = choose_plan(*self._tours[n], join_s)
+        plan = choose_plan(*self._tours[n], join_s, age_s)
         old = self.plan
         if old is not None and (vids, tids) == self._key:
             # Only targets moved: the tours flown so far, re-priced, are kept with every
@@ -705,7 +750,7 @@ class PatrolState:
             on = np.bincount(np.asarray(old.tour)[np.asarray(old.tour) >= 0], minlength=len(tours))
             idle = max(t.cycle_s / max(int(c), 1) for t, c in zip(tours, on, strict=True))
             if not plan.worst_idle_s < (1.0 - KEEP_GAIN) * idle:
-                self.plan = PatrolPlan(tours, old.tour, old.stop, idle, old.shape)
+                self.plan = PatrolPlan(tours, old.tour, old.stop, idle, idle, old.shape)
                 self._plan_xy = txy.copy()
                 self.replans += 1
                 return self.plan

@@ -381,8 +381,10 @@ class Planner:
                                  float(np.median(snap.v))):  # fmt: skip
             col = self._col_map(snap)
             recent = np.array([col.get(self._mem[v].recent, -1) for v in snap.vids])
+            age = t - np.where(np.isnan(snap.t_last), snap.appears, snap.t_last)
             plan = state.replan(self.oracle, snap.vids, snap.tids, snap.starts, snap.rmin,
-                                snap.v, snap.txy, snap.zones, recent)  # fmt: skip
+                                snap.v, snap.txy, snap.zones, recent,
+                                np.maximum(age, 0.0))  # fmt: skip
             events.append(f"patrol {plan.shape} {len(plan.tours)} {plan.worst_idle_s:.1f}")
         marks.append(clock())
         marks.append(clock())

@@ -169,10 +169,12 @@ def test_place_on_tour_spaces_the_vehicles_evenly_in_time() -> None:
     cost = euclid_costs(txy)
     tour = P.held_karp(cost)
     vxy = np.zeros((3, 2))  # all three start at the centre
-    stops, idle = P.place_on_tour(tour, joins(vxy, txy)[:, tour.targets, tour.headings])
+    stops, worst, steady = P.place_on_tour(tour, joins(vxy, txy)[:, tour.targets, tour.headings])
     assert len(set(stops.tolist())) == 3
-    # Every join is the same 120 s, so even spacing is reachable: the gaps are C / 3.
-    assert math.isclose(idle, tour.cycle_s / 3, rel_tol=1e-6)
+    # Every join is the same 120 s, so even spacing is reachable: the gaps are C / 3,
+    # and the last stop is first reached a join plus about a third of the tour later.
+    assert math.isclose(steady, tour.cycle_s / 3, rel_tol=1e-6)
+    assert worst <= 120.0 + tour.cycle_s / 3 + 1e-6
 
 
 def test_plan_keeps_the_shape_with_the_smaller_worst_idle() -> None:
@@ -183,6 +185,7 @@ def test_plan_keeps_the_shape_with_the_smaller_worst_idle() -> None:
     plan = P.plan_patrol(cost, joins(vxy, clusters), loiter_s=30.0)
     cyc = P.place([P.held_karp(cost, 30.0)], joins(vxy, clusters), "cycle")
     assert plan.shape == "subtours" and plan.worst_idle_s < cyc.worst_idle_s
+    assert plan.steady_idle_s < cyc.steady_idle_s
     assert sorted(plan.tour) == [0, 1], "one UAV per sub-tour"
     for i, g in enumerate(plan.tour):
         near = {j for j in range(8) if (clusters[j, 0] > 10_000) == (vxy[i, 0] > 10_000)}
@@ -194,8 +197,22 @@ def test_plan_keeps_the_shape_with_the_smaller_worst_idle() -> None:
     plan = P.plan_patrol(cost, joins(vxy, txy), loiter_s=30.0)
     closed, _ = P.subset_tours(cost, 30.0)
     split, _ = P.min_max_partition(closed, 2)
-    assert plan.shape == "cycle" and plan.worst_idle_s < split
-    assert math.isclose(plan.worst_idle_s, plan.tours[0].cycle_s / 2, rel_tol=1e-6)
+    assert plan.shape == "cycle" and plan.steady_idle_s < split
+    assert math.isclose(plan.steady_idle_s, plan.tours[0].cycle_s / 2, rel_tol=1e-6)
+
+
+def test_a_replan_serves_the_stalest_target_first() -> None:
+    txy = ring(6)
+    cost = euclid_costs(txy)
+    tour = P.held_karp(cost)
+    vxy = np.zeros((1, 2))
+    join = joins(vxy, txy)[:, tour.targets, tour.headings]
+    for stale in range(6):
+        age = np.zeros(6)
+        age[tour.targets.index(stale)] = 500.0
+        stops, worst, _ = P.place_on_tour(tour, join, age)
+        assert tour.targets[int(stops[0])] == stale, "joins the tour at the stale target"
+        assert math.isclose(worst, max(tour.cycle_s, 500.0 + join[0, stops[0]]))
 
 
 def test_tour_gaps_counts_the_way_back() -> None:

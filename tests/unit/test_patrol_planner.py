@@ -67,7 +67,7 @@ def test_before_the_loss_each_uav_has_its_own_cluster() -> None:
     for j in (1, 2, 3, 4):
         times = [v.t_s for v in result.history.visits if v.target_id == j]
         assert len(times) >= 2
-        assert max(np.diff(times)) <= plan.worst_idle_s * 1.1 + 5.0
+        assert max(np.diff(times)) <= plan.steady_idle_s * 1.1 + 5.0
 
 
 def test_a_popup_target_is_put_on_the_tour_and_visited() -> None:
@@ -119,7 +119,8 @@ def test_a_moving_target_that_drifts_far_triggers_a_replan() -> None:
     assert state.due(vids, tids, txy, moving, trad, 25.0)  # no plan yet
     from planner.patrol import PatrolPlan, Tour
 
-    state.plan = PatrolPlan((Tour((0, 1), (0, 0), (120.0, 120.0)),), (0,), (0,), 240.0, "cycle")
+    tour = Tour((0, 1), (0, 0), (120.0, 120.0))
+    state.plan = PatrolPlan((tour,), (0,), (0,), 300.0, 240.0, "cycle")
     state._key, state._plan_xy = (vids, tids), txy.copy()
     bound = max(100.0, DRIFT_SHARE * 240.0 * 25.0)
     near = txy + np.array([[0.0, 0.0], [0.9 * bound, 0.0]])
