@@ -617,7 +617,9 @@ def candidate_tours(
     k = cost.shape[0]
     parts = min(parts, k)
     subs: list[Tour] = []
-    if k <= DP_MAX_TARGETS:
+    if k <= DP_MAX_TARGETS and parts < 2:
+        cycle = held_karp(cost, loiter_s)  # the one cycle needs only the tables from target 0
+    elif k <= DP_MAX_TARGETS:
         closed, tables = subset_tours(cost, loiter_s)
         cycle = subset_tour(cost, tables, (1 << k) - 1, loiter_s)
         if parts > 1:
