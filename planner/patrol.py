@@ -417,11 +417,14 @@ def _routing(
     # (deterministic), where guided local search only ends at the time limit.
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GREEDY_DESCENT
     params.time_limit.FromMilliseconds(int(ORTOOLS_TIME_LIMIT_S * 1000))
-    if initial is None:
+    start = None
+    if initial is not None:
+        model.CloseModelWithParameters(params)
+        routes_in = [list(r) for r in initial] + [[] for _ in range(vehicles - len(initial))]
+        start = model.ReadAssignmentFromRoutes(routes_in, True)
+    if start is None:
         found = model.SolveWithParameters(params)
     else:
-        model.CloseModelWithParameters(params)
-        start = model.ReadAssignmentFromRoutes(initial, True)
         found = model.SolveFromAssignmentWithParameters(start, params)
     if found is None:
         raise RuntimeError("OR-Tools found no route")  # cannot happen: every arc exists

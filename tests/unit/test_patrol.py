@@ -240,3 +240,13 @@ def test_leg_table_is_exact_near_and_a_lower_bound_far() -> None:
     assert (table.cost.transpose(0, 2, 1, 3)[far] <= full.transpose(0, 2, 1, 3)[far] + 1e-9).all()
     table.price([(0, j) for j in range(1, txy.shape[0])])
     np.testing.assert_allclose(table.cost[0], full[0])
+
+
+def test_ortools_subtours_with_more_vehicles_than_runs() -> None:
+    cost = planar_costs(7, 14, 2)
+    arcs = P.cheapest_legs(cost)
+    routes = P.ortools_subtours(arcs, 14, P.ortools_cycle(arcs))
+    assert sorted(j for r in routes for j in r) == list(range(14))
+    plan = P.plan_patrol(cost, np.full((20, 14, 2), 50.0), loiter_s=10.0)
+    assert sorted(j for t in plan.tours for j in t.targets) == list(range(14))
+    assert all(g >= 0 for g in plan.tour), "every UAV has a tour"
