@@ -15,7 +15,10 @@ Extensions (all optional, defaults shown in the models): per-vehicle
 look-ahead point), `lookahead_s`, `on_exit` (`loiter` | `rtl`),
 `yield_on_mode_change`, `turn_radius_m`, `effective_bank_deg`,
 `calibrate_turn`; gcs `component_id`, `allow_unsigned`, `command_timeout_s`,
-`command_retries`.
+`command_retries`; fleet-level `fence:` and `failsafe:` (what the autopilot is
+told at start-up so that it knows the zones and acts when the GCS falls silent;
+both on by default, see `FenceConfig` and `FailsafeConfig`), each of which a
+vehicle may replace with its own `fence:` / `failsafe:` section.
 
 `load_fleet(path)` raises `ConfigError` (a `LinkError`) whose message is one
 line naming the file and the field; `uavplan-gcs` prints it and exits 2.
@@ -71,6 +74,147 @@ class OnExit(StrEnum):
 
     LOITER = "loiter"
     RTL = "rtl"
+
+
+class FenceAction(StrEnum):
+    """What ArduPlane does when it finds itself inside a fence (FENCE_ACTION).
+
+    ArduPlane's fence is a reaction, not an avoidance: `Plane::fence_check` sees a
+    breach only once the aircraft is inside an exclusion circle, and then acts.
+    No action steers around a zone: `rtl` and `guided` fly straight toward home
+    (or the fence return point) from where the breach happened.
+    """
+
+    REPORT = "report"
+    """FENCE_ACTION 0: record and announce the breach, change nothing."""
+    RTL = "rtl"
+    """FENCE_ACTION 1: switch to RTL (home or the nearest rally point)."""
+    GUIDED = "guided"
+    """FENCE_ACTION 6: switch to GUIDED toward the fence return point (home without one)."""
+
+
+FENCE_ACTION_VALUES: dict[FenceAction, int] = {
+    FenceAction.REPORT: 0,
+    FenceAction.RTL: 1,
+    FenceAction.GUIDED: 6,
+}
+"""FENCE_ACTION parameter values (AC_Fence's AC_FENCE_ACTION_*)."""
+
+
+class ShortAction(StrEnum):
+    """FS_SHORT_ACTN: ArduPlane's short failsafe, which only RC loss starts.
+
+    `Plane::check_short_failsafe` runs the short failsafe on `failsafe.rc_failsafe`
+    alone; a silent GCS goes straight to the long failsafe (FS_LONG_TIMEOUT).
+    """
+
+    BEST_GUESS = "best-guess"
+    """0: CIRCLE, or no change when already in AUTO, GUIDED or LOITER."""
+    CIRCLE = "circle"
+    """1: CIRCLE whatever the mode."""
+    GLIDE = "glide"
+    """2: glide (FBWA at zero throttle)."""
+    DISABLED = "disabled"
+    """3: no short failsafe."""
+    FBWB = "fbwb"
+    """4: FBWB (wings level, altitude held)."""
+
+
+SHORT_ACTION_VALUES: dict[ShortAction, int] = {
+    ShortAction.BEST_GUESS: 0,
+    ShortAction.CIRCLE: 1,
+    ShortAction.GLIDE: 2,
+    ShortAction.DISABLED: 3,
+    ShortAction.FBWB: 4,
+}
+
+
+class LongAction(StrEnum):
+    """FS_LONG_ACTN: what ArduPlane does after FS_LONG_TIMEOUT without the GCS (or RC).
+
+    From GUIDED (`Plane::failsafe_long_on_event`), value 0 "continue" keeps the
+    guided course: the fly-away this section exists to prevent, so it is refused.
+    """
+
+    RTL = "rtl"
+    """1: RTL: climb to RTL_ALTITUDE, fly straight home (or to the nearest rally point), loiter."""
+    GLIDE = "glide"
+    """2: glide to the ground where it is."""
+    PARACHUTE = "parachute"
+    """3: release the parachute (needs one configured)."""
+    AUTO = "auto"
+    """4: fly the uploaded AUTO mission (uavplan uploads none)."""
+    AUTOLAND = "autoland"
+    """5: AUTOLAND where the firmware has it, else RTL."""
+
+
+LONG_ACTION_VALUES: dict[LongAction, int] = {
+    LongAction.RTL: 1,
+    LongAction.GLIDE: 2,
+    LongAction.PARACHUTE: 3,
+    LongAction.AUTO: 4,
+    LongAction.AUTOLAND: 5,
+}
+
+
+class FenceConfig(BaseModel):
+    """`fence:` — the forbidden zones uploaded to the autopilot as exclusion circles.
+
+    At start-up the strategy uploads one MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION per
+    scenario zone through the mission protocol (MAV_MISSION_TYPE_FENCE), reads the
+    fence back and compares it with what it sent (a mismatch fails start-up), then
+    sets FENCE_TYPE = 4 (polygon fences, which hold the exclusion circles; the
+    home-centred circle and altitude fences stay off), FENCE_ACTION and FENCE_ENABLE = 1.
+    At a clean end the parameters get their previous values back; the circles
+    stay on the autopilot, inert unless its owner enables the fence.
+    """
+
+    model_config = _STRICT
+    enabled: bool = True
+    """Upload the zones and enable the fence (false: leave the autopilot's fence alone)."""
+    action: FenceAction = FenceAction.RTL
+    """FENCE_ACTION at a breach (see `FenceAction`)."""
+    margin_m: float = Field(default=0.0, ge=0)
+    """Added to every zone's radius in the uploaded circle, metres (0: the fence is the zones)."""
+
+
+class FailsafeConfig(BaseModel):
+    """`failsafe:` — ArduPlane's GCS failsafe, so that a silent GCS is never a fly-away.
+
+    Sets MAV_GCS_SYSID (SYSID_MYGCS before ArduPilot 4.7) to `gcs.system_id`,
+    FS_SHORT_ACTN, FS_SHORT_TIMEOUT, FS_LONG_ACTN, FS_LONG_TIMEOUT, then
+    FS_GCS_ENABL = 1 (heartbeat). Once the autopilot has heard the GCS, heartbeat
+    silence for `long_timeout_s` (vehicle clock) starts `long_action`: from
+    GUIDED, RTL by default. There is no CIRCLE before it: ArduPlane's short
+    failsafe belongs to RC loss only (`short_action` is what a real aircraft does
+    when its RC link drops). RTL flies straight home and knows nothing of the
+    exclusion circles: an aircraft whose line home crosses a zone enters it,
+    breaches the fence and carries on home (see docs/safety.md).
+    At a clean end every parameter gets its previous value back, so an aircraft
+    left loitering is not sent home five seconds after the GCS exits.
+    """
+
+    model_config = _STRICT
+    enabled: bool = True
+    """Set the GCS failsafe (false: leave the autopilot's failsafe parameters alone)."""
+    short_action: ShortAction = ShortAction.CIRCLE
+    """FS_SHORT_ACTN (RC loss only)."""
+    short_timeout_s: float = Field(default=1.5, gt=0, le=100)
+    """FS_SHORT_TIMEOUT, seconds of RC loss before the short action."""
+    long_action: LongAction = LongAction.RTL
+    """FS_LONG_ACTN after `long_timeout_s` of GCS silence."""
+    long_timeout_s: float = Field(default=5.0, ge=1, le=300)
+    """FS_LONG_TIMEOUT, vehicle-clock seconds of GCS heartbeat silence before the long action."""
+
+    @field_validator("long_action", mode="before")
+    @classmethod
+    def _no_continue(cls, value: object) -> object:
+        if value == "continue":
+            raise ValueError(
+                "continue keeps a GUIDED aircraft on its last course when the GCS falls "
+                "silent (a fly-away); use rtl, or set failsafe.enabled: false"
+            )
+        return value
 
 
 class OriginModel(BaseModel):
@@ -144,6 +288,10 @@ class VehicleConfig(BaseModel):
     """Plan as if the vehicle turned ideally at this bank; alternative to `turn_radius_m`."""
     calibrate_turn: bool = True
     """Fly a 90 degree calibration turn at start-up and plan with the measured radius."""
+    fence: FenceConfig | None = None
+    """This vehicle's `fence:` section; replaces the fleet's whole when set."""
+    failsafe: FailsafeConfig | None = None
+    """This vehicle's `failsafe:` section; replaces the fleet's whole when set."""
 
     @field_validator("signing_key_hex")
     @classmethod
@@ -199,6 +347,10 @@ class Fleet(BaseModel):
     origin: OriginModel | None = None
     """Overrides the scenario's origin when set."""
     gcs: GcsConfig = GcsConfig()
+    fence: FenceConfig = FenceConfig()
+    """Zones uploaded as the autopilot's fence (per vehicle: `vehicles[].fence`)."""
+    failsafe: FailsafeConfig = FailsafeConfig()
+    """The autopilot's GCS failsafe (per vehicle: `vehicles[].failsafe`)."""
     vehicles: Annotated[list[VehicleConfig], Field(min_length=1)]
 
     @model_validator(mode="after")
@@ -227,6 +379,14 @@ class Fleet(BaseModel):
                 )
             keys[v.connection] = key
         return self
+
+    def fence_for(self, vehicle: VehicleConfig) -> FenceConfig:
+        """The `fence:` section that applies to `vehicle`."""
+        return vehicle.fence or self.fence
+
+    def failsafe_for(self, vehicle: VehicleConfig) -> FailsafeConfig:
+        """The `failsafe:` section that applies to `vehicle`."""
+        return vehicle.failsafe or self.failsafe
 
     def signing_key_for(self, vehicle: VehicleConfig) -> str | None:
         """The signing key (hex) that applies to `vehicle`, or None for unsigned."""

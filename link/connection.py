@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 from collections.abc import Callable
 from types import TracebackType
 from typing import Any, Self
@@ -34,6 +35,9 @@ from link.transport import Peer, Transport, open_transport
 log = logging.getLogger(__name__)
 
 MessageSink = Callable[[Any], None]
+
+MIN_HEARTBEAT_INTERVAL_S = 0.02
+"""Shortest host interval between GCS heartbeats (50 Hz), whatever the vehicles' speedup."""
 
 
 class MavConnection:
@@ -62,6 +66,7 @@ class MavConnection:
         self._sinks: dict[int, MessageSink] = {}
         self._route: dict[int, Peer] = {}
         self._heartbeat_period_s = heartbeat_period_s
+        self._clock_rates: list[Callable[[], float]] = []
         self._scope = TaskScope()
         self.transport: Transport = open_transport(
             connection, self._on_bytes, on_peer_gone=self._on_peer_gone, backoff_max_s=backoff_max_s
@@ -138,16 +143,40 @@ class MavConnection:
                 log.exception("%s: sink for system %d failed on %s", self.connection, src, msg)
 
     async def _heartbeats(self) -> None:
+        loop = asyncio.get_running_loop()
+        sent_s = -math.inf
         while True:
-            try:
-                hb = self.mav.heartbeat_encode(
-                    dialect.MAV_TYPE_GCS,
-                    dialect.MAV_AUTOPILOT_INVALID,
-                    0,
-                    0,
-                    dialect.MAV_STATE_ACTIVE,
-                )
-                self.send(hb)
-            except Exception:
-                log.exception("%s: GCS heartbeat failed", self.connection)
-            await asyncio.sleep(self._heartbeat_period_s)
+            # Short naps, so a clock rate measured meanwhile shortens the current wait too.
+            interval = self.heartbeat_interval_s()
+            if loop.time() >= sent_s + interval:
+                sent_s = loop.time()
+                self._send_heartbeat()
+            await asyncio.sleep(min(interval, MIN_HEARTBEAT_INTERVAL_S * 2.5))
+
+    def _send_heartbeat(self) -> None:
+        try:
+            hb = self.mav.heartbeat_encode(
+                dialect.MAV_TYPE_GCS,
+                dialect.MAV_AUTOPILOT_INVALID,
+                0,
+                0,
+                dialect.MAV_STATE_ACTIVE,
+            )
+            self.send(hb)
+        except Exception:
+            log.exception("%s: GCS heartbeat failed", self.connection)
+
+    def add_clock_rate(self, rate: Callable[[], float]) -> None:
+        """A vehicle's clock rate (vehicle seconds per host second) for the heartbeat period."""
+        self._clock_rates.append(rate)
+
+    def heartbeat_interval_s(self) -> float:
+        """Host seconds between GCS heartbeats: `heartbeat_period_s` on the vehicles' clock.
+
+        An autopilot times GCS silence on its own clock (ArduPlane's FS_LONG_TIMEOUT),
+        so a simulator at speedup N must hear us N times as often in host time; the
+        fastest vehicle on this connection sets the pace, floored at
+        MIN_HEARTBEAT_INTERVAL_S.
+        """
+        rate = max((r() for r in self._clock_rates), default=1.0)
+        return max(self._heartbeat_period_s / max(rate, 1.0), MIN_HEARTBEAT_INTERVAL_S)

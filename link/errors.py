@@ -109,3 +109,32 @@ class StartupError(LinkError):
         """The startup step that failed (e.g. `arm`, `climb`, `guided`)."""
         self.reason = reason
         super().__init__(f"vehicle {system_id}: startup step {step!r} failed: {reason}")
+
+
+class MissionError(LinkError):
+    """A mission-protocol transfer (upload or download of items) that did not complete."""
+
+    def __init__(self, system_id: int, mission_type: int, reason: str) -> None:
+        self.system_id = system_id
+        self.mission_type = mission_type
+        """MAV_MISSION_TYPE (0 mission, 1 fence, 2 rally)."""
+        self.reason = reason
+        kind = {0: "mission", 1: "fence", 2: "rally"}.get(mission_type, f"type {mission_type}")
+        super().__init__(f"vehicle {system_id}: {kind} transfer: {reason}")
+
+
+class MissionRejected(MissionError):
+    """The vehicle ended the transfer with a MISSION_ACK other than ACCEPTED."""
+
+    def __init__(self, system_id: int, mission_type: int, result: int, name: str) -> None:
+        self.result = result
+        """The MAV_MISSION_RESULT."""
+        super().__init__(system_id, mission_type, f"rejected with {name} ({result})")
+
+
+class MissionTimeout(MissionError):
+    """No answer from the vehicle after every retry."""
+
+
+class MissionMismatch(MissionError):
+    """What the vehicle holds after an upload differs from what was sent."""

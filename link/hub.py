@@ -133,6 +133,7 @@ class LinkHub:
             on_event=self.events.put_nowait,
             clock=self._clock,
         )
+        conn.add_clock_rate(lambda: v.clock_rate)
         self.vehicles[system_id] = v
         return v
 

@@ -23,7 +23,7 @@ import json
 import sqlite3
 import struct
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -107,6 +107,16 @@ CREATE TABLE IF NOT EXISTS vehicle_states (
     target_id INTEGER
 );
 CREATE INDEX IF NOT EXISTS vehicle_states_t ON vehicle_states (mission_id, t_s);
+CREATE TABLE IF NOT EXISTS settings (
+    mission_id INTEGER NOT NULL REFERENCES missions(id),
+    vehicle_id INTEGER NOT NULL,
+    name TEXT NOT NULL,
+    previous REAL NOT NULL,
+    value REAL NOT NULL,
+    set_wall_s REAL NOT NULL,
+    restored_wall_s REAL,
+    PRIMARY KEY (mission_id, vehicle_id, name)
+);
 """
 
 
@@ -160,6 +170,21 @@ class MissionRecord:
     starts: int
     """How many times a GCS started (1) or resumed (>1) this mission."""
     summary: dict[str, Any] | None
+
+
+@dataclass(frozen=True)
+class SettingRecord:
+    """One autopilot parameter the GCS changed on a vehicle."""
+
+    vehicle_id: int
+    name: str
+    previous: float
+    """The value before the GCS set it (what a clean end restores)."""
+    value: float
+    """The value the GCS set."""
+    set_wall_s: float
+    restored_wall_s: float | None
+    """When the previous value was written back; None while not (yet) restored."""
 
 
 class MissionLog:
@@ -326,6 +351,38 @@ class MissionLog:
             "INSERT INTO events VALUES (?, ?, ?, ?, ?, ?, ?)",
             (self.mission_id, t_s, self._wall(), kind, vehicle_id, target_id, detail),
         )
+
+    def add_settings(self, vehicle_id: int, changes: Iterable[Any]) -> None:
+        """Autopilot parameters the GCS set on a vehicle (`link.safety.SettingChange`s).
+
+        The first previous value of a name is kept: a resumed GCS that reads our own
+        value back must not take it for the owner's.
+        """
+        now = self._wall()
+        for c in changes:
+            self._conn.execute(
+                "INSERT INTO settings VALUES (?, ?, ?, ?, ?, ?, NULL)"
+                " ON CONFLICT (mission_id, vehicle_id, name)"
+                " DO UPDATE SET value = excluded.value, set_wall_s = excluded.set_wall_s,"
+                " restored_wall_s = NULL",
+                (self.mission_id, vehicle_id, c.name, float(c.previous), float(c.value), now),
+            )
+
+    def mark_restored(self, vehicle_id: int) -> None:
+        """The vehicle's parameters got their previous values back."""
+        self._conn.execute(
+            "UPDATE settings SET restored_wall_s = ? WHERE mission_id = ? AND vehicle_id = ?",
+            (self._wall(), self.mission_id, vehicle_id),
+        )
+
+    def settings(self, vehicle_id: int | None = None) -> list[SettingRecord]:
+        """The recorded parameter changes (of one vehicle, or all), in name order."""
+        rows = self._conn.execute(
+            "SELECT vehicle_id, name, previous, value, set_wall_s, restored_wall_s FROM settings"
+            " WHERE mission_id = ? AND (? IS NULL OR vehicle_id = ?) ORDER BY vehicle_id, name",
+            (self.mission_id, vehicle_id, vehicle_id),
+        ).fetchall()
+        return [SettingRecord(*r) for r in rows]
 
     def add_vehicle_state(
         self,

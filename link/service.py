@@ -56,6 +56,7 @@ from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSam
 from link.geo import GeoFrame
 from link.hub import LinkHub
 from link.missionlog import MissionLog, TlogWriter
+from link.safety import SafetyPlan
 from link.vehicle import EventKind, Vehicle, VehicleEvent
 from planner.kinematics import ArduPlaneLike
 from planner.loiter import LoiterCircle, exit_loiter_circle, loiter_mode_is_clear
@@ -221,6 +222,7 @@ class GcsService:
                 self._strategies[vc.id] = await self._stack.enter_async_context(
                     make_strategy(vc, v)
                 )
+                self._strategies[vc.id].configure_safety(self._safety_plan(vc))
         except BaseException:
             await self._stack.aclose()
             raise
@@ -230,6 +232,17 @@ class GcsService:
         self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None
     ) -> None:
         await self._stack.__aexit__(et, e, tb)
+
+    def _safety_plan(self, vc: VehicleConfig) -> SafetyPlan:
+        """The zones and failsafe for `vc` (with the owner's values an earlier GCS recorded)."""
+        assert self.record is not None
+        previous = [(r.name, r.previous) for r in self.record.settings(vc.id)]
+        return SafetyPlan.for_vehicle(self.fleet, vc, self.scenario.forbidden, self.frame, previous)
+
+    def _record_settings(self, vid: int) -> None:
+        """Into the mission record: the parameters start-up changed, with previous values."""
+        if self.record is not None:
+            self.record.add_settings(vid, self._strategies[vid].settings_changes)
 
     def _tap(self, conn: MavConnection, v: Vehicle, tlog: TlogWriter) -> None:
         """Copy every frame to and from `v` into its .tlog (and wake the loop on positions)."""
@@ -312,6 +325,7 @@ class GcsService:
 
         async def one(vid: int) -> None:
             reports[vid] = await self._strategies[vid].start()
+            self._record_settings(vid)
             self._say(
                 f"  vehicle {vid}: guided, planning with turn radius "
                 f"{reports[vid].planner_turn_radius_m:.0f} m"

@@ -23,7 +23,9 @@ Facts taken from ArduPlane's GCS_Mavlink.cpp (`handle_command_int_guided_slew_co
 
 Start-up (`start()`), each step recorded in the `StartupReport` transcript:
 heartbeat -> message intervals (GLOBAL_POSITION_INT, ATTITUDE, SYS_STATUS,
-VFR_HUD, EXTENDED_SYS_STATE) -> first position -> if on the ground: TAKEOFF
+VFR_HUD, EXTENDED_SYS_STATE) -> with a safety plan: the zones as the fence
+(upload, read back, compare, enable) and the GCS failsafe
+(`link.autopilots.ardupilot_safety`) -> first position -> if on the ground: TAKEOFF
 mode (13), arm, climb to TKOFF_ALT -> GUIDED (15) -> speed (43000) and altitude
 (43001) -> wait until both are reached -> optional 90 degree calibration turn
 that measures the effective turn radius (`link.turning`).
@@ -40,11 +42,14 @@ import math
 import time
 from enum import IntEnum
 
+from link.autopilots.ardupilot_safety import ArduPilotSafety
 from link.autopilots.base import AutopilotStrategy, StartupReport, StartupStep
 from link.codec import dialect
 from link.commands import MavCmd
 from link.config import OnExit
 from link.errors import CommandUnsupported, LinkError, ParamError, StartupError
+from link.mission_protocol import MissionClient
+from link.safety import SettingChange
 from link.turning import TrackPoint, turn_radius_from_track
 from link.vehicle import VehicleState
 from planner.loiter import LoiterCircle
@@ -127,6 +132,55 @@ class ArduPlaneStrategy(AutopilotStrategy):
         self.heading_supported = True
         """False once the vehicle answered UNSUPPORTED to 43002 (then DO_REPOSITION)."""
         self.vehicle.add_listener("HEARTBEAT", self._on_heartbeat)
+        cmds = self.vehicle.commands
+        self.missions = MissionClient(self.vehicle, timeout_s=cmds.timeout_s, retries=cmds.retries)
+        """Mission-protocol transfers (the fence) with this vehicle."""
+        self._safety: ArduPilotSafety | None = None
+
+    @property
+    def settings_changes(self) -> tuple[SettingChange, ...]:
+        return () if self._safety is None else tuple(self._safety.changes)
+
+    async def restore_settings(self) -> None:
+        """Every parameter start-up set gets its previous value back; the fence items stay.
+
+        The circles are left on the autopilot: with FENCE_ENABLE back at its old
+        value they do nothing, and the owner can see (or enable) the last mission's
+        zones. Never raises LinkError: a parameter that could not be written is logged.
+        """
+        if self._safety is None or not self._safety.changes:
+            return
+        failed = await self._safety.restore()
+        sid = self.vehicle.system_id
+        if failed:
+            log.warning("vehicle %d: parameters not restored: %s", sid, ", ".join(failed))
+        else:
+            log.info("vehicle %d: fence and failsafe parameters restored", sid)
+
+    async def _apply_safety(self) -> None:
+        plan = self.safety_plan
+        if plan is None or not (plan.fence.enabled or plan.failsafe.enabled):
+            return
+        if self._safety is None or self._safety.plan != plan:
+            previous = [] if self._safety is None else self._safety.changes
+            self._safety = ArduPilotSafety(self.vehicle, plan, self.missions)
+            self._safety.changes = list(previous)
+        await self._safety.apply()
+        fs = plan.failsafe
+        self._record(
+            "safety",
+            (
+                f"fence {len(plan.circles)} circle(s), action {plan.fence.action}"
+                if plan.fence.enabled
+                else "fence untouched"
+            )
+            + "; "
+            + (
+                f"GCS failsafe {fs.long_action} after {fs.long_timeout_s:g} s"
+                if fs.enabled
+                else "failsafe untouched"
+            ),
+        )
 
     # ---- helpers ------------------------------------------------------------------
 
@@ -248,6 +302,7 @@ class ArduPlaneStrategy(AutopilotStrategy):
         self._record(
             "intervals", ", ".join(f"{m}@{hz:g}Hz" for m, hz in TELEMETRY_RATES_HZ.items())
         )
+        await self._apply_safety()
         await self._wait("position", lambda s: s.has_position, 30.0)
         self._record("position", f"x={v.state.x_m:.0f} y={v.state.y_m:.0f}")
 

@@ -9,6 +9,7 @@ vehicle and calls:
         ap.request(Guidance(course_deg=87.0, lookahead_xy_m=(1200.0, 900.0)))
         ...                                # (non-blocking, latest request wins)
         await ap.shutdown()                # LOITER or RTL per config
+        await ap.restore_settings()        # the autopilot's parameters as they were
 
 `request()` is what a planning loop should use: it never blocks, and a
 background task sends only the newest guidance (a slow or lossy link coalesces
@@ -19,6 +20,13 @@ leaves the guided mode after `start()` (an operator's mode change, a
 failsafe), the strategy re-enters it and re-applies speed, altitude and the
 last course, or, when configured to yield (`yield_on_mode_change`), stops
 commanding that vehicle (`in_control` becomes False). Both are logged.
+
+Safety settings: before `start()` the service may hand the strategy a
+`link.safety.SafetyPlan` (`configure_safety`); `start()` then gives the
+autopilot the zones as its fence and sets its GCS failsafe, and
+`settings_changes` lists every parameter changed with its previous value (for
+the mission record). `restore_settings()` writes those values back; it is
+called at every clean end and never raises for a link failure.
 
 A second family (PX4 offboard or guided course via MAVSDK or raw MAVLink) is a
 new subclass registered in `link.autopilots.STRATEGIES`; the service does not
@@ -37,6 +45,7 @@ from typing import ClassVar, Self
 
 from link.config import GuidanceMode, VehicleConfig
 from link.errors import LinkError
+from link.safety import SafetyPlan, SettingChange
 from link.tasks import TaskScope
 from link.turning import TurnMeasurement
 from link.vehicle import Vehicle
@@ -121,6 +130,21 @@ class AutopilotStrategy(ABC):
         self._scope = TaskScope()
         self._pending: Guidance | None = None
         self._wake = asyncio.Event()
+        self.safety_plan: SafetyPlan | None = None
+        """Fence and failsafe to set at start-up (None: leave the autopilot's alone)."""
+
+    def configure_safety(self, plan: SafetyPlan) -> None:
+        """Give the autopilot these zones and failsafe when `start()` runs."""
+        self.safety_plan = plan
+
+    @property
+    def settings_changes(self) -> tuple[SettingChange, ...]:
+        """Every autopilot parameter start-up changed, with its previous value."""
+        return ()
+
+    async def restore_settings(self) -> None:
+        """Give back the parameters start-up changed (none here); never raises LinkError."""
+        return None
 
     @property
     def measured_turn_radius_m(self) -> float | None:
