@@ -23,7 +23,15 @@ Every wait is registered before its request is sent (STYLE 4). A wait that
 expires (host seconds) resends what was sent last — the count before any
 request came, else the latest item; the request list or the item request when
 downloading — at most `retries` times in a row, then `MissionTimeout`. A
-MISSION_ACK other than ACCEPTED ends the transfer with `MissionRejected`.
+MISSION_ACK that refuses the items (NO_SPACE, UNSUPPORTED, INVALID_PARAMn,
+DENIED, ...) ends the transfer with `MissionRejected`. The ACKs that mean the
+two sides lost step do not: INVALID_SEQUENCE, which ArduPilot sends for a
+duplicate item (asked for twice, sent twice), is ignored; OPERATION_CANCELLED
+(ArduPilot timed the upload out after 8 s of its clock, little host time at a
+speedup) and ERROR (an item arriving after that) restart the upload from the
+count, within the same retry budget, and the answers to the old upload are
+ignored until the vehicle asks for an item again. ACKs before the
+MISSION_COUNT of a download are left over from the upload before it.
 Transfers of one mission type to one vehicle are serialised.
 """
 
@@ -113,6 +121,10 @@ class MissionItem:
 
 
 _REQUESTS = ("MISSION_REQUEST_INT", "MISSION_REQUEST")
+_DESYNC = frozenset(
+    {MissionResult.ERROR, MissionResult.INVALID_SEQUENCE, MissionResult.OPERATION_CANCELLED}
+)
+"""ACK results that mean the two sides lost step, not that the items are refused."""
 
 
 class MissionClient:
@@ -186,6 +198,7 @@ class MissionClient:
                 p.send(last)
                 stale = 0
                 sent_last_item = n == 0
+                restarting = False  # after a restart, answers to the old upload are stale
                 while True:
                     msg = await self._next(inbox)
                     if msg is None:
@@ -194,13 +207,27 @@ class MissionClient:
                         continue
                     if msg.get_type() == "MISSION_ACK":
                         result = int(msg.type)
-                        if result != MissionResult.ACCEPTED:
+                        if result == MissionResult.ACCEPTED:
+                            if sent_last_item:
+                                return
+                            continue  # an ACCEPTED left over from an earlier transfer
+                        if result not in _DESYNC:
                             raise MissionRejected(
                                 p.system_id, mission_type, result, result_name(result)
                             )
-                        if sent_last_item:
-                            return
-                        continue  # an ACCEPTED left over from an earlier transfer
+                        if restarting or result == MissionResult.INVALID_SEQUENCE:
+                            continue  # a duplicate item (ArduPilot says so); requests go on
+                        # The vehicle gave up on us (ArduPilot: 8 s of its clock, little
+                        # host time at a speedup) or lost the upload: start again.
+                        stale += 1
+                        restarting, sent_last_item = True, n == 0
+                        last = p.mav.mission_count_encode(
+                            p.system_id, p.component_id, n, mission_type
+                        )
+                        what = f"MISSION_COUNT (restarted after {result_name(result)})"
+                        self._resend(mission_type, stale, what, last)
+                        continue
+                    restarting = False
                     seq = int(msg.seq)
                     if not 0 <= seq < n:
                         raise MissionError(
@@ -275,7 +302,13 @@ class MissionClient:
                 continue
             mtype = msg.get_type()
             if mtype == "MISSION_ACK":
+                if seq is None:
+                    continue  # left over from an upload just before; not about this transfer
                 result = int(msg.type)
+                if result == MissionResult.INVALID_SEQUENCE:
+                    stale += 1
+                    self._resend(mission_type, stale, what, ask)
+                    continue
                 if result != MissionResult.ACCEPTED:
                     raise MissionRejected(p.system_id, mission_type, result, result_name(result))
                 continue

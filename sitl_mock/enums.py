@@ -133,7 +133,62 @@ class MissionResult(IntEnum):
 
     ACCEPTED = 0
     ERROR = 1
+    UNSUPPORTED_FRAME = 2
     UNSUPPORTED = 3
+    NO_SPACE = 4
+    INVALID_PARAM1 = 6
+    INVALID_PARAM5_X = 10
+    INVALID_PARAM6_Y = 11
+    INVALID_SEQUENCE = 13
+    DENIED = 14
+    OPERATION_CANCELLED = 15
+
+
+class MissionType(IntEnum):
+    """MAV_MISSION_TYPE."""
+
+    MISSION = 0
+    FENCE = 1
+    RALLY = 2
+
+
+class FenceCmd(IntEnum):
+    """The MAV_CMDs a fence list may hold (MAV_MISSION_TYPE_FENCE)."""
+
+    RETURN_POINT = 5000
+    POLYGON_VERTEX_INCLUSION = 5001
+    POLYGON_VERTEX_EXCLUSION = 5002
+    CIRCLE_INCLUSION = 5003
+    CIRCLE_EXCLUSION = 5004
+
+
+class FenceAction(IntEnum):
+    """FENCE_ACTION values ArduPlane acts on (AC_Fence's AC_FENCE_ACTION_*)."""
+
+    REPORT_ONLY = 0
+    RTL = 1
+    GUIDED = 6
+    GUIDED_THROTTLE_PASS = 7
+
+
+FENCE_TYPE_POLYGON = 4
+"""FENCE_TYPE bit of the polygon fences, which hold the inclusion/exclusion circles."""
+
+
+class LongAction(IntEnum):
+    """FS_LONG_ACTN (ArduPlane)."""
+
+    CONTINUE = 0
+    RTL = 1
+    GLIDE = 2
+    PARACHUTE = 3
+    AUTO = 4
+    AUTOLAND = 5
+
+
+FS_GCS_DISABLED = 0
+"""FS_GCS_ENABL: off (ArduPlane's default); 1 heartbeat, 2 + RSSI, 3 heartbeat in AUTO only."""
+FS_GCS_HB_AUTO = 3
 
 
 class ParamType(IntEnum):

@@ -1,7 +1,8 @@
 """A small, consistent ArduPlane-like parameter table (PARAM_* protocol).
 
-Names and defaults follow ArduPlane 4.5+ (AIRSPEED_CRUISE in m/s, ROLL_LIMIT_DEG
-in degrees). The order is fixed, so `param_index` is stable and `param_count`
+Names and defaults follow ArduPlane 4.7 (AIRSPEED_CRUISE in m/s, ROLL_LIMIT_DEG
+in degrees, MAV_SYSID and MAV_GCS_SYSID where 4.6 had SYSID_THISMAV and
+SYSID_MYGCS). The order is fixed, so `param_index` is stable and `param_count`
 is right. Values that have a meaning in the mock have their effect, because the
 vehicle reads them from this table whenever it needs them (ROLL_LIMIT_DEG is
 the bank limit, WP_LOITER_RAD the loiter radius, AIRSPEED_CRUISE the cruise
@@ -29,8 +30,8 @@ class ParamDef:
 
 # ArduPlane defaults except where noted.
 _TABLE: tuple[ParamDef, ...] = (
-    ParamDef("SYSID_THISMAV", ParamType.INT16, 1),
-    ParamDef("SYSID_MYGCS", ParamType.INT16, 255),
+    ParamDef("MAV_SYSID", ParamType.INT16, 1),
+    ParamDef("MAV_GCS_SYSID", ParamType.INT16, 255),
     ParamDef("FORMAT_VERSION", ParamType.INT16, 13),
     ParamDef("INITIAL_MODE", ParamType.INT8, 0),
     ParamDef("ARMING_CHECK", ParamType.INT32, 1),
@@ -49,8 +50,14 @@ _TABLE: tuple[ParamDef, ...] = (
     ParamDef("WP_RADIUS", ParamType.INT16, 90),
     ParamDef("RTL_ALTITUDE", ParamType.REAL32, 100.0),
     ParamDef("RTL_RADIUS", ParamType.INT16, 0),
+    ParamDef("FS_SHORT_ACTN", ParamType.INT8, 0),
+    ParamDef("FS_SHORT_TIMEOUT", ParamType.REAL32, 1.5),
     ParamDef("FS_LONG_ACTN", ParamType.INT8, 0),
     ParamDef("FS_LONG_TIMEOUT", ParamType.REAL32, 5.0),
+    ParamDef("FS_GCS_ENABL", ParamType.INT8, 0),
+    ParamDef("FENCE_ENABLE", ParamType.INT8, 0),
+    ParamDef("FENCE_TYPE", ParamType.INT8, 4),
+    ParamDef("FENCE_ACTION", ParamType.INT8, 1),
     ParamDef("SIM_SPEEDUP", ParamType.REAL32, 1.0),
 )
 

@@ -33,11 +33,14 @@ from sitl_mock.enums import (
     MavFrame,
     MavResult,
     MissionResult,
+    MissionType,
     ModeFlag,
     PlaneMode,
     SpeedType,
 )
+from sitl_mock.failsafe import Safety
 from sitl_mock.faults import FaultPlan
+from sitl_mock.fence import FenceStore
 from sitl_mock.telemetry import BUILDERS, DEFAULT_INTERVALS_S, STREAM_GROUPS, GeoState
 from sitl_mock.vehicle import MockVehicle
 
@@ -48,7 +51,6 @@ SIGNING_EPOCH_UNIX_S = 1420070400
 
 IGNORED_TYPES = frozenset(
     {
-        "HEARTBEAT",
         "SYSTEM_TIME",
         "RADIO_STATUS",
         "RC_CHANNELS_OVERRIDE",
@@ -146,7 +148,13 @@ class VehicleLink:
         self._next_any_due_s = 0.0
         self.counters: Counter[str] = Counter()
         self._warned: set[str] = set()
+        self.fence = FenceStore(clock)
+        """The fence list (MAV_MISSION_TYPE_FENCE) and its transfers."""
+        self.safety = Safety(vehicle, self.fence, self._to_local, clock)
+        """GCS failsafe and fence breaches (`check_safety` each physics step)."""
         self._handlers: dict[str, Handler] = {
+            "HEARTBEAT": self._on_heartbeat,
+            "MISSION_COUNT": self._on_mission_count,
             "COMMAND_LONG": self._on_command_long,
             "COMMAND_INT": self._on_command_int,
             "SET_MODE": self._on_set_mode,
@@ -167,6 +175,18 @@ class VehicleLink:
     @property
     def sysid(self) -> int:
         return self.vehicle.sysid
+
+    def _to_local(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        x, y = self.frame.to_local(lat_deg, lon_deg)
+        return float(x), float(y)
+
+    def check_safety(self) -> None:
+        """One physics step of the fence transfer timers, GCS failsafe and breach check."""
+        self.fence.update()
+        for text in self.safety.check():
+            self.broadcast(
+                mav.MAVLink_statustext_message(mav.MAV_SEVERITY_WARNING, text.encode()[:50])
+            )
 
     def silent(self) -> bool:
         """True while the vehicle's links are down (killed or in an outage)."""
@@ -524,9 +544,33 @@ class VehicleLink:
             for msg_id in STREAM_GROUPS.get(group, ()):
                 self.set_interval(msg_id, interval)
 
+    def _on_heartbeat(self, msg: Any, channel: Channel) -> None:
+        self.safety.heard(msg.get_srcSystem())
+
+    def _replier(self, channel: Channel) -> Callable[[Any], None]:
+        return lambda m: self._reply(channel, m)
+
+    def _on_mission_count(self, msg: Any, channel: Channel) -> None:
+        if int(getattr(msg, "mission_type", 0)) == MissionType.FENCE:
+            self.fence.on_count(msg, self._replier(channel))
+            return
+        # Mission and rally upload is not supported by the mock: out of scope.
+        self._reply(
+            channel,
+            mav.MAVLink_mission_ack_message(
+                msg.get_srcSystem(),
+                msg.get_srcComponent(),
+                int(MissionResult.UNSUPPORTED),
+                int(getattr(msg, "mission_type", 0)),
+            ),
+        )
+
     def _on_mission_item(self, msg: Any, channel: Channel) -> None:
         v = self.vehicle
         mission_type = int(getattr(msg, "mission_type", 0))
+        if mission_type == MissionType.FENCE:
+            self.fence.on_item(msg, self._replier(channel))
+            return
         if msg.current not in (2, 3):
             # Mission upload is not supported by the mock: a mission is out of scope.
             result = MissionResult.UNSUPPORTED
@@ -559,7 +603,10 @@ class VehicleLink:
 
     def _on_mission_request_list(self, msg: Any, channel: Channel) -> None:
         mission_type = int(getattr(msg, "mission_type", 0))
-        # ArduPilot's mission always holds home as item 0; fence and rally lists are empty.
+        if mission_type == MissionType.FENCE:
+            self.fence.on_request_list(msg, self._replier(channel))
+            return
+        # ArduPilot's mission always holds home as item 0; the mock's rally list is empty.
         count = 1 if mission_type == 0 else 0
         self._reply(
             channel,
@@ -570,6 +617,9 @@ class VehicleLink:
 
     def _on_mission_request(self, msg: Any, channel: Channel) -> None:
         mission_type = int(getattr(msg, "mission_type", 0))
+        if mission_type == MissionType.FENCE:
+            self.fence.on_request(msg, self._replier(channel))
+            return
         if msg.seq != 0 or mission_type != 0:
             self._reply(
                 channel,
@@ -604,6 +654,8 @@ class VehicleLink:
         )
 
     def _on_mission_clear_all(self, msg: Any, channel: Channel) -> None:
+        if int(getattr(msg, "mission_type", 0)) == MissionType.FENCE:
+            self.fence.items = []
         self._reply(
             channel,
             mav.MAVLink_mission_ack_message(

@@ -158,7 +158,7 @@ class MockServer:
 
     def _params_for(self, index: int, spawn: Spawn) -> ParamTable:
         table = ParamTable()
-        table.set("SYSID_THISMAV", index + 1)
+        table.set("MAV_SYSID", index + 1)
         table.set("ROLL_LIMIT_DEG", spawn.max_bank_deg)
         table.set("AIRSPEED_CRUISE", spawn.speed_mps)
         # Keep the cruise speed inside [AIRSPEED_MIN, AIRSPEED_MAX], as a real setup would.
@@ -281,6 +281,8 @@ class MockServer:
                 self._apply_kills()
                 fleet.step()
                 steps += 1
+                for link in self.links:
+                    link.check_safety()
                 if self._trace is not None:
                     self._trace.maybe_write(fleet.t_s, self.vehicles)
                 # Telemetry goes out at the step it is due, stamped with that step's time, so

@@ -102,6 +102,8 @@ TELEMETRY_RATES_HZ: dict[int, float] = {
     dialect.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
 }
 """Message intervals requested at start-up, Hz on the vehicle clock."""
+GUIDED_ATTEMPTS = 3
+"""Times start-up enters GUIDED when something else takes the vehicle out of it at once."""
 
 
 class ArduPlaneStrategy(AutopilotStrategy):
@@ -311,15 +313,25 @@ class ArduPlaneStrategy(AutopilotStrategy):
         else:
             self._record("airborne", f"found in {mode_name(v.state.mode)}")
 
-        self._want_guided = False
-        await self._set_mode(PlaneMode.GUIDED, "guided")
-        self._record("guided")
-        self._want_guided = True
-        self._left_guided.clear()
-        try:
-            await self._apply_guided_targets()
-        except LinkError as exc:
-            raise StartupError(v.system_id, "guided-targets", str(exc)) from exc
+        for attempt in range(GUIDED_ATTEMPTS):
+            self._want_guided = False
+            await self._set_mode(PlaneMode.GUIDED, "guided")
+            self._record("guided")
+            self._want_guided = True
+            self._left_guided.clear()
+            try:
+                await self._apply_guided_targets()
+                break
+            except LinkError as exc:
+                # A failsafe (a GCS stall at a high speedup) can take GUIDED away
+                # between the mode change and its targets: enter GUIDED again.
+                if v.state.mode == PlaneMode.GUIDED or attempt + 1 == GUIDED_ATTEMPTS:
+                    raise StartupError(v.system_id, "guided-targets", str(exc)) from exc
+                log.warning(
+                    "vehicle %d: left GUIDED for %s during start-up; entering it again",
+                    v.system_id,
+                    mode_name(v.state.mode),
+                )
         self._record("targets-sent", f"speed {c.speed_mps:g} m/s, alt {c.altitude_m:g} m")
         await self._wait(
             "settle",

@@ -73,12 +73,12 @@ def test_mavutil_fetches_the_full_consistent_parameter_list(mock) -> None:
         assert count is not None and sorted(seen) == list(range(count))
         names = {name: value for name, value in seen.values()}
         assert len(names) == count
-        for required in ("SYSID_THISMAV", "TKOFF_ALT", "WP_LOITER_RAD", "AIRSPEED_CRUISE"):
+        for required in ("MAV_SYSID", "TKOFF_ALT", "WP_LOITER_RAD", "AIRSPEED_CRUISE"):
             assert required in names
-        assert names["SYSID_THISMAV"] == 1
+        assert names["MAV_SYSID"] == 1
         assert "ROLL_LIMIT_DEG" in names
         # mavutil's own param table fills from the same stream
-        assert m.params["SYSID_THISMAV"] == 1
+        assert m.params["MAV_SYSID"] == 1
 
         m.param_set_send("WP_LOITER_RAD", 120)
         pv = m.recv_match(

@@ -90,7 +90,7 @@ def test_fuzzed_frames_are_ignored_and_counted_and_the_vehicle_still_answers(
     assert ack.result == mav.MAV_RESULT_ACCEPTED
     assert c.set_mode(15).result == mav.MAV_RESULT_ACCEPTED
     assert c.command_int(43002, 0, 90, 5).result == mav.MAV_RESULT_ACCEPTED
-    c.send(mav.MAVLink_param_request_read_message(1, 1, b"SYSID_THISMAV", -1))
+    c.send(mav.MAVLink_param_request_read_message(1, 1, b"MAV_SYSID", -1))
     assert c.recv("PARAM_VALUE").param_value == 1
     pos = c.recv("GLOBAL_POSITION_INT")
     assert abs(pos.lat) <= 900_000_000 and abs(pos.lon) <= 1_800_000_000
