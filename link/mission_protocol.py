@@ -199,6 +199,7 @@ class MissionClient:
                 stale = 0
                 sent_last_item = n == 0
                 restarting = False  # after a restart, answers to the old upload are stale
+                restarts = 0
                 while True:
                     msg = await self._next(inbox)
                     if msg is None:
@@ -219,6 +220,11 @@ class MissionClient:
                             continue  # a duplicate item (ArduPilot says so); requests go on
                         # The vehicle gave up on us (ArduPilot: 8 s of its clock, little
                         # host time at a speedup) or lost the upload: start again.
+                        restarts += 1
+                        if restarts > self.retries:
+                            raise MissionRejected(
+                                p.system_id, mission_type, result, result_name(result)
+                            )
                         stale += 1
                         restarting, sent_last_item = True, n == 0
                         last = p.mav.mission_count_encode(

@@ -1,0 +1,319 @@
+"""The fence upload / read-back and the failsafe parameters, against a scripted fake vehicle."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+
+from link.autopilots.ardupilot_safety import (
+    MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+    ArduPilotSafety,
+    fence_items,
+)
+from link.codec import Encoder
+from link.commands import CommandSender
+from link.config import FailsafeConfig, FenceConfig
+from link.errors import MissionRejected, MissionTimeout, StartupError
+from link.mission_protocol import MissionClient, MissionItem, MissionResult, MissionType
+from link.safety import FenceCircle, SafetyPlan
+
+ARDUPLANE_47 = {
+    "MAV_GCS_SYSID": 255.0,
+    "FS_SHORT_ACTN": 0.0,
+    "FS_SHORT_TIMEOUT": 1.5,
+    "FS_LONG_ACTN": 0.0,
+    "FS_LONG_TIMEOUT": 5.0,
+    "FS_GCS_ENABL": 0.0,
+    "FENCE_TYPE": 7.0,
+    "FENCE_ACTION": 0.0,
+    "FENCE_ENABLE": 0.0,
+}
+"""An autopilot with ArduPlane's defaults (and a user's FENCE_TYPE / GCS id)."""
+
+CIRCLES = (
+    FenceCircle(1, 399_000_000, 328_000_000, 800.0),
+    FenceCircle(2, 399_100_000, 328_200_000, 450.5),
+)
+
+
+class FakeAutopilot:
+    """Answers the mission protocol and PARAM_* like ArduPilot, inside send().
+
+    Knobs: `lose` (sequence numbers of items lost once on the way), `refuse`
+    (a MISSION_ACK result for the first item), `cancel_first` (time the first
+    upload out), `radius_error_m` (added to radii read back).
+    """
+
+    system_id = 1
+    component_id = 1
+    gcs_system_id = 255
+
+    def __init__(self, params: dict[str, float] | None = None) -> None:
+        self._gcs = Encoder(255, 190)
+        self._veh = Encoder(1, 1)
+        self.params = dict(ARDUPLANE_47 if params is None else params)
+        self.fence: list[Any] = []
+        self.lose: set[int] = set()
+        self.refuse: int | None = None
+        self.cancel_first = False
+        self.radius_error_m = 0.0
+        self.sent: list[Any] = []
+        self._pending: list[Any] | None = None
+        self._count = 0
+        self._listeners: dict[str, list[Callable[[Any], None]]] = {}
+
+    @property
+    def mav(self) -> Any:
+        return self._gcs.mav
+
+    def add_listener(self, msg_type: str, fn: Callable[[Any], None]) -> Callable[[], None]:
+        self._listeners.setdefault(msg_type, []).append(fn)
+        return lambda: self._listeners[msg_type].remove(fn)
+
+    def _emit(self, msg: Any) -> None:
+        for fn in list(self._listeners.get(msg.get_type(), [])):
+            fn(msg)
+
+    def _ack(self, result: int) -> None:
+        self._emit(self._veh.mav.mission_ack_encode(255, 190, result, MissionType.FENCE))
+
+    def _request(self, seq: int) -> None:
+        self._emit(self._veh.mav.mission_request_int_encode(255, 190, seq, MissionType.FENCE))
+
+    def send(self, msg: Any) -> None:
+        self.sent.append(msg)
+        handler = getattr(self, "_on_" + msg.get_type().lower(), None)
+        if handler is not None:
+            handler(msg)
+
+    def _on_mission_count(self, msg: Any) -> None:
+        self._count, self._pending = int(msg.count), []
+        if self._count == 0:
+            self.fence, self._pending = [], None
+            self._ack(MissionResult.ACCEPTED)
+        else:
+            self._request(0)
+
+    def _on_mission_item_int(self, msg: Any) -> None:
+        if msg.seq in self.lose:
+            self.lose.discard(msg.seq)
+            return
+        if self.cancel_first:
+            self.cancel_first, self._pending = False, None
+            self._ack(MissionResult.OPERATION_CANCELLED)
+            return
+        if self.refuse is not None:
+            self._pending = None
+            self._ack(self.refuse)
+            return
+        if self._pending is None:
+            self._ack(MissionResult.ERROR)
+            return
+        if msg.seq != len(self._pending):
+            self._ack(MissionResult.INVALID_SEQUENCE)
+            return
+        self._pending.append(msg)
+        if len(self._pending) < self._count:
+            self._request(len(self._pending))
+        else:
+            self.fence, self._pending = self._pending, None
+            self._ack(MissionResult.ACCEPTED)
+
+    def _on_mission_request_list(self, msg: Any) -> None:
+        self._emit(self._veh.mav.mission_count_encode(255, 190, len(self.fence), msg.mission_type))
+
+    def _on_mission_request_int(self, msg: Any) -> None:
+        it = self.fence[msg.seq]
+        self._emit(
+            self._veh.mav.mission_item_int_encode(
+                255, 190, msg.seq, 0, it.command, 0, 1, it.param1 + self.radius_error_m,
+                0, 0, 0, it.x, it.y, 0, MissionType.FENCE,
+            )
+        )  # fmt: skip
+
+    def _value(self, name: str) -> None:
+        self._emit(
+            self._veh.mav.param_value_encode(
+                name.encode(), self.params[name], 9, len(self.params), 0
+            )
+        )
+
+    def _on_param_request_read(self, msg: Any) -> None:
+        name = msg.param_id.rstrip("\x00")
+        if name in self.params:  # an unknown name gets no answer, as on ArduPilot
+            self._value(name)
+
+    def _on_param_set(self, msg: Any) -> None:
+        name = msg.param_id.rstrip("\x00")
+        if name in self.params:
+            self.params[name] = float(msg.param_value)
+            self._value(name)
+
+
+class _Vehicle:
+    """The two things ArduPilotSafety uses of a link.vehicle.Vehicle."""
+
+    def __init__(self, peer: FakeAutopilot) -> None:
+        self.system_id = peer.system_id
+        self.commands = CommandSender(peer, timeout_s=0.05, retries=2)
+
+
+def safety(peer: FakeAutopilot, **plan: Any) -> ArduPilotSafety:
+    p = SafetyPlan(
+        plan.pop("fence", FenceConfig()),
+        plan.pop("failsafe", FailsafeConfig()),
+        plan.pop("circles", CIRCLES),
+        255,
+        **plan,
+    )
+    return ArduPilotSafety(_Vehicle(peer), p, MissionClient(peer, timeout_s=0.05, retries=3))  # type: ignore[arg-type]
+
+
+def run(coro: Any) -> Any:
+    return asyncio.run(coro)
+
+
+def test_fence_upload_then_read_back_equals_what_was_sent() -> None:
+    peer = FakeAutopilot()
+    client = MissionClient(peer, timeout_s=0.05, retries=3)
+    items = fence_items(CIRCLES)
+    run(client.upload(MissionType.FENCE, items))
+    assert run(client.download(MissionType.FENCE)) == items
+    assert [m.get_type() for m in peer.sent][-1] == "MISSION_ACK"  # the download is closed
+    assert client.resends == 0
+
+
+def test_a_lost_item_is_resent_and_the_upload_completes() -> None:
+    peer = FakeAutopilot()
+    peer.lose = {1}
+    client = MissionClient(peer, timeout_s=0.05, retries=3)
+    run(client.upload(MissionType.FENCE, fence_items(CIRCLES)))
+    assert client.resends == 1
+    assert [it.param1 for it in run(client.download(MissionType.FENCE))] == [800.0, 450.5]
+
+
+def test_an_upload_the_vehicle_cancelled_starts_again_from_the_count() -> None:
+    peer = FakeAutopilot()
+    peer.cancel_first = True
+    client = MissionClient(peer, timeout_s=0.05, retries=3)
+    run(client.upload(MissionType.FENCE, fence_items(CIRCLES)))
+    counts = [m for m in peer.sent if m.get_type() == "MISSION_COUNT"]
+    assert len(counts) == 2 and len(peer.fence) == 2
+
+
+@pytest.mark.parametrize("result", [MissionResult.NO_SPACE, MissionResult.INVALID_PARAM1])
+def test_a_refused_item_is_a_typed_error_carrying_the_result(result: MissionResult) -> None:
+    peer = FakeAutopilot()
+    peer.refuse = result
+    with pytest.raises(MissionRejected) as err:
+        run(
+            MissionClient(peer, timeout_s=0.05, retries=3).upload(
+                MissionType.FENCE, fence_items(CIRCLES)
+            )
+        )
+    assert err.value.result == result and result.name in str(err.value)
+
+
+def test_a_silent_vehicle_times_out_after_the_retries() -> None:
+    peer = FakeAutopilot()
+    peer.lose = {0, 1}
+    peer.send = lambda msg: peer.sent.append(msg)  # type: ignore[method-assign]
+    client = MissionClient(peer, timeout_s=0.02, retries=2)
+    with pytest.raises(MissionTimeout, match="MISSION_COUNT after 3 send"):
+        run(client.upload(MissionType.FENCE, fence_items(CIRCLES)))
+    assert len(peer.sent) == 3
+
+
+def test_a_fence_that_reads_back_different_fails_start_up_naming_the_item() -> None:
+    peer = FakeAutopilot()
+    peer.radius_error_m = 3.0
+    with pytest.raises(StartupError, match=r"fence.*item 0: radius 803 m, sent 800 m"):
+        run(safety(peer).apply())
+    assert peer.params["FENCE_ENABLE"] == 0  # never enabled on a wrong fence
+
+
+def test_apply_sets_fence_and_failsafe_and_keeps_every_previous_value() -> None:
+    peer = FakeAutopilot()
+    s = safety(peer, fence=FenceConfig(action="guided"))
+    run(s.apply())
+    assert [(c.name, c.previous, c.value) for c in s.changes] == [
+        ("FENCE_TYPE", 7.0, 4.0),
+        ("FENCE_ACTION", 0.0, 6.0),
+        ("FENCE_ENABLE", 0.0, 1.0),
+        ("MAV_GCS_SYSID", 255.0, 255.0),
+        ("FS_SHORT_ACTN", 0.0, 1.0),
+        ("FS_SHORT_TIMEOUT", 1.5, 1.5),
+        ("FS_LONG_ACTN", 0.0, 1.0),
+        ("FS_LONG_TIMEOUT", 5.0, 5.0),
+        ("FS_GCS_ENABL", 0.0, 1.0),
+    ]
+    assert [it.command for it in peer.fence] == [MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION] * 2
+    # the failsafe is switched on last, once its actions are in place
+    sets = [m.param_id for m in peer.sent if m.get_type() == "PARAM_SET"]
+    assert sets[-1] == "FS_GCS_ENABL" and sets.index("FENCE_ENABLE") > sets.index("FENCE_TYPE")
+
+
+def test_restore_writes_every_previous_value_back() -> None:
+    peer = FakeAutopilot()
+    s = safety(peer)
+    run(s.apply())
+    assert run(s.restore()) == []
+    assert peer.params == ARDUPLANE_47
+    assert s.changes == []
+    sets = [m.param_id for m in peer.sent if m.get_type() == "PARAM_SET"]
+    assert sets[-6] == "FS_GCS_ENABL"  # the failsafe is off before its actions change back
+
+
+def test_a_second_start_up_keeps_the_owners_values_not_ours() -> None:
+    peer = FakeAutopilot()
+    s = safety(peer)
+    run(s.apply())
+    run(s.apply())  # a start-up retry reads our own values back
+    assert {c.name: c.previous for c in s.changes}["FS_GCS_ENABL"] == 0.0
+    run(s.restore())
+    assert peer.params == ARDUPLANE_47
+
+
+def test_a_resumed_gcs_restores_the_values_its_predecessor_recorded() -> None:
+    peer = FakeAutopilot(dict(ARDUPLANE_47, FS_GCS_ENABL=1.0, FS_LONG_ACTN=1.0))
+    s = safety(peer, previous=(("FS_GCS_ENABL", 0.0), ("FS_LONG_ACTN", 0.0)))
+    run(s.apply())
+    run(s.restore())
+    assert peer.params["FS_GCS_ENABL"] == 0.0 and peer.params["FS_LONG_ACTN"] == 0.0
+
+
+def test_before_ardupilot_4_7_the_gcs_id_is_sysid_mygcs() -> None:
+    params = dict(ARDUPLANE_47)
+    params["SYSID_MYGCS"] = params.pop("MAV_GCS_SYSID")
+    peer = FakeAutopilot(params)
+    s = safety(peer, fence=FenceConfig(enabled=False))
+    run(s.apply())
+    assert "SYSID_MYGCS" in {c.name for c in s.changes}
+    assert peer.fence == []  # fence disabled: not touched
+
+
+def test_an_autopilot_without_either_gcs_id_fails_start_up_naming_both() -> None:
+    params = dict(ARDUPLANE_47)
+    del params["MAV_GCS_SYSID"]
+    with pytest.raises(StartupError, match="MAV_GCS_SYSID nor SYSID_MYGCS"):
+        run(safety(FakeAutopilot(params)).apply())
+
+
+def test_no_zones_clears_the_fence_and_leaves_it_disabled() -> None:
+    peer = FakeAutopilot()
+    peer.fence = [MissionItem(MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, 0, 100.0)]
+    s = safety(peer, circles=(), failsafe=FailsafeConfig(enabled=False))
+    run(s.apply())
+    assert peer.fence == [] and s.changes == []
+
+
+def test_a_vehicle_that_keeps_losing_step_ends_the_upload_after_the_retries() -> None:
+    peer = FakeAutopilot()
+    peer.refuse = MissionResult.ERROR  # every upload ends in ERROR
+    client = MissionClient(peer, timeout_s=0.05, retries=2)
+    with pytest.raises(MissionRejected, match="MAV_MISSION_ERROR"):
+        run(client.upload(MissionType.FENCE, fence_items(CIRCLES)))
+    assert sum(m.get_type() == "MISSION_COUNT" for m in peer.sent) == 3
