@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -15,10 +16,13 @@ from link.autopilots.ardupilot_safety import (
 )
 from link.codec import Encoder
 from link.commands import CommandSender
-from link.config import FailsafeConfig, FenceConfig
-from link.errors import MissionRejected, MissionTimeout, StartupError
+from link.config import FailsafeConfig, FenceConfig, Fleet, load_fleet
+from link.errors import ConfigError, MissionRejected, MissionTimeout, StartupError
+from link.geo import GeoFrame, Origin
 from link.mission_protocol import MissionClient, MissionItem, MissionResult, MissionType
-from link.safety import FenceCircle, SafetyPlan
+from link.missionlog import MissionLog
+from link.safety import FenceCircle, SafetyPlan, SettingChange
+from planner.world import ForbiddenZone
 
 ARDUPLANE_47 = {
     "MAV_GCS_SYSID": 255.0,
@@ -317,3 +321,65 @@ def test_a_vehicle_that_keeps_losing_step_ends_the_upload_after_the_retries() ->
     with pytest.raises(MissionRejected, match="MAV_MISSION_ERROR"):
         run(client.upload(MissionType.FENCE, fence_items(CIRCLES)))
     assert sum(m.get_type() == "MISSION_COUNT" for m in peer.sent) == 3
+
+
+FLEET = """
+mission: s.yaml
+vehicles:
+  - {id: 1, connection: "tcp:127.0.0.1:5760", speed_mps: 25, max_bank_deg: 30, altitude_m: 150}
+  - {id: 2, connection: "tcp:127.0.0.1:5770", speed_mps: 25, max_bank_deg: 30, altitude_m: 150,
+     failsafe: {long_timeout_s: 20}, fence: {enabled: false}}
+"""
+
+
+def _fleet(tmp_path: Path, text: str) -> Fleet:
+    (tmp_path / "s.yaml").write_text("name: x\n")
+    (tmp_path / "fleet.yaml").write_text(text)
+    return load_fleet(tmp_path / "fleet.yaml")
+
+
+def test_fence_and_failsafe_are_on_by_default_and_a_vehicle_may_replace_them(
+    tmp_path: Path,
+) -> None:
+    fleet = _fleet(tmp_path, FLEET)
+    v1, v2 = fleet.vehicles
+    assert fleet.fence_for(v1).enabled and fleet.fence_for(v1).action == "rtl"
+    assert fleet.failsafe_for(v1).enabled and fleet.failsafe_for(v1).long_action == "rtl"
+    assert fleet.failsafe_for(v1).long_timeout_s == 5.0
+    assert not fleet.fence_for(v2).enabled and fleet.failsafe_for(v2).long_timeout_s == 20
+
+
+def test_long_action_continue_is_refused_with_the_reason(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"failsafe.long_action: continue keeps a GUIDED"):
+        _fleet(tmp_path, FLEET + "failsafe: {long_action: continue}\n")
+
+
+def test_plan_turns_zones_into_circles_with_the_margin(tmp_path: Path) -> None:
+    fleet = _fleet(tmp_path, FLEET + "fence: {margin_m: 25}\n")
+    frame = GeoFrame(Origin(39.9, 32.8, 900.0))
+    plan = SafetyPlan.for_vehicle(
+        fleet, fleet.vehicles[0], [ForbiddenZone(7, 0.0, 1000.0, 800.0)], frame
+    )
+    (c,) = plan.circles
+    assert c.zone_id == 7 and c.radius_m == 825.0 and plan.gcs_system_id == 255
+    assert frame.to_local(c.lat_e7 / 1e7, c.lon_e7 / 1e7) == pytest.approx((0.0, 1000.0), abs=0.02)
+
+
+def test_mission_record_keeps_the_first_previous_value_and_marks_the_restore(
+    tmp_path: Path,
+) -> None:
+    log = MissionLog.open(tmp_path, name="m", scenario_path="s", fleet_path="f")
+    log.add_settings(1, [SettingChange("FS_GCS_ENABL", 0.0, 1.0)])
+    log.add_settings(1, [SettingChange("FS_GCS_ENABL", 1.0, 1.0)])  # a second start-up
+    (rec,) = log.settings(1)
+    assert (rec.name, rec.previous, rec.value, rec.restored_wall_s) == (
+        "FS_GCS_ENABL",
+        0.0,
+        1.0,
+        None,
+    )
+    log.mark_restored(1)
+    log.close()
+    again = MissionLog.open(tmp_path, name="m", scenario_path="s", fleet_path="f")
+    assert again.resumed and again.settings(1)[0].restored_wall_s is not None
+    again.close()
