@@ -10,12 +10,20 @@ previous value included, which the service writes into the mission record.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+import numpy as np
+
 from link.config import FailsafeConfig, FenceConfig, Fleet, VehicleConfig
 from link.geo import GeoFrame
+from planner.loiter import exit_loiter_circle, loiter_mode_is_clear
+from planner.units import compass_deg_to_theta
 from planner.world import ForbiddenZone
+
+RALLY_MARGIN_FRACTION = 0.3
+"""The failsafe rally point keeps this fraction of the turn radius from every zone."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +50,8 @@ class SafetyPlan:
     """The zones as exclusion circles, in the scenario's order."""
     gcs_system_id: int
     """The GCS's MAVLink system id, whose heartbeats the autopilot watches."""
+    zones_xyr: tuple[tuple[float, float, float], ...] = ()
+    """The true zones (x_m, y_m, radius_m) in the mission frame, for the rally point."""
     previous: tuple[tuple[str, float], ...] = ()
     """Owner's values recorded by an earlier GCS of this mission (name, value): a resumed
     GCS reads its predecessor's settings back, and must restore these instead."""
@@ -66,8 +76,54 @@ class SafetyPlan:
             fleet.failsafe_for(vehicle),
             tuple(circles),
             fleet.gcs.system_id,
+            tuple((z.x_m, z.y_m, z.radius_m) for z in zones),
             tuple((str(n), float(v)) for n, v in previous),
         )
+
+
+def segment_clearance_m(
+    x0_m: float, y0_m: float, x1_m: float, y1_m: float, zones_xyr: np.ndarray
+) -> float:
+    """Smallest (distance to a zone's centre - its radius) along the segment; inf: no zones."""
+    if not zones_xyr.shape[0]:
+        return math.inf
+    dx, dy = x1_m - x0_m, y1_m - y0_m
+    length2 = dx * dx + dy * dy
+    cx, cy, r = zones_xyr[:, 0], zones_xyr[:, 1], zones_xyr[:, 2]
+    t = np.clip(((cx - x0_m) * dx + (cy - y0_m) * dy) / max(length2, 1e-9), 0.0, 1.0)
+    d = np.hypot(x0_m + t * dx - cx, y0_m + t * dy - cy) - r
+    return float(d.min())
+
+
+def failsafe_rally_point(
+    x_m: float,
+    y_m: float,
+    course_deg: float,
+    r_turn_m: float,
+    zones_xyr: np.ndarray,
+    drift_m: float,
+) -> tuple[float, float] | None:
+    """Where an RTL started now should go so that it neither flies away nor crosses a zone.
+
+    ArduPlane's RTL flies straight to the nearest rally point and loiters there.
+    Far from the zones that is the vehicle's own position: turning back to it and
+    loitering stays within 2 r_turn of it (`loiter_mode_is_clear`), and within
+    2 r_turn + `drift_m` when the RTL starts `drift_m` further on (the point is
+    refreshed now and then, and the failsafe waits FS_LONG_TIMEOUT). Near a zone it
+    is the centre of the zone-clear loiter circle tangent to the path
+    (`planner.loiter.exit_loiter_circle`). None when neither is clear, or the
+    straight line to the centre comes closer than the margin to a zone.
+    """
+    margin = RALLY_MARGIN_FRACTION * r_turn_m
+    if loiter_mode_is_clear(x_m, y_m, r_turn_m, zones_xyr, margin + drift_m):
+        return x_m, y_m
+    pose = (x_m, y_m, float(compass_deg_to_theta(course_deg)))
+    circle = exit_loiter_circle(pose, r_turn_m, zones_xyr, margin_m=margin)
+    if circle is None:
+        return None
+    if segment_clearance_m(x_m, y_m, circle.x_m, circle.y_m, zones_xyr) < margin:
+        return None
+    return circle.x_m, circle.y_m
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,8 @@
-"""The mock's fence: ArduPilot's mission protocol for MAV_MISSION_TYPE_FENCE, and breaches.
+"""The mock's fence and rally lists: ArduPilot's mission protocol for their mission types.
+
+One `FenceStore` per list: `FenceStore(clock)` holds the fence
+(MAV_MISSION_TYPE_FENCE, the MAV_CMD_NAV_FENCE_* items), `FenceStore(clock,
+MissionType.RALLY)` the rally points (MAV_CMD_NAV_RALLY_POINT, where RTL goes).
 
 The transfer follows ArduPilot's MissionItemProtocol (GCS_MAVLink) as seen from
 the wire:
@@ -36,6 +40,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from sitl_mock.enums import FenceCmd, MavFrame, MissionResult, MissionType
 
+RALLY_POINT = 5100
+"""MAV_CMD_NAV_RALLY_POINT."""
+
 MAX_ITEMS = 84
 """Fence items the mock stores (ArduPilot's limit depends on its storage)."""
 REREQUEST_S = 1.0
@@ -56,11 +63,14 @@ _FRAMES = frozenset(
 class FenceItem:
     """One stored fence item."""
 
-    command: FenceCmd
+    command: int
+    """A FenceCmd, or RALLY_POINT."""
     lat_e7: int
     lon_e7: int
     param1: float
     """Radius (circles, metres) or vertex count (polygons)."""
+    alt_m: float = 0.0
+    """Rally points: altitude above home, metres."""
 
 
 @dataclass
@@ -79,8 +89,11 @@ Reply = Callable[[Any], None]
 class FenceStore:
     """The fence list of one vehicle and the state of an upload into it."""
 
-    def __init__(self, clock: Callable[[], float]) -> None:
+    def __init__(
+        self, clock: Callable[[], float], mission_type: MissionType = MissionType.FENCE
+    ) -> None:
         self._now_s = clock
+        self.mission_type = mission_type
         self.items: list[FenceItem] = []
         self.uploads = 0
         """Completed uploads."""
@@ -135,7 +148,7 @@ class FenceStore:
     def on_request_list(self, msg: Any, reply: Reply) -> None:
         reply(
             mav.MAVLink_mission_count_message(
-                msg.get_srcSystem(), msg.get_srcComponent(), len(self.items), MissionType.FENCE
+                msg.get_srcSystem(), msg.get_srcComponent(), len(self.items), self.mission_type
             )
         )
 
@@ -151,7 +164,7 @@ class FenceStore:
                 peer[0],
                 peer[1],
                 seq,
-                int(MavFrame.GLOBAL),
+                int(MavFrame.GLOBAL if it.command != RALLY_POINT else MavFrame.GLOBAL_RELATIVE_ALT),
                 int(it.command),
                 0,
                 1,
@@ -161,8 +174,8 @@ class FenceStore:
                 0.0,
                 it.lat_e7,
                 it.lon_e7,
-                0.0,
-                int(MissionType.FENCE),
+                it.alt_m,
+                int(self.mission_type),
             )
         )
 
@@ -193,12 +206,28 @@ class FenceStore:
         return out
 
     # -- helpers ------------------------------------------------------------------------
-    @staticmethod
-    def _parse(msg: Any) -> tuple[FenceItem | None, MissionResult]:
-        try:
-            cmd = FenceCmd(int(msg.command))
-        except ValueError:
-            return None, MissionResult.UNSUPPORTED
+    def rally_points(
+        self, to_local: Callable[[float, float], tuple[float, float]]
+    ) -> list[tuple[float, float, float]]:
+        """The stored rally points as (x_m, y_m, alt_m) in the local frame."""
+        out = []
+        for it in self.items:
+            if it.command == RALLY_POINT:
+                x, y = to_local(it.lat_e7 / 1e7, it.lon_e7 / 1e7)
+                out.append((x, y, it.alt_m))
+        return out
+
+    def _parse(self, msg: Any) -> tuple[FenceItem | None, MissionResult]:
+        cmd: int
+        if self.mission_type == MissionType.RALLY:
+            if int(msg.command) != RALLY_POINT:
+                return None, MissionResult.UNSUPPORTED
+            cmd = RALLY_POINT
+        else:
+            try:
+                cmd = FenceCmd(int(msg.command))
+            except ValueError:
+                return None, MissionResult.UNSUPPORTED
         if int(msg.frame) not in _FRAMES:
             return None, MissionResult.UNSUPPORTED_FRAME
         if msg.get_type() == "MISSION_ITEM_INT":
@@ -215,12 +244,10 @@ class FenceStore:
             return None, MissionResult.INVALID_PARAM1
         # Stored as a float32, as ArduPilot's AC_PolyFence_loader keeps circle radii.
         radius = float(struct.unpack("<f", struct.pack("<f", p1))[0])
-        return FenceItem(cmd, lat_e7, lon_e7, radius), MissionResult.ACCEPTED
+        return FenceItem(cmd, lat_e7, lon_e7, radius, float(msg.z)), MissionResult.ACCEPTED
 
-    @staticmethod
-    def _ack(peer: tuple[int, int], result: MissionResult) -> Any:
-        return mav.MAVLink_mission_ack_message(peer[0], peer[1], int(result), MissionType.FENCE)
+    def _ack(self, peer: tuple[int, int], result: MissionResult) -> Any:
+        return mav.MAVLink_mission_ack_message(peer[0], peer[1], int(result), self.mission_type)
 
-    @staticmethod
-    def _request(peer: tuple[int, int], seq: int) -> Any:
-        return mav.MAVLink_mission_request_int_message(peer[0], peer[1], seq, MissionType.FENCE)
+    def _request(self, peer: tuple[int, int], seq: int) -> Any:
+        return mav.MAVLink_mission_request_int_message(peer[0], peer[1], seq, self.mission_type)

@@ -150,6 +150,9 @@ class VehicleLink:
         self._warned: set[str] = set()
         self.fence = FenceStore(clock)
         """The fence list (MAV_MISSION_TYPE_FENCE) and its transfers."""
+        self.rally = FenceStore(clock, MissionType.RALLY)
+        """The rally points (MAV_MISSION_TYPE_RALLY): where RTL goes."""
+        vehicle.rally_points = lambda: self.rally.rally_points(self._to_local)
         self.safety = Safety(vehicle, self.fence, self._to_local, clock)
         """GCS failsafe and fence breaches (`check_safety` each physics step)."""
         self._handlers: dict[str, Handler] = {
@@ -183,6 +186,7 @@ class VehicleLink:
     def check_safety(self) -> None:
         """One physics step of the fence transfer timers, GCS failsafe and breach check."""
         self.fence.update()
+        self.rally.update()
         for text in self.safety.check():
             self.broadcast(
                 mav.MAVLink_statustext_message(mav.MAV_SEVERITY_WARNING, text.encode()[:50])
@@ -547,12 +551,20 @@ class VehicleLink:
     def _on_heartbeat(self, msg: Any, channel: Channel) -> None:
         self.safety.heard(msg.get_srcSystem())
 
+    def _store(self, msg: Any) -> FenceStore | None:
+        """The fence or rally list a mission-protocol message is about (None: the mission)."""
+        kind = int(getattr(msg, "mission_type", 0))
+        if kind == MissionType.FENCE:
+            return self.fence
+        return self.rally if kind == MissionType.RALLY else None
+
     def _replier(self, channel: Channel) -> Callable[[Any], None]:
         return lambda m: self._reply(channel, m)
 
     def _on_mission_count(self, msg: Any, channel: Channel) -> None:
-        if int(getattr(msg, "mission_type", 0)) == MissionType.FENCE:
-            self.fence.on_count(msg, self._replier(channel))
+        store = self._store(msg)
+        if store is not None:
+            store.on_count(msg, self._replier(channel))
             return
         # Mission and rally upload is not supported by the mock: out of scope.
         self._reply(
@@ -568,8 +580,9 @@ class VehicleLink:
     def _on_mission_item(self, msg: Any, channel: Channel) -> None:
         v = self.vehicle
         mission_type = int(getattr(msg, "mission_type", 0))
-        if mission_type == MissionType.FENCE:
-            self.fence.on_item(msg, self._replier(channel))
+        store = self._store(msg)
+        if store is not None:
+            store.on_item(msg, self._replier(channel))
             return
         if msg.current not in (2, 3):
             # Mission upload is not supported by the mock: a mission is out of scope.
@@ -603,8 +616,9 @@ class VehicleLink:
 
     def _on_mission_request_list(self, msg: Any, channel: Channel) -> None:
         mission_type = int(getattr(msg, "mission_type", 0))
-        if mission_type == MissionType.FENCE:
-            self.fence.on_request_list(msg, self._replier(channel))
+        store = self._store(msg)
+        if store is not None:
+            store.on_request_list(msg, self._replier(channel))
             return
         # ArduPilot's mission always holds home as item 0; the mock's rally list is empty.
         count = 1 if mission_type == 0 else 0
@@ -617,8 +631,9 @@ class VehicleLink:
 
     def _on_mission_request(self, msg: Any, channel: Channel) -> None:
         mission_type = int(getattr(msg, "mission_type", 0))
-        if mission_type == MissionType.FENCE:
-            self.fence.on_request(msg, self._replier(channel))
+        store = self._store(msg)
+        if store is not None:
+            store.on_request(msg, self._replier(channel))
             return
         if msg.seq != 0 or mission_type != 0:
             self._reply(
@@ -654,8 +669,9 @@ class VehicleLink:
         )
 
     def _on_mission_clear_all(self, msg: Any, channel: Channel) -> None:
-        if int(getattr(msg, "mission_type", 0)) == MissionType.FENCE:
-            self.fence.items = []
+        store = self._store(msg)
+        if store is not None:
+            store.items = []
         self._reply(
             channel,
             mav.MAVLink_mission_ack_message(

@@ -14,7 +14,9 @@ Mode semantics follow ArduPlane:
   (WP_LOITER_RAD; positive radius = clockwise); GUIDED then follows DO_REPOSITION /
   guided waypoints, and MAV_CMD_GUIDED_CHANGE_HEADING overrides the loiter with
   a course to hold (until a new waypoint or a mode change clears it).
-- RTL, and AUTO with the (always empty) mission: loiter at home at RTL_ALTITUDE.
+- RTL, and AUTO with the (always empty) mission: loiter at the nearest rally point
+  (within RALLY_LIMIT_KM, at its altitude; home instead when RALLY_INCL_HOME = 1
+  and home is nearer), else at home at RTL_ALTITUDE.
 - TAKEOFF: on the ground and armed, roll along the launch heading, climb to
   TKOFF_ALT, then loiter TKOFF_DIST ahead of the launch point.
 - MANUAL, STABILIZE, FBWA/FBWB, CRUISE, ...: with no pilot input, wings level on
@@ -24,6 +26,7 @@ Mode semantics follow ArduPlane:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,6 +97,8 @@ class MockVehicle:
         self.speed_target_mps: float | None = None
         self.takeoff_start: tuple[float, float, float] | None = None
         """(x, y, course) where the current takeoff began."""
+        self.rally_points: Callable[[], list[tuple[float, float, float]]] = list
+        """The rally points (x_m, y_m, alt_m) RTL may go to (set by the MAVLink side)."""
 
     # -- derived state ---------------------------------------------------------------
     @property
@@ -149,8 +154,9 @@ class MockVehicle:
             rtl_r = float(self.params["RTL_RADIUS"])
             if rtl_r != 0.0:
                 radius, ccw = abs(rtl_r), rtl_r < 0
-            self.loiter = _Loiter(self.home_x_m, self.home_y_m, radius, ccw)
-            self.alt_target_rel_m = float(self.params["RTL_ALTITUDE"])
+            x, y, alt = self.rtl_destination()
+            self.loiter = _Loiter(x, y, radius, ccw)
+            self.alt_target_rel_m = alt
         elif mode == PlaneMode.TAKEOFF:
             self.loiter = None
             if not self.on_ground:
@@ -161,6 +167,22 @@ class MockVehicle:
             self.alt_target_rel_m = self.alt_rel_m
         if not self.on_ground:
             self.takeoff_start = None
+
+    def rtl_destination(self) -> tuple[float, float, float]:
+        """Where RTL goes: AP_Rally's `calc_best_rally_or_home_location`, flat ground."""
+        home = (self.home_x_m, self.home_y_m, float(self.params["RTL_ALTITUDE"]))
+        points = self.rally_points()
+        if not points:
+            return home
+        best = min(points, key=lambda p: math.hypot(p[0] - self.x_m, p[1] - self.y_m))
+        d = math.hypot(best[0] - self.x_m, best[1] - self.y_m)
+        limit_m = float(self.params["RALLY_LIMIT_KM"]) * 1000.0
+        if limit_m > 0 and d > limit_m:
+            return home
+        d_home = math.hypot(home[0] - self.x_m, home[1] - self.y_m)
+        if int(self.params["RALLY_INCL_HOME"]) == 1 and d_home < d:
+            return home
+        return best
 
     def arm(self, arm: bool, force_code: float) -> MavResult:
         """COMPONENT_ARM_DISARM: ArduPlane refuses to disarm in flight unless forced."""

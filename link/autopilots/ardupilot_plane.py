@@ -41,6 +41,9 @@ import logging
 import math
 import time
 from enum import IntEnum
+from typing import Self
+
+import numpy as np
 
 from link.autopilots.ardupilot_safety import ArduPilotSafety
 from link.autopilots.base import AutopilotStrategy, StartupReport, StartupStep
@@ -49,7 +52,7 @@ from link.commands import MavCmd
 from link.config import OnExit
 from link.errors import CommandUnsupported, LinkError, ParamError, StartupError
 from link.mission_protocol import MissionClient
-from link.safety import SettingChange
+from link.safety import SettingChange, failsafe_rally_point
 from link.turning import TrackPoint, turn_radius_from_track
 from link.vehicle import VehicleState
 from planner.loiter import LoiterCircle
@@ -102,6 +105,8 @@ TELEMETRY_RATES_HZ: dict[int, float] = {
     dialect.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
 }
 """Message intervals requested at start-up, Hz on the vehicle clock."""
+RALLY_PERIOD_S = 5.0
+"""Vehicle seconds between refreshes of the failsafe rally point."""
 GUIDED_ATTEMPTS = 3
 """Times start-up enters GUIDED when something else takes the vehicle out of it at once."""
 
@@ -138,6 +143,43 @@ class ArduPlaneStrategy(AutopilotStrategy):
         self.missions = MissionClient(self.vehicle, timeout_s=cmds.timeout_s, retries=cmds.retries)
         """Mission-protocol transfers (the fence) with this vehicle."""
         self._safety: ArduPilotSafety | None = None
+        self._flying = asyncio.Event()
+        """Set once start() has the vehicle in guided flight; cleared by shutdown()."""
+
+    async def __aenter__(self) -> Self:
+        await super().__aenter__()
+        self._scope.start(self._rally_loop(), name=f"rally-{self.vehicle.system_id}")
+        return self
+
+    async def _rally_loop(self) -> None:
+        """Keep the failsafe rally point near the vehicle and clear of every zone."""
+        v = self.vehicle
+        last: tuple[float, float] | None = None
+        while True:
+            await self._flying.wait()
+            safety, plan = self._safety, self.safety_plan
+            if safety is not None and plan is not None and safety.rally_enabled:
+                s = v.state
+                drift = (RALLY_PERIOD_S + plan.failsafe.long_timeout_s) * self.config.speed_mps
+                point = (
+                    failsafe_rally_point(
+                        s.x_m,
+                        s.y_m,
+                        s.course_deg,
+                        self.planner_turn_radius_m,
+                        np.array(plan.zones_xyr, dtype=np.float64).reshape(-1, 3),
+                        drift,
+                    )
+                    if math.isfinite(s.x_m) and math.isfinite(s.course_deg)
+                    else None
+                )
+                if point is not None and (last is None or math.dist(point, last) > 1.0):
+                    try:
+                        await safety.set_rally(*v.frame.to_int_e7(*point), self.config.altitude_m)
+                        last = point
+                    except LinkError as exc:
+                        log.warning("vehicle %d: rally point not updated: %s", v.system_id, exc)
+            await asyncio.sleep(RALLY_PERIOD_S / max(v.clock_rate, 1e-3))
 
     @property
     def settings_changes(self) -> tuple[SettingChange, ...]:
@@ -342,6 +384,7 @@ class ArduPlaneStrategy(AutopilotStrategy):
             self.climb_budget_s,
         )
         self._record("at-speed-altitude")
+        self._flying.set()
         if c.calibrate_turn:
             await self._calibrate()
         return StartupReport(
@@ -483,6 +526,7 @@ class ArduPlaneStrategy(AutopilotStrategy):
 
     async def shutdown(self, loiter: LoiterCircle | None = None) -> None:
         self._want_guided = False
+        self._flying.clear()
         mode = PlaneMode.RTL if self.config.on_exit is OnExit.RTL else PlaneMode.LOITER
         if not self.in_control:
             log.info(

@@ -17,6 +17,15 @@ ArduPlane/fence.cpp, libraries/AC_Fence) and measured on ArduPlane 4.7 SITL:
 - ArduPilot 4.7 renamed SYSID_MYGCS to MAV_GCS_SYSID (and SYSID_THISMAV to
   MAV_SYSID); an autopilot that does not know a name does not answer its read.
 
+- RTL flies straight to the nearest rally point (within RALLY_LIMIT_KM; home
+  too when RALLY_INCL_HOME = 1) and loiters there; rally points travel by the
+  mission protocol with MAV_MISSION_TYPE_RALLY, MAV_CMD_NAV_RALLY_POINT (5100).
+  With RTL as the long action and zones to keep, the strategy keeps one rally
+  point, refreshed as the vehicle flies (`link.safety.failsafe_rally_point`),
+  so that a failsafe RTL goes to a zone-clear loiter nearby instead of straight
+  home across whatever lies between. The owner's rally points are read first
+  and uploaded again by `restore()`.
+
 `ArduPilotSafety.apply()` reads every parameter before it sets it, keeping the
 previous values as `changes`; `restore()` writes them back in reverse order
 (failsafe off before its actions change, fence off before its type changes).
@@ -27,7 +36,12 @@ from __future__ import annotations
 import logging
 import math
 
-from link.config import FENCE_ACTION_VALUES, LONG_ACTION_VALUES, SHORT_ACTION_VALUES
+from link.config import (
+    FENCE_ACTION_VALUES,
+    LONG_ACTION_VALUES,
+    SHORT_ACTION_VALUES,
+    LongAction,
+)
 from link.errors import LinkError, MissionMismatch, ParamError, StartupError
 from link.mission_protocol import MissionClient, MissionItem, MissionType
 from link.safety import FenceCircle, SafetyPlan, SettingChange
@@ -36,7 +50,9 @@ from link.vehicle import Vehicle
 log = logging.getLogger(__name__)
 
 MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
+MAV_CMD_NAV_RALLY_POINT = 5100
 MAV_FRAME_GLOBAL = 0
+MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 FENCE_TYPE_POLYGON = 4
 """FENCE_TYPE bit for polygon fences, which include the exclusion circles."""
 FS_GCS_HEARTBEAT = 1
@@ -89,13 +105,46 @@ class ArduPilotSafety:
         self.changes: list[SettingChange] = []
         """Every parameter set, in order, with its previous value."""
         self.fence_uploaded = False
+        self.rally_enabled = (
+            plan.failsafe.enabled
+            and plan.failsafe.long_action is LongAction.RTL
+            and bool(plan.zones_xyr)
+        )
+        """Keep a failsafe rally point (RTL as the long action, and zones to keep clear of)."""
+        self.owner_rally: list[MissionItem] | None = None
+        """The rally points the autopilot held before us (None: not read)."""
+        self.rally_uploads = 0
 
     async def apply(self) -> None:
         """Fence first (the zones), then the failsafe; `StartupError` naming what failed."""
         if self.plan.fence.enabled:
             await self._fence()
+        if self.rally_enabled:
+            await self._rally()
         if self.plan.failsafe.enabled:
             await self._failsafe()
+
+    async def _rally(self) -> None:
+        sid = self.vehicle.system_id
+        if self.owner_rally is None:
+            try:
+                self.owner_rally = await self.missions.download(MissionType.RALLY)
+            except LinkError as exc:
+                raise StartupError(sid, "rally", str(exc)) from exc
+        try:
+            previous = await self.vehicle.commands.param_read("RALLY_INCL_HOME")
+        except ParamError:
+            log.info("vehicle %d: no RALLY_INCL_HOME; RTL may prefer home", sid)
+            return
+        await self._set("rally", "RALLY_INCL_HOME", 0, previous)
+
+    async def set_rally(self, lat_e7: int, lon_e7: int, alt_m: float) -> None:
+        """Make (lat, lon) at `alt_m` above home the one rally point (where an RTL goes)."""
+        item = MissionItem(
+            MAV_CMD_NAV_RALLY_POINT, MAV_FRAME_GLOBAL_RELATIVE_ALT, x=lat_e7, y=lon_e7, z=alt_m
+        )
+        await self.missions.upload(MissionType.RALLY, [item])
+        self.rally_uploads += 1
 
     async def _fence(self) -> None:
         sid = self.vehicle.system_id
@@ -171,5 +220,14 @@ class ArduPilotSafety:
             except LinkError as exc:
                 log.warning("vehicle %d: not restored: %s", self.vehicle.system_id, exc)
                 failed.append(change.name)
+        if self.owner_rally is not None:
+            try:
+                await self.missions.upload(MissionType.RALLY, self.owner_rally)
+                self.owner_rally = None
+            except LinkError as exc:
+                log.warning(
+                    "vehicle %d: rally points not restored: %s", self.vehicle.system_id, exc
+                )
+                failed.append("rally points")
         self.changes = [c for c in self.changes if c.name in failed]
         return failed
