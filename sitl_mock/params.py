@@ -51,7 +51,7 @@ _TABLE: tuple[ParamDef, ...] = (
     ParamDef("RTL_ALTITUDE", ParamType.REAL32, 100.0),
     ParamDef("RTL_RADIUS", ParamType.INT16, 0),
     ParamDef("RALLY_LIMIT_KM", ParamType.REAL32, 5.0),
-    ParamDef("RALLY_INCL_HOME", ParamType.INT8, 1),
+    ParamDef("RALLY_INCL_HOME", ParamType.INT8, 0),
     ParamDef("FS_SHORT_ACTN", ParamType.INT8, 0),
     ParamDef("FS_SHORT_TIMEOUT", ParamType.REAL32, 1.5),
     ParamDef("FS_LONG_ACTN", ParamType.INT8, 0),

@@ -211,6 +211,17 @@ class ArduPlaneStrategy(AutopilotStrategy):
             self._safety.changes = list(previous)
         await self._safety.apply()
         fs = plan.failsafe
+        rate = self.vehicle.clock_rate
+        if fs.enabled and rate > 2.0:
+            log.warning(
+                "vehicle %d runs %.0fx faster than the host: FS_LONG_TIMEOUT %g s is %.2f s of "
+                "host time; a GCS stall that long starts the failsafe (the GCS then takes the "
+                "vehicle back)",
+                self.vehicle.system_id,
+                rate,
+                fs.long_timeout_s,
+                fs.long_timeout_s / rate,
+            )
         self._record(
             "safety",
             (
