@@ -8,6 +8,14 @@ Reusable by every integration test (mock, link, gcs):
             c.wait_heartbeat()
             ack = c.command_long(176, 1, 15)                   # DO_SET_MODE GUIDED
 
+Real ArduPlane SITL (`arduplane_sitl.py`): `arduplane_binary` is the binary named by
+ARDUPLANE_SITL (the test skips, saying so, when it is unset); `arduplane_sitl(frame)`
+starts a `SitlFleet` in tmp_path that is stopped at teardown:
+
+    def test_y(arduplane_sitl):
+        fleet = arduplane_sitl(GeoFrame(Origin(39.9, 32.8, 900)), speedup=10)
+        [inst] = fleet.start([Home(39.9, 32.8, 900)])
+
 `mock(args)` picks a free block of loopback ports (adds --base-port unless given),
 writes --trace and --stats into tmp_path, waits until every vehicle's port listens,
 and terminates the process (SIGTERM, then SIGKILL) at teardown. Clients speak
@@ -31,7 +39,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from arduplane_sitl import SITL_ENV, SitlFleet, sitl_binary
 from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from link.geo import GeoFrame
 
 ROOT = Path(__file__).resolve().parents[2]
 MOCK_EXE = Path(sys.executable).with_name("uavplan-mock")
@@ -359,3 +370,35 @@ def mav_client() -> Iterator[Callable[..., MavClient]]:
     finally:
         for c in clients:
             c.close()
+
+
+@pytest.fixture(scope="session")
+def arduplane_binary() -> Path:
+    """The real ArduPlane SITL binary from ARDUPLANE_SITL; skips the test when it is unset."""
+    path = sitl_binary()
+    if path is None:
+        pytest.skip(
+            f"{SITL_ENV} is not set: the path of ArduPilot's `arduplane` SITL binary "
+            "(.ci/run sets it to ../shared/sitl/arduplane)"
+        )
+    if not path.is_file():
+        pytest.fail(f"{SITL_ENV}={path}: no such file")
+    return path
+
+
+@pytest.fixture
+def arduplane_sitl(arduplane_binary: Path, tmp_path: Path) -> Iterator[Callable[..., SitlFleet]]:
+    """Factory: a `SitlFleet` (frame, speedup=10, ...) in tmp_path; every instance stopped
+    by its PID at teardown, also when the test fails."""
+    fleets: list[SitlFleet] = []
+
+    def make(frame: GeoFrame, **kw: Any) -> SitlFleet:
+        fleet = SitlFleet(arduplane_binary, tmp_path / f"sitl{len(fleets)}", frame, **kw)
+        fleets.append(fleet)
+        return fleet
+
+    try:
+        yield make
+    finally:
+        for fleet in fleets:
+            fleet.stop()

@@ -31,10 +31,9 @@ from typing import Any
 
 import pytest
 import yaml
+from ground_truth import assigned_targets, derived_scenario, ground_truth, lost_events
 
 from link.missionlog import DB_NAME, read_events, read_missions, read_targets, read_visits
-from planner.metrics import MissionMetrics, TargetSample, UavSample, Visit, read_trace
-from planner.motion import advance_targets
 from planner.scenario import Scenario, load_scenario
 from sitl_mock.ports import free_base_port
 
@@ -186,67 +185,6 @@ def fly(
     finally:
         runner.close()
     return Mission(scenario, tmp / "truth.jsonl", tmp / "gcs", out, gcs.returncode)
-
-
-def derived_scenario(src: Path, dst: Path, **changes: Any) -> Path:
-    """A copy of a paper scenario with top-level keys replaced / targets edited."""
-    raw = yaml.safe_load(src.read_text(encoding="utf-8"))
-    popup_at = changes.pop("popup_at", None)
-    if popup_at is not None:
-        for t in raw["targets"]:
-            if t.get("appears_s", 0) > 0:
-                t["appears_s"] = popup_at
-    raw.update(changes)
-    dst.write_text(yaml.safe_dump(raw), encoding="utf-8")
-    return dst
-
-
-# ---- ground truth ----------------------------------------------------------------------
-
-
-@dataclass
-class Truth:
-    summary: dict[str, Any]
-    visits: list[Visit]
-    t_end_s: float
-    rows: list[dict[str, Any]]
-
-
-def ground_truth(mission: Mission) -> Truth:
-    """The mock trace replayed through planner.metrics, targets moved as the mission says."""
-    sc = mission.scenario
-    metrics = MissionMetrics.for_scenario(sc)
-    targets = sc.initial_world().targets
-    visits: list[Visit] = []
-    rows = list(read_trace(mission.truth))
-    t_prev = 0.0
-    for row in rows:
-        t = float(row["t"])
-        targets = advance_targets(targets, sc.region, t - t_prev, t_s=t_prev)
-        t_prev = t
-        uavs = [UavSample(int(u["id"]), u["x"], u["y"], bool(u["alive"])) for u in row["uavs"]]
-        tgts = [TargetSample(g.id, g.x_m, g.y_m, g.radius_m, g.active(t)) for g in targets]
-        visits.extend(metrics.update(t, uavs, tgts))
-    return Truth(metrics.summary(sc.name, "paper"), visits, t_prev, rows)
-
-
-def lost_events(mission: Mission) -> list[tuple[str, int, float]]:
-    mid = read_missions(mission.db)[-1].id
-    return [
-        (e.kind, int(e.vehicle_id), e.t_s)
-        for e in read_events(mission.db, mid)
-        if e.kind in ("lost", "rejoined") and e.vehicle_id is not None
-    ]
-
-
-def assigned_targets(db: Path, vehicle_id: int, t_from: float, t_to: float) -> set[int]:
-    with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as conn:
-        rows = conn.execute(
-            "SELECT DISTINCT target_id FROM decisions WHERE vehicle_id = ? AND t_s >= ?"
-            " AND t_s <= ? AND target_id IS NOT NULL",
-            (vehicle_id, t_from, t_to),
-        )
-        return {int(r[0]) for r in rows}
 
 
 # ---- mission A: baseline + kill --------------------------------------------------------

@@ -1,0 +1,97 @@
+"""Judging a flown mission: ground truth through planner.metrics, and the GCS's record.
+
+Shared by the mock missions (test_gcs_missions.py, truth = the mock's --trace) and
+the real-SITL missions (test_sitl_arduplane.py, truth = each instance's SERIAL1,
+merged onto the mission clock by `arduplane_sitl.merge_truth`).
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import yaml
+
+from link.missionlog import read_events, read_missions
+from planner.metrics import MissionMetrics, TargetSample, UavSample, Visit, read_trace
+from planner.motion import advance_targets
+from planner.scenario import Scenario
+
+
+class Flown(Protocol):
+    """A flown mission: its scenario, its truth trace and the GCS's mission record."""
+
+    @property
+    def scenario(self) -> Scenario: ...
+    @property
+    def truth(self) -> Path: ...
+    @property
+    def db(self) -> Path: ...
+
+
+@dataclass
+class Truth:
+    summary: dict[str, Any]
+    visits: list[Visit]
+    t_end_s: float
+    rows: list[dict[str, Any]]
+
+
+def judge(scenario: Scenario, rows: Iterable[Mapping[str, Any]]) -> Truth:
+    """DESIGN §5 truth rows replayed through planner.metrics, targets moved as the mission says."""
+    metrics = MissionMetrics.for_scenario(scenario)
+    targets = scenario.initial_world().targets
+    visits: list[Visit] = []
+    kept = []
+    t_prev = 0.0
+    for row in rows:
+        kept.append(dict(row))
+        t = float(row["t"])
+        targets = advance_targets(targets, scenario.region, t - t_prev, t_s=t_prev)
+        t_prev = t
+        uavs = [UavSample(int(u["id"]), u["x"], u["y"], bool(u["alive"])) for u in row["uavs"]]
+        tgts = [TargetSample(g.id, g.x_m, g.y_m, g.radius_m, g.active(t)) for g in targets]
+        visits.extend(metrics.update(t, uavs, tgts))
+    return Truth(metrics.summary(scenario.name, "paper"), visits, t_prev, kept)
+
+
+def ground_truth(mission: Flown) -> Truth:
+    """The mission's truth trace file, judged (`judge`)."""
+    return judge(mission.scenario, read_trace(mission.truth))
+
+
+def lost_events(mission: Flown) -> list[tuple[str, int, float]]:
+    """(kind, vehicle id, mission t) of every 'lost' / 'rejoined' event of the last mission."""
+    mid = read_missions(mission.db)[-1].id
+    return [
+        (e.kind, int(e.vehicle_id), e.t_s)
+        for e in read_events(mission.db, mid)
+        if e.kind in ("lost", "rejoined") and e.vehicle_id is not None
+    ]
+
+
+def assigned_targets(db: Path, vehicle_id: int, t_from: float, t_to: float) -> set[int]:
+    """Targets the planner gave `vehicle_id` between mission times t_from and t_to."""
+    with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as conn:
+        rows = conn.execute(
+            "SELECT DISTINCT target_id FROM decisions WHERE vehicle_id = ? AND t_s >= ?"
+            " AND t_s <= ? AND target_id IS NOT NULL",
+            (vehicle_id, t_from, t_to),
+        )
+        return {int(r[0]) for r in rows}
+
+
+def derived_scenario(src: Path, dst: Path, **changes: Any) -> Path:
+    """A copy of a paper scenario with top-level keys replaced / targets edited."""
+    raw = yaml.safe_load(src.read_text(encoding="utf-8"))
+    popup_at = changes.pop("popup_at", None)
+    if popup_at is not None:
+        for t in raw["targets"]:
+            if t.get("appears_s", 0) > 0:
+                t["appears_s"] = popup_at
+    raw.update(changes)
+    dst.write_text(yaml.safe_dump(raw), encoding="utf-8")
+    return dst
