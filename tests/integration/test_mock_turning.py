@@ -11,7 +11,7 @@ import itertools
 import math
 
 import pytest
-from pymavlink.dialects.v20 import ardupilotmega as mav
+from guided_turns import turn_times
 
 from planner.geodesy import LocalFrame, Origin
 from planner.units import G_MPS2
@@ -24,55 +24,6 @@ SITL_HOME = Origin(-35.363261, 149.165230, 584.0)
 GPI = 33  # GLOBAL_POSITION_INT
 
 
-def _angdiff(a: float, b: float) -> float:
-    return abs((a - b + 180.0) % 360.0 - 180.0)
-
-
-def _hold_course(c, course: float, settle_s: float = 6.0) -> None:
-    """Command a course and wait (in simulated time) until flown straight for `settle_s`."""
-    assert c.command_int(43002, 0, course, G_MPS2 * math.tan(math.radians(45))).result == 0
-    steady_since = None
-    for _ in range(20_000):
-        m = c.recv("GLOBAL_POSITION_INT", timeout_s=10)
-        if _angdiff(m.hdg / 100.0, course) < 0.5:
-            steady_since = m.time_boot_ms if steady_since is None else steady_since
-            if m.time_boot_ms - steady_since >= settle_s * 1000:
-                return
-        else:
-            steady_since = None
-    raise AssertionError(f"never settled on course {course}")
-
-
-def _time_90_deg_turn(c, course: float, bank_deg: float) -> float:
-    """Simulated seconds from the heading command to within 5 deg of course + 90.
-
-    The command's simulated time is bracketed without depending on link latency: the
-    vehicle handles it just before it sends the COMMAND_ACK, and the first
-    GLOBAL_POSITION_INT after the ACK in the (ordered) TCP stream is stamped within one
-    stream interval (50 ms) after that.
-    """
-    new = (course + 90.0) % 360.0
-    c.drain()
-    c.send(
-        mav.MAVLink_command_int_message(
-            c.target_system, 1, 0, 43002, 0, 0, 0, new,
-            G_MPS2 * math.tan(math.radians(bank_deg)), 0, 0, 0, 0,
-        )
-    )  # fmt: skip
-    t_cmd_ms = None
-    acked = False
-    for m in c.messages(timeout_s=60):
-        if m.get_type() == "COMMAND_ACK" and m.command == 43002:
-            assert m.result == 0
-            acked = True
-        elif m.get_type() == "GLOBAL_POSITION_INT" and acked:
-            if t_cmd_ms is None:
-                t_cmd_ms = m.time_boot_ms - 25
-            if _angdiff(m.hdg / 100.0, new) <= 5.0:
-                return (m.time_boot_ms - t_cmd_ms) / 1000.0
-    raise AssertionError("unreachable")
-
-
 def _turn_times(mock, mav_client, extra: list[str]) -> dict[float, float]:
     args = ["--vehicles", "1", "--airborne", "--speed", str(SPEED), "--max-bank", "70"]
     proc = mock([*args, "--speedup", "30", *extra], trace=False)
@@ -80,12 +31,7 @@ def _turn_times(mock, mav_client, extra: list[str]) -> dict[float, float]:
     c.wait_heartbeat()
     assert c.message_interval(GPI, 20).result == 0
     assert c.set_mode(15).result == 0
-    course, times = 0.0, {}
-    for bank in MEASURED_S:
-        _hold_course(c, course)
-        times[bank] = _time_90_deg_turn(c, course, bank)
-        course = (course + 90.0) % 360.0
-    return times
+    return turn_times(c, list(MEASURED_S), stream_hz=20.0)
 
 
 def test_guided_90_degree_turn_takes_the_ideal_time_under_ideal_kinematics(
