@@ -149,7 +149,8 @@ class TruthRecorder:
 
     Runs in a thread with a blocking socket; `rows()` may be called at any time.
     Rows: {"t": boot_s, "uavs": [{"id", "x", "y", "alt_m", "heading_deg", "alive",
-    "mode"}], "targets": []}, also written to `path` as JSON Lines, one per sample.
+    "mode"}], "targets": [], "wall_s": host monotonic seconds at receipt}, also
+    written to `path` as JSON Lines, one per sample.
     """
 
     def __init__(
@@ -185,6 +186,11 @@ class TruthRecorder:
     def rows(self) -> list[dict[str, Any]]:
         with self._lock:
             return list(self._rows)
+
+    @property
+    def clock_s(self) -> float | None:
+        """The instance's clock (time_boot_ms, s) at its latest position, GPS or not."""
+        return self._last_t
 
     def wait_heartbeat(self, timeout_s: float) -> int:
         """Block until the instance's first heartbeat (host seconds); its system id."""
@@ -293,6 +299,7 @@ class TruthRecorder:
                     }
                 ],
                 "targets": [],
+                "wall_s": round(time.monotonic(), 3),
             }
             out.write(json.dumps(row) + "\n")
             out.flush()
@@ -315,11 +322,12 @@ def merge_truth(
     offsets: Mapping[int, float],
     step_s: float = 0.5,
     t_from_s: float = 0.0,
+    t_to_s: float = math.inf,
     hold_s: float = 1.0,
 ) -> list[dict[str, Any]]:
     """Per-instance truth (own clocks) -> one DESIGN §5 trace on the mission clock.
 
-    Rows every `step_s` from `t_from_s` to the latest sample. Each UAV's x/y is
+    Rows every `step_s` from `t_from_s` to the latest sample (at most `t_to_s`). Each UAV's x/y is
     interpolated between its samples; past its last sample (killed, or link gone)
     it stays there with `alive: false` once `hold_s` has passed.
     """
@@ -334,7 +342,7 @@ def merge_truth(
         series[uid] = (t, xs, ys, modes)
     if not series:
         return []
-    t_end = max(float(s[0][-1]) for s in series.values())
+    t_end = min(max(float(s[0][-1]) for s in series.values()), t_to_s)
     out = []
     for t in np.arange(t_from_s, t_end + 1e-9, step_s):
         uavs = []
@@ -419,6 +427,7 @@ class SitlInstance:
         """Stop the process by its PID (SIGTERM, then SIGKILL) and the recorder; release -I."""
         try:
             if self.proc.poll() is None:
+                self.proc.send_signal(signal.SIGCONT)  # in case the lockstep paused it
                 self.proc.terminate()
                 try:
                     self.proc.wait(5.0)
@@ -430,8 +439,91 @@ class SitlInstance:
             self._lock.close()
 
 
+class Lockstep:
+    """Keeps running instances' clocks within `tolerance_s` of each other.
+
+    SITL paces each process against the host clock on its own. When the host cannot
+    give every instance its --speedup, they fall behind by different amounts and
+    their clocks drift apart without bound (36 vehicle-s in 100 host-s was seen with
+    two instances at 10x on a loaded 2-core host), which the GCS, judging silence
+    against the fleet's newest clock, takes for lost vehicles. This thread pauses
+    (SIGSTOP) an instance that runs ahead of the slowest live one by more than
+    `tolerance_s` of vehicle time and resumes it (SIGCONT) once the others caught
+    up, as if all flew on one clock. An instance joins aligned with the slowest.
+    Dead instances (killed, exited) drop out.
+    """
+
+    def __init__(self, instances: list[SitlInstance], tolerance_s: float = 1.0) -> None:
+        self.instances = instances
+        self.tolerance_s = tolerance_s
+        self.pauses = 0
+        """How many times an instance was paused (for the curious)."""
+        self._base: dict[int, float] = {}
+        self._paused: set[int] = set()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="sitl-lockstep", daemon=True)
+
+    def start(self) -> None:
+        if not self._thread.is_alive():
+            self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(5.0)
+        for inst in self.instances:
+            self._signal(inst, signal.SIGCONT)
+        self._paused.clear()
+
+    @staticmethod
+    def _signal(inst: SitlInstance, sig: int) -> None:
+        if inst.proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                inst.proc.send_signal(sig)
+
+    def _progress(self) -> dict[int, float]:
+        """Live instance -> vehicle seconds since it joined (aligned at joining)."""
+        now: dict[int, float] = {}
+        for inst in self.instances:
+            t = inst.truth.clock_s
+            if t is None or inst.proc.poll() is not None:
+                self._paused.discard(inst.instance)
+                continue
+            if inst.instance not in self._base:
+                floor = min(
+                    (c - self._base[i.instance] for i in self.instances
+                     if i.instance in self._base and (c := i.truth.clock_s) is not None
+                     and i.proc.poll() is None),
+                    default=0.0,
+                )  # fmt: skip
+                self._base[inst.instance] = t - floor
+            now[inst.instance] = t - self._base[inst.instance]
+        return now
+
+    def _run(self) -> None:
+        by_id = {inst.instance: inst for inst in self.instances}
+        while not self._stop.wait(0.02):
+            by_id.update({inst.instance: inst for inst in self.instances})
+            progress = self._progress()
+            if not progress:
+                continue
+            slowest = min(progress.values())
+            for i, p in progress.items():
+                if i not in self._paused and p > slowest + self.tolerance_s:
+                    self._signal(by_id[i], signal.SIGSTOP)
+                    self._paused.add(i)
+                    self.pauses += 1
+                elif i in self._paused and p <= slowest + 0.5 * self.tolerance_s:
+                    self._signal(by_id[i], signal.SIGCONT)
+                    self._paused.discard(i)
+
+
 class SitlFleet:
-    """Starts SITL instances and stops every one of them on exit (see the module doc)."""
+    """Starts SITL instances and stops every one of them on exit (see the module doc).
+
+    With `lockstep_s` (default 1 vehicle-s) a `Lockstep` keeps the instances' clocks
+    that close together; None lets each run free.
+    """
 
     def __init__(
         self,
@@ -441,6 +533,7 @@ class SitlFleet:
         speedup: float = 10.0,
         defaults: Path | None = None,
         extra_args: Sequence[str] = (),
+        lockstep_s: float | None = 1.0,
     ) -> None:
         self.binary = binary.resolve()
         self.workroot = workroot
@@ -449,6 +542,7 @@ class SitlFleet:
         self.defaults = (defaults or self.binary.with_name("plane.parm")).resolve()
         self.extra_args = list(extra_args)
         self.instances: list[SitlInstance] = []
+        self.lockstep = None if lockstep_s is None else Lockstep(self.instances, lockstep_s)
 
     def __enter__(self) -> SitlFleet:
         return self
@@ -459,6 +553,8 @@ class SitlFleet:
         self.stop()
 
     def stop(self) -> None:
+        if self.lockstep is not None:
+            self.lockstep.stop()
         for inst in reversed(self.instances):
             inst.stop()
 
@@ -498,6 +594,8 @@ class SitlFleet:
                 ) from None
             if seen != inst.sysid:
                 raise RuntimeError(f"SITL instance answered as system {seen}, not {inst.sysid}")
+        if self.lockstep is not None:
+            self.lockstep.start()
         return new
 
 
@@ -505,6 +603,7 @@ __all__ = [
     "SITL_ENV",
     "TRUTH_SYSID",
     "Home",
+    "Lockstep",
     "Origin",
     "SitlFleet",
     "SitlInstance",
