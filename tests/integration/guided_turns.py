@@ -75,3 +75,26 @@ def turn_times(client: Any, banks_deg: list[float], stream_hz: float) -> dict[fl
         times[bank] = time_90_deg_turn(client, course, bank, stream_hz)
         course = (course + 90.0) % 360.0
     return times
+
+
+def take_off_into_guided(client: Any, inst: Any, speed_mps: float, stream_hz: float) -> None:
+    """Real SITL (`inst`, an arduplane_sitl.SitlInstance) from the ground into GUIDED.
+
+    TAKEOFF mode and arm, retried until the pre-arm checks pass (GPS and EKF need
+    20-30 vehicle-s after boot); climb to 40 m; GUIDED; airspeed `speed_mps`;
+    GLOBAL_POSITION_INT at `stream_hz` on the client's link.
+    """
+    client.wait_heartbeat(30.0)
+    inst.truth.wait_for(lambda r: bool(r), 120.0, "a GPS position")
+    for _ in range(120):
+        assert client.set_mode(13).result == 0  # TAKEOFF
+        if client.command_long(400, 1).result == 0:  # MAV_CMD_COMPONENT_ARM_DISARM
+            break
+        n = len(inst.truth.rows())
+        inst.truth.wait_for(lambda r, n=n: len(r) > n + 4, 30.0, "1 vehicle-s more")
+    else:
+        raise AssertionError(f"never armed: {inst.output()[-500:]}")
+    inst.truth.wait_for(lambda r: r[-1]["uavs"][0]["alt_m"] > 40.0, 120.0, "climbed to 40 m")
+    assert client.set_mode(15).result == 0  # GUIDED
+    assert client.command_int(43000, 0, speed_mps, 0).result == 0  # GUIDED_CHANGE_SPEED
+    assert client.message_interval(33, stream_hz).result == 0  # GLOBAL_POSITION_INT
