@@ -1,18 +1,21 @@
-"""`uavplan-gcs --fleet FLEET.yaml [--duration S] [--log-dir DIR]`: fly a mission.
+"""`uavplan-gcs --fleet FLEET.yaml [--duration S] [--log-dir DIR] [--min-vehicles N]`.
 
 Exit status (DESIGN §5): 0 the mission ended (its duration reached, or stopped
 cleanly by SIGINT/SIGTERM); 2 bad input, with one line on stderr naming what to
-fix; 1 anything else (a vehicle that cannot be brought up, a lost link at start).
+fix; 1 anything else (fewer than --min-vehicles vehicles ever came up, an
+internal error). On every exit the vehicles the GCS put in GUIDED are handed
+over first (`link.service`).
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import logging
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import AsyncIterator, Sequence
 from pathlib import Path
 from typing import NoReturn
 
@@ -34,6 +37,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog=PROG,
         description="Ground-control service: plans the fleet's mission and flies it over MAVLink.",
+        epilog="Start-up: every vehicle is brought into GUIDED flight on its own; one that "
+        "fails (no link, no heartbeat, a heartbeat under another system id, a start-up "
+        "step) is logged with the reason and retried (1 s doubling to 30 s). The mission "
+        "starts once --min-vehicles are up; a vehicle that comes up later joins it. "
+        "End: at the mission's duration, on SIGINT/SIGTERM, and on any error, every "
+        "vehicle the GCS put in GUIDED is handed over first (on_exit: a zone-clear "
+        "loiter, or RTL). Exit status: 0 mission ended or stopped by a signal, 2 bad "
+        "input, 1 fewer than --min-vehicles ever came up, or another error.",
     )
     p.add_argument("--fleet", type=Path, required=True, metavar="FLEET.yaml", help="DESIGN §6")
     p.add_argument(
@@ -57,6 +68,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="mission seconds between progress lines (default 60)",
     )
+    p.add_argument(
+        "--min-vehicles",
+        type=int,
+        default=1,
+        metavar="N",
+        help="vehicles in GUIDED flight before the mission clock starts (default 1); "
+        "if fewer are ever up (the mission's duration passes, or SIGINT), exit 1",
+    )
     p.add_argument("--no-figures", action="store_true", help="do not draw figures at the end")
     p.add_argument("-v", "--verbose", action="count", default=0)
     return p
@@ -74,25 +93,39 @@ async def _fly(args: argparse.Namespace) -> int:
     scenario = load_scenario(fleet.mission)
     if args.duration is not None and args.duration <= 0:
         return _bad(f"--duration must be positive, got {args.duration:g}")
+    n = len(fleet.vehicles)
+    if not 1 <= args.min_vehicles <= n:
+        return _bad(
+            f"--min-vehicles must be between 1 and the fleet's {n} vehicles "
+            f"({args.fleet}), got {args.min_vehicles}"
+        )
     options = GcsOptions(
         log_dir=args.log_dir,
         duration_s=args.duration,
         progress_every_s=args.progress,
         figures=not args.no_figures,
+        min_vehicles=args.min_vehicles,
     )
+    async with (
+        stop_on_signals() as stop,
+        GcsService(fleet, scenario, options, fleet_path=args.fleet, out=sys.stdout) as gcs,
+    ):
+        await gcs.run(stop)
+    return 0
+
+
+@contextlib.asynccontextmanager
+async def stop_on_signals() -> AsyncIterator[asyncio.Event]:
+    """An event set by SIGINT or SIGTERM while inside (the service's clean stop)."""
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
     try:
-        async with GcsService(
-            fleet, scenario, options, fleet_path=args.fleet, out=sys.stdout
-        ) as gcs:
-            await gcs.run(stop)
+        yield stop
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
-    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

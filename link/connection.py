@@ -6,7 +6,9 @@ carrying a whole fleet). Incoming frames are parsed by the decoder of the peer
 that sent them and delivered to the sink registered for the frame's *source
 system id*; a reply to a vehicle goes back to the peer that vehicle was last
 heard from. Frames from system ids nobody registered are counted in
-`unrouted` (and their ids kept in `seen_system_ids`), never an error.
+`unrouted` (and their ids kept in `seen_system_ids`), never an error; the
+latest HEARTBEAT and AUTOPILOT_VERSION of each such id are kept in `foreign`,
+so a vehicle that answers under the wrong id can be named (`link.sysid`).
 
 The connection also sends the GCS HEARTBEAT (MAV_TYPE_GCS) once a second to
 every peer, as ground stations do: ArduPilot uses it for its GCS failsafe and,
@@ -35,6 +37,8 @@ log = logging.getLogger(__name__)
 
 MessageSink = Callable[[Any], None]
 
+_FOREIGN_KEPT = frozenset({"HEARTBEAT", "AUTOPILOT_VERSION"})
+
 
 class MavConnection:
     """A MAVLink endpoint shared by the vehicles behind one connection string."""
@@ -58,6 +62,10 @@ class MavConnection:
         """Valid frames from system ids with no registered sink."""
         self.seen_system_ids: set[int] = set()
         """Every source system id heard on this connection."""
+        self.foreign: dict[int, dict[str, Any]] = {}
+        """System id -> message type -> latest HEARTBEAT / AUTOPILOT_VERSION, for ids
+        with no registered sink."""
+        self._foreign_waiters: list[tuple[int, str, asyncio.Future[Any]]] = []
         self._decoders: dict[Peer, Decoder] = {}
         self._sinks: dict[int, MessageSink] = {}
         self._route: dict[int, Peer] = {}
@@ -131,11 +139,40 @@ class MavConnection:
             sink = self._sinks.get(src)
             if sink is None:
                 self.unrouted += 1
+                self._keep_foreign(src, msg)
                 continue
             try:
                 sink(msg)
             except Exception:  # contain a handler's failure to this one message
                 log.exception("%s: sink for system %d failed on %s", self.connection, src, msg)
+
+    def _keep_foreign(self, src: int, msg: Any) -> None:
+        mtype = msg.get_type()
+        if mtype not in _FOREIGN_KEPT or msg.get_srcComponent() != 1:
+            return
+        self.foreign.setdefault(src, {})[mtype] = msg
+        for entry in tuple(self._foreign_waiters):
+            sid, want, fut = entry
+            if sid == src and want == mtype and not fut.done():
+                fut.set_result(msg)
+
+    async def request_foreign(
+        self, system_id: int, msg_type: str, request: Any, timeout_s: float
+    ) -> Any:
+        """Send `request` to an unregistered system id; its next `msg_type` in reply.
+
+        `msg_type` is HEARTBEAT or AUTOPILOT_VERSION. The reply is awaited from before
+        the request goes out (STYLE 4). Raises `TimeoutError` after `timeout_s` host s.
+        """
+        fut: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
+        entry = (system_id, msg_type, fut)
+        self._foreign_waiters.append(entry)
+        try:
+            self.send(request, system_id)
+            async with asyncio.timeout(timeout_s):
+                return await fut
+        finally:
+            self._foreign_waiters.remove(entry)
 
     async def _heartbeats(self) -> None:
         while True:

@@ -103,6 +103,20 @@ class MissionClock:
         self._now_s = max(self._now_s, t)
         return t
 
+    def join(self, vehicle_id: int, boot_s: float, tolerance_s: float) -> None:
+        """Anchor a vehicle that comes up after the mission started, at the current time.
+
+        With `anchor_at_zero` its own clock is kept when it agrees with mission time
+        within `tolerance_s` (another vehicle of the same simulator); a clock that does
+        not (a simulator started later, an aircraft booted earlier) is offset so the
+        vehicle joins now. An already anchored vehicle keeps its offset.
+        """
+        if vehicle_id in self._offset:
+            return
+        keep = self.anchor_at_zero and abs(boot_s - self._now_s) <= tolerance_s
+        self._offset[vehicle_id] = 0.0 if keep else boot_s - self._now_s
+        self._last_boot[vehicle_id] = boot_s
+
     def records(self) -> dict[int, ClockRecord]:
         return {
             vid: ClockRecord(off, self._last_boot.get(vid, 0.0))
@@ -140,6 +154,10 @@ class MissionState:
     @property
     def targets(self) -> tuple[Target, ...]:
         return self._targets
+
+    def set_turn_radius(self, vehicle_id: int, radius_m: float) -> None:
+        """The R_min to plan `vehicle_id` with (a vehicle that came up late, calibrated)."""
+        self._turn_radius_m[vehicle_id] = radius_m
 
     def advance_to(self, t_s: float) -> list[int]:
         """Move targets to mission time t_s; returns ids of targets that popped up."""

@@ -8,7 +8,14 @@ leaving cancels and awaits all of them and closes the files, in reverse order.
 `run(stop)` flies one mission:
 
 1. every vehicle is brought into guided flight by its autopilot strategy
-   (`link.autopilots`), concurrently;
+   (`link.autopilots`), each on its own: a vehicle whose start-up fails (no
+   link, no heartbeat, a heartbeat under another system id, a step that fails)
+   is logged with the reason and retried with backoff (1 s doubling to 30 s) for
+   as long as the mission runs. The mission starts once `min_vehicles` are in
+   guided flight and flies with those; a vehicle that comes up later joins it as
+   a rejoin (the planner replans with it). Fewer than `min_vehicles` before the
+   mission's duration passes (on the vehicles' clocks) or before `stop` is set
+   ends `run` with `QuorumNotReached`;
 2. the mission clock is the vehicles' own clock (`gcs_mission.MissionClock`), so a
    simulator at any speedup is planned correctly with no flag; a vehicle is lost
    when its clock has not advanced for `heartbeat_timeout_s` of mission time
@@ -28,6 +35,16 @@ leaving cancels and awaits all of them and closes the files, in reverse order.
    told LOITER or RTL as configured, the summary (DESIGN §5) is recomputed from
    the telemetry trace, written to the log directory with figures, and stored in
    the record.
+
+The hand-over (`_hand_over`): every vehicle whose strategy put it in guided flight
+(`AutopilotStrategy.guided_by_us`) gets its exit — a zone-clear loiter or RTL — on
+every way out: the normal end, SIGINT/SIGTERM, too few vehicles, an exception in
+the planning loop, a fatal error in any task (a transport, a strategy). `run` does
+it in a `finally` and `__aexit__` again for anything left, always before the links
+close, within `exit_timeout_s`; a vehicle that cannot be reached is logged as an
+error, never passed over in silence. After a clean end (the normal end, `stop`, or
+too few vehicles) each such strategy's `restore_settings()` runs too; after an
+error the vehicles keep the settings start-up gave them (their failsafes).
 """
 
 from __future__ import annotations
@@ -49,6 +66,8 @@ import numpy as np
 
 from link.autopilots import make_strategy
 from link.autopilots.base import AutopilotStrategy, Guidance, StartupReport
+from link.codec import dialect
+from link.commands import MavCmd
 from link.config import Fleet, VehicleConfig
 from link.connection import MavConnection
 from link.errors import LinkError
@@ -56,6 +75,8 @@ from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSam
 from link.geo import GeoFrame
 from link.hub import LinkHub
 from link.missionlog import MissionLog, TlogWriter
+from link.sysid import autopilot_heartbeat, describe_mismatch
+from link.tasks import TaskScope
 from link.vehicle import EventKind, Vehicle, VehicleEvent
 from planner.kinematics import ArduPlaneLike
 from planner.loiter import LoiterCircle, exit_loiter_circle, loiter_mode_is_clear
@@ -70,6 +91,15 @@ TRACE_NAME = "trace.jsonl"
 SUMMARY_NAME = "summary.json"
 EXIT_LOITER_MARGIN_FRACTION = 0.3
 """End-of-mission loiter circles keep this fraction of the turn radius from every zone."""
+VERSION_WAIT_S = 2.0
+"""Host seconds to wait for AUTOPILOT_VERSION from a vehicle that answers under another id."""
+
+
+class QuorumNotReached(LinkError):
+    """Fewer than `min_vehicles` came up before the mission's duration passed or a stop."""
+
+
+StrategyFactory = Callable[[VehicleConfig, Vehicle], AutopilotStrategy]
 
 
 class PlannerLike(Protocol):
@@ -123,8 +153,17 @@ class GcsOptions:
     guidance_per_step: int = 5
     """Guidance updates per planning period."""
     startup_timeout_s: float = 600.0
-    """Host seconds to bring every vehicle into guided flight (a real take-off is slow; the
-    strategy's own per-step budgets usually fail first, naming the step)."""
+    """Host seconds to wait for `min_vehicles` in guided flight before giving up (the
+    mission's duration, on the vehicles' clocks, bounds the wait too)."""
+    min_vehicles: int = 1
+    """Vehicles in guided flight before the mission clock starts."""
+    retry_first_s: float = 1.0
+    """Host seconds before a failed start-up is retried; doubles after every failure."""
+    retry_max_s: float = 30.0
+    """Longest wait between start-up attempts, host seconds."""
+    exit_timeout_s: float = 15.0
+    """Host seconds for the hand-over (exit commands to every vehicle, concurrently), and
+    again for restoring their settings."""
     figures: bool = True
     course_response_s: float = ArduPlaneLike.course_time_constant_s
     """Feed-forward of the path follower: the autopilot's course response time, seconds
@@ -161,6 +200,7 @@ class GcsService:
         perf: Callable[[], float] = time.perf_counter,
         planner: PlannerLike | None = None,
         follower: tuple[Follower, LookAhead] | None = None,
+        strategy_factory: StrategyFactory = make_strategy,
     ) -> None:
         self.fleet = fleet
         self.scenario = scenario
@@ -190,6 +230,18 @@ class GcsService:
         self.summary: dict[str, Any] | None = None
         self._planner = planner
         self._follower = follower
+        self._make_strategy = strategy_factory
+        self._ready: dict[int, StartupReport] = {}
+        """Vehicles in guided flight, handed to the planner (their start-up reports)."""
+        self._ready_changed = asyncio.Event()
+        self._joined: set[int] = set()
+        """Vehicles whose clocks the mission loop reads (ready and anchored)."""
+        self._attempts: dict[int, int] = {}
+        self._last_failure: dict[int, str] = {}
+        """Vehicle id -> why its latest start-up attempt failed."""
+        self._handed_over: dict[int, bool] = {}
+        """Vehicle id -> its exit command was confirmed (False: tried and failed)."""
+        self._restored = False
 
     # ---- lifecycle -----------------------------------------------------------------
 
@@ -219,7 +271,7 @@ class GcsService:
                 self._vehicles[vc.id] = v
                 self._follow[vc.id] = _Follow()
                 self._strategies[vc.id] = await self._stack.enter_async_context(
-                    make_strategy(vc, v)
+                    self._make_strategy(vc, v)
                 )
         except BaseException:
             await self._stack.aclose()
@@ -229,7 +281,10 @@ class GcsService:
     async def __aexit__(
         self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None
     ) -> None:
-        await self._stack.__aexit__(et, e, tb)
+        try:
+            await self._hand_over()  # anything `run` did not hand over, links still open
+        finally:
+            await self._stack.__aexit__(et, e, tb)
 
     def _tap(self, conn: MavConnection, v: Vehicle, tlog: TlogWriter) -> None:
         """Copy every frame to and from `v` into its .tlog (and wake the loop on positions)."""
@@ -254,20 +309,47 @@ class GcsService:
     # ---- the mission ---------------------------------------------------------------
 
     async def run(self, stop: asyncio.Event) -> dict[str, Any]:
-        """Fly the mission until its end or until `stop` is set; return the summary."""
+        """Fly the mission until its end or until `stop` is set; return the summary.
+
+        Raises `QuorumNotReached` when fewer than `min_vehicles` ever come up. On every
+        way out, the vehicles put in guided flight are handed over before it returns.
+        """
+        clean = False
+        try:
+            try:
+                async with TaskScope() as starts:
+                    for vid in self._vehicles:
+                        starts.start(self._start_vehicle(vid), name=f"startup-{vid}")
+                    status, now, state = await self._mission(stop)
+                # Start-ups are over (cancelled) before the hand-over: none re-enters GUIDED.
+            except QuorumNotReached:
+                clean = True
+                raise
+            summary = await self._finish(status, now, state)
+            clean = True
+            return summary
+        finally:
+            await self._hand_over()
+            if clean:
+                await self._restore_settings()
+
+    async def _mission(self, stop: asyncio.Event) -> tuple[str, float, MissionState | None]:
+        """Wait for the quorum, then plan and guide until the end: (status, time, state)."""
         assert self.record is not None
         record = self.record
         # A record that never got past start-up (no vehicle clock in it) is a fresh start.
         resumed = record.resumed and bool(record.clocks())
         start_s = record.elapsed_s if resumed else 0.0
-        airborne = await self._bring_up(stop)
-        if stop.is_set():
-            return await self._finish("stopped", start_s)
+        await self._await_quorum(stop, start_s)
+        airborne = {
+            vid: all(st.step != "on-ground" for st in rep.steps) for vid, rep in self._ready.items()
+        }
         clock = MissionClock(
             anchor_at_zero=all(airborne.values()) and not resumed,
             start_s=start_s,
             records=record.clocks() if resumed else None,
         )
+        self._joined = set(self._ready)
         turn_r = {vid: self._strategies[vid].planner_turn_radius_m for vid in self._vehicles}
         state = MissionState(
             self.scenario,
@@ -289,60 +371,161 @@ class GcsService:
                 {
                     "elapsed_s": start_s,
                     "last_visit_s": {str(t.id): t.last_visit_s for t in state.targets},
-                    "turn_radius_m": {str(k): round(r, 1) for k, r in turn_r.items()},
+                    "turn_radius_m": {str(k): round(turn_r[k], 1) for k in sorted(self._ready)},
+                    "vehicles": sorted(self._ready),
                 }
             ),
         )
         record.checkpoint(now)
         self._say(
             f"uavplan-gcs: {'resuming' if resumed else 'starting'} {self.scenario.name} "
-            f"at t={now:.0f} s, {len(self._vehicles)} vehicles, until t={self.end_s:.0f} s"
+            f"at t={now:.0f} s, {len(self._ready)}/{len(self._vehicles)} vehicles, "
+            f"until t={self.end_s:.0f} s"
         )
         status = await self._loop(stop, clock, state, planner)
-        return await self._finish(status, clock.now_s, state)
+        return status, clock.now_s, state
 
-    async def _bring_up(self, stop: asyncio.Event) -> dict[int, bool]:
-        """Every vehicle into guided flight, concurrently; returns id -> was already flying.
+    async def _await_quorum(self, stop: asyncio.Event, start_s: float) -> None:
+        """Until `min_vehicles` are ready; `QuorumNotReached` after the mission's duration
+        (the fastest vehicle clock heard, or host time) or `startup_timeout_s`, or on stop."""
+        need = self.options.min_vehicles
+        budget_s = self.end_s - start_s
+        t0 = time.monotonic()
+        vt0: dict[int, float] = {}
+        while len(self._ready) < need:
+            waited = time.monotonic() - t0
+            for vid, v in self._vehicles.items():
+                vt = v.vehicle_time_s()
+                if math.isfinite(vt):
+                    waited = max(waited, vt - vt0.setdefault(vid, vt))
+            why = ""
+            if stop.is_set():
+                why = "stopped before the mission started"
+            elif waited >= budget_s:
+                why = f"the mission's {budget_s:g} s passed"
+            elif time.monotonic() - t0 >= self.options.startup_timeout_s:
+                why = f"{self.options.startup_timeout_s:g} s of start-up passed"
+            if why:
+                raise QuorumNotReached(self._quorum_message(why))
+            self._ready_changed.clear()
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(0.1):
+                    await self._ready_changed.wait()
 
-        A vehicle that had to arm and take off is a real SITL or aircraft: its clock
-        says nothing about mission time. One spawned airborne (uavplan-mock) flies on
-        the mission clock from its boot.
+    def _quorum_message(self, why: str) -> str:
+        down = sorted(set(self._vehicles) - set(self._ready))
+        reasons = "; ".join(
+            f"vehicle {vid}: {self._last_failure.get(vid, 'still starting')}" for vid in down
+        )
+        return (
+            f"{len(self._ready)} of {len(self._vehicles)} vehicles in guided flight, "
+            f"--min-vehicles {self.options.min_vehicles} needed; {why} ({reasons})"
+        )
+
+    async def _start_vehicle(self, vid: int) -> None:
+        """Bring one vehicle into guided flight, retrying with backoff until it is.
+
+        Every failure is logged with its reason. Runs until the vehicle is ready or the
+        mission ends (then it is cancelled); a vehicle ready after the mission started
+        joins it in `_loop` as a rejoin.
         """
-        reports: dict[int, StartupReport] = {}
-
-        async def one(vid: int) -> None:
-            reports[vid] = await self._strategies[vid].start()
-            self._say(
-                f"  vehicle {vid}: guided, planning with turn radius "
-                f"{reports[vid].planner_turn_radius_m:.0f} m"
+        strategy = self._strategies[vid]
+        delay = self.options.retry_first_s
+        while True:
+            attempt = self._attempts[vid] = self._attempts.get(vid, 0) + 1
+            try:
+                reason = await self._heard_or_reason(vid, delay)
+                if reason is None:
+                    report = await strategy.start()
+                    break
+            except LinkError as exc:  # a StartupError names the step that failed
+                reason = str(exc)
+            self._last_failure[vid] = reason
+            log.warning(
+                "vehicle %d: start-up attempt %d failed: %s; retrying in %g s",
+                vid,
+                attempt,
+                reason,
+                delay,
             )
+            await asyncio.sleep(delay)
+            delay = min(2.0 * delay, self.options.retry_max_s)
+        self._ready[vid] = report
+        self._last_failure.pop(vid, None)
+        self._say(
+            f"  vehicle {vid}: guided, planning with turn radius "
+            f"{report.planner_turn_radius_m:.0f} m"
+            + (f" (start-up attempt {attempt})" if attempt > 1 else "")
+        )
+        self._ready_changed.set()
+        self._wakeup.set()
 
+    async def _heard_or_reason(self, vid: int, wait_s: float) -> str | None:
+        """None once the vehicle's heartbeat is heard; else, after `wait_s`, why not."""
+        v = self._vehicles[vid]
         try:
-            async with asyncio.timeout(self.options.startup_timeout_s), asyncio.TaskGroup() as tg:
-                tasks = [tg.create_task(one(v), name=f"startup-{v}") for v in self._vehicles]
-
-                async def watch_stop() -> None:
-                    await stop.wait()
-                    for t in tasks:
-                        t.cancel()
-
-                watcher = tg.create_task(watch_stop(), name="startup-stop")
-                await asyncio.wait(tasks)
-                watcher.cancel()
+            await v.wait_heartbeat(wait_s)
+            return None
         except TimeoutError:
-            late = sorted(set(self._vehicles) - set(reports))
-            raise LinkError(
-                f"vehicles {late} not in guided flight within "
-                f"{self.options.startup_timeout_s:g} s of start-up"
-            ) from None
-        return {
-            vid: all(st.step != "on-ground" for st in rep.steps) for vid, rep in reports.items()
-        }
+            pass
+        vc = self.configs[vid]
+        conn = v.connection
+        err = getattr(conn.transport, "last_error", None)
+        if err is not None:
+            return f"cannot connect to {vc.connection}: {err}"
+        for seen, msgs in sorted(conn.foreign.items()):
+            hb = msgs.get("HEARTBEAT")
+            if hb is None or not autopilot_heartbeat(hb):
+                continue
+            version = msgs.get("AUTOPILOT_VERSION") or await self._ask_version(conn, seen)
+            index = next(i for i, c in enumerate(self.fleet.vehicles) if c.id == vid)
+            return describe_mismatch(
+                vc.connection,
+                v.system_id,
+                seen,
+                hb,
+                version,
+                fleet_field=f"vehicles[{index}].system_id",
+            )
+        return f"no heartbeat from system id {v.system_id} on {vc.connection} in {wait_s:g} s"
+
+    async def _ask_version(self, conn: MavConnection, system_id: int) -> Any | None:
+        """AUTOPILOT_VERSION from a system id nobody registered (None if it does not say)."""
+        request = conn.mav.command_long_encode(
+            system_id,
+            1,
+            MavCmd.REQUEST_MESSAGE,
+            0,
+            float(dialect.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
+        try:
+            return await conn.request_foreign(
+                system_id, "AUTOPILOT_VERSION", request, VERSION_WAIT_S
+            )
+        except TimeoutError:
+            return None
+
+    def _join_late(self, clock: MissionClock, state: MissionState) -> list[int]:
+        """Vehicles that came up after the mission started: anchor their clocks, plan them."""
+        late = sorted(set(self._ready) - self._joined)
+        for vid in late:
+            tb = self._vehicles[vid].state.time_boot_ms
+            if tb is not None:
+                clock.join(vid, tb / 1000.0, tolerance_s=self.fleet.gcs.heartbeat_timeout_s)
+            state.set_turn_radius(vid, self._strategies[vid].planner_turn_radius_m)
+            self._joined.add(vid)
+        return late
 
     def _readback_clocks(self, clock: MissionClock) -> None:
-        """Map each vehicle's latest clock reading to mission time (also: when last heard)."""
-        for vid, v in self._vehicles.items():
-            tb = v.state.time_boot_ms
+        """Map each joined vehicle's latest clock reading to mission time (when last heard)."""
+        for vid in self._joined:
+            tb = self._vehicles[vid].state.time_boot_ms
             if tb is not None:
                 self._heard[vid] = clock.mission_time(vid, tb / 1000.0)
 
@@ -355,7 +538,10 @@ class GcsService:
         clock stops and `_loop` ends the mission after a while of host time.
         """
         timeout = self.fleet.gcs.heartbeat_timeout_s
-        return {vid: now - self._heard.get(vid, -math.inf) < timeout for vid in self._vehicles}
+        return {
+            vid: vid in self._joined and now - self._heard.get(vid, -math.inf) < timeout
+            for vid in self._vehicles
+        }
 
     async def _loop(
         self, stop: asyncio.Event, clock: MissionClock, state: MissionState, planner: PlannerLike
@@ -367,7 +553,9 @@ class GcsService:
         next_plan = clock.now_s
         every = self.options.progress_every_s
         next_progress = math.floor(clock.now_s / every + 1) * every
-        alive = dict.fromkeys(self._vehicles, True)
+        alive = {vid: vid in self._joined for vid in self._vehicles}
+        late: set[int] = set()
+        """Vehicles that came up after the start and have not been seen alive yet."""
         last_now, frozen_since = clock.now_s, time.monotonic()
         # Host seconds without any vehicle clock advancing after which the mission ends.
         silent_limit_s = max(10.0, 3.0 * self.fleet.gcs.heartbeat_timeout_s)
@@ -379,6 +567,7 @@ class GcsService:
             self._wakeup.clear()
             while not self.hub.events.empty():
                 self._on_vehicle_event(self.hub.events.get_nowait())
+            late.update(self._join_late(clock, state))
             self._readback_clocks(clock)
             now = clock.now_s
             if now >= self.end_s:
@@ -398,8 +587,13 @@ class GcsService:
                         self._follow[vid].decision = None
                     kind = "rejoined" if up else "lost"
                     silent = now - self._heard.get(vid, now)
-                    record.add_event(now, kind, vehicle_id=vid, detail=f"silent {silent:.1f} s")
-                    self._say(f"  t={now:7.1f} s  vehicle {vid} {kind}")
+                    detail, note = f"silent {silent:.1f} s", ""
+                    if up and vid in late:
+                        late.discard(vid)
+                        detail = f"came up late (start-up attempt {self._attempts.get(vid, 1)})"
+                        note = f" ({detail})"
+                    record.add_event(now, kind, vehicle_id=vid, detail=detail)
+                    self._say(f"  t={now:7.1f} s  vehicle {vid} {kind}{note}")
                     replan_reason = replan_reason or f"vehicle {vid} {kind}"
             if now > last_now:
                 last_now, frozen_since = now, time.monotonic()
@@ -440,8 +634,8 @@ class GcsService:
     def _samples(self, now: float, alive: dict[int, bool]) -> dict[int, VehicleSample]:
         """Every vehicle's telemetry, dead-reckoned from its own clock's time to now."""
         out: dict[int, VehicleSample] = {}
-        for vid, v in self._vehicles.items():
-            st = v.state
+        for vid in sorted(self._joined):
+            st = self._vehicles[vid].state
             if not st.has_position:
                 continue
             speed = st.groundspeed_mps if math.isfinite(st.groundspeed_mps) else 0.0
@@ -577,7 +771,7 @@ class GcsService:
     ) -> dict[str, Any]:
         record = self.record
         assert record is not None and self._trace is not None
-        await self._exit_vehicles()
+        await self._hand_over()
         record.add_event(now, "finish" if status == "finished" else "stop", detail=status)
         record.checkpoint(now)
         self._trace.flush()
@@ -591,33 +785,72 @@ class GcsService:
         self._say(f"uavplan-gcs: mission {status} at t={now:.0f} s; summary in {out}")
         return summary
 
-    async def _exit_vehicles(self) -> None:
+    async def _hand_over(self) -> None:
+        """Every vehicle this GCS put in guided flight gets its exit (`on_exit`), once.
+
+        Called on every way out while the links are open; all vehicles at once, within
+        `exit_timeout_s`. Guidance stops first, so no course command follows the exit.
+        A vehicle lost to the planner is still tried (a one-way link may carry it).
+        """
+        owed = [
+            vid
+            for vid, ap in self._strategies.items()
+            if ap.guided_by_us and vid not in self._handed_over
+        ]
+        for vid in owed:
+            self._handed_over[vid] = False
+            self._strategies[vid].hold_guidance()
+
+        async def one(vid: int) -> None:
+            exit_mode = self.configs[vid].on_exit.value
+            try:
+                async with asyncio.timeout(self.options.exit_timeout_s):
+                    await self._strategies[vid].shutdown(self._exit_circle(vid))
+            except Exception as exc:  # every vehicle is tried, whatever one of them raises
+                log.error(
+                    "vehicle %d: NOT handed over: exit (%s) not confirmed: %s; it may still "
+                    "be in GUIDED on its last course",
+                    vid,
+                    exit_mode,
+                    str(exc) or type(exc).__name__,
+                )
+                self._say(f"uavplan-gcs: vehicle {vid} NOT handed over ({exit_mode}): {exc}")
+            else:
+                self._handed_over[vid] = True
+
+        await asyncio.gather(*(one(vid) for vid in owed))
+
+    def _exit_circle(self, vid: int) -> LoiterCircle | None:
+        """A zone-clear loiter circle for `vid`'s exit, or None (LOITER mode here is clear,
+        or its position is unknown)."""
+        s = self._vehicles[vid].state
+        if not (math.isfinite(s.x_m) and math.isfinite(s.course_deg)):
+            return None
         zones = np.array(
             [(z.x_m, z.y_m, z.radius_m) for z in self.scenario.forbidden], dtype=np.float64
         ).reshape(-1, 3)
+        r = self._strategies[vid].planner_turn_radius_m
+        margin = EXIT_LOITER_MARGIN_FRACTION * r
+        if loiter_mode_is_clear(s.x_m, s.y_m, r, zones, margin):
+            return None  # the autopilot's own LOITER here stays clear of every zone
+        pose = (s.x_m, s.y_m, float(compass_deg_to_theta(s.course_deg)))
+        return exit_loiter_circle(pose, r, zones, margin_m=margin)
 
-        def exit_circle(vid: int) -> LoiterCircle | None:
-            s = self._vehicles[vid].state
-            if not (math.isfinite(s.x_m) and math.isfinite(s.course_deg)):
-                return None
-            r = self._strategies[vid].planner_turn_radius_m
-            margin = EXIT_LOITER_MARGIN_FRACTION * r
-            if loiter_mode_is_clear(s.x_m, s.y_m, r, zones, margin):
-                return None  # the autopilot's own LOITER here stays clear of every zone
-            pose = (s.x_m, s.y_m, float(compass_deg_to_theta(s.course_deg)))
-            return exit_loiter_circle(pose, r, zones, margin_m=margin)
+    async def _restore_settings(self) -> None:
+        """At a clean end: each strategy that took its vehicle puts back what it changed."""
+        if self._restored:
+            return
+        self._restored = True
+        vids = [vid for vid, ap in self._strategies.items() if ap.guided_by_us]
 
         async def one(vid: int) -> None:
             try:
-                async with asyncio.timeout(10.0):
-                    await self._strategies[vid].shutdown(exit_circle(vid))
-            except (LinkError, TimeoutError) as exc:
-                log.warning("vehicle %d: end-of-mission mode not confirmed: %s", vid, exc)
+                async with asyncio.timeout(self.options.exit_timeout_s):
+                    await self._strategies[vid].restore_settings()
+            except Exception as exc:  # every vehicle is tried
+                log.error("vehicle %d: settings not restored: %s", vid, exc)
 
-        async with asyncio.TaskGroup() as tg:
-            for vid, v in self._vehicles.items():
-                if v.alive:
-                    tg.create_task(one(vid))
+        await asyncio.gather(*(one(vid) for vid in vids))
 
     def _summary(self) -> dict[str, Any]:
         assert self.record is not None

@@ -276,6 +276,8 @@ class StreamTransport:
         self._scope = TaskScope()
         self.connected = asyncio.Event()
         """Set while a connection is up."""
+        self.last_error: str | None = None
+        """Why the latest connection attempt failed (None once connected)."""
 
     async def __aenter__(self) -> Self:
         await self._scope.__aenter__()
@@ -317,12 +319,14 @@ class StreamTransport:
             try:
                 reader, writer = await self._opener()
             except (TimeoutError, OSError) as exc:
+                self.last_error = str(exc) or type(exc).__name__
                 log.debug("%s: connect failed (%s); retrying in %.1f s", self.name, exc, delay)
                 await asyncio.sleep(delay)
                 delay = min(delay * 2.0, self._backoff[1])
                 continue
             generation += 1
             delay = self._backoff[0]
+            self.last_error = None
             self.stats.connects += 1
             peer: Peer = (*self._tag, generation)
             self._writer, self._peer = writer, peer

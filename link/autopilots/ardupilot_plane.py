@@ -257,6 +257,7 @@ class ArduPlaneStrategy(AutopilotStrategy):
             self._record("airborne", f"found in {mode_name(v.state.mode)}")
 
         self._want_guided = False
+        self.guided_by_us = True
         await self._set_mode(PlaneMode.GUIDED, "guided")
         self._record("guided")
         self._want_guided = True

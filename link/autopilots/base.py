@@ -9,6 +9,7 @@ vehicle and calls:
         ap.request(Guidance(course_deg=87.0, lookahead_xy_m=(1200.0, 900.0)))
         ...                                # (non-blocking, latest request wins)
         await ap.shutdown()                # LOITER or RTL per config
+        await ap.restore_settings()        # at a clean end: parameters start() changed
 
 `request()` is what a planning loop should use: it never blocks, and a
 background task sends only the newest guidance (a slow or lossy link coalesces
@@ -19,6 +20,10 @@ leaves the guided mode after `start()` (an operator's mode change, a
 failsafe), the strategy re-enters it and re-applies speed, altitude and the
 last course, or, when configured to yield (`yield_on_mode_change`), stops
 commanding that vehicle (`in_control` becomes False). Both are logged.
+
+`guided_by_us` becomes True the moment the strategy commands its vehicle into
+the guided mode (before the ACK: a lost ACK may hide an accepted mode change);
+from then on the service owes that vehicle a `shutdown()` on every exit path.
 
 A second family (PX4 offboard or guided course via MAVSDK or raw MAVLink) is a
 new subclass registered in `link.autopilots.STRATEGIES`; the service does not
@@ -117,10 +122,13 @@ class AutopilotStrategy(ABC):
         self.measured_turn: TurnMeasurement | None = None
         self.in_control = True
         """False once the strategy has yielded the vehicle to someone else."""
+        self.guided_by_us = False
+        """True once this strategy has commanded the guided mode (a shutdown is owed)."""
         self.last_guidance: Guidance | None = None
         self._scope = TaskScope()
         self._pending: Guidance | None = None
         self._wake = asyncio.Event()
+        self._guiding = True
 
     @property
     def measured_turn_radius_m(self) -> float | None:
@@ -148,12 +156,24 @@ class AutopilotStrategy(ABC):
 
     def request(self, guidance: Guidance) -> None:
         """Queue guidance without waiting; only the newest pending request is sent."""
+        if not self._guiding:
+            return
         self._pending = guidance
         self._wake.set()
 
+    def hold_guidance(self) -> None:
+        """Send no more guidance: drop what is pending, abandon a send awaiting its ACK.
+
+        The service calls it before `shutdown()`, so no resent course command can land
+        after the exit command and override it.
+        """
+        self._guiding = False
+        self._pending = None
+        self._wake.set()  # supersedes a guidance send still waiting for its ACK
+
     async def guide(self, guidance: Guidance) -> None:
         """Send one guidance request now, by the configured method."""
-        if not self.in_control:
+        if not (self.in_control and self._guiding):
             return
         self.last_guidance = guidance
         if self.config.guidance is GuidanceMode.REPOSITION:
@@ -225,3 +245,11 @@ class AutopilotStrategy(ABC):
         (planner.loiter): a loiter exit holds that circle rather than circling
         wherever the vehicle happens to be.
         """
+
+    async def restore_settings(self) -> None:
+        """At a clean end, after `shutdown()`: put back the parameters `start()` changed.
+
+        A no-op here; a family that changes vehicle settings at start-up (failsafes,
+        fences) overrides it.
+        """
+        return None

@@ -69,6 +69,27 @@ def test_non_positive_duration_is_bad_input(
     assert rc == 2 and len(err) == 1 and "--duration" in err[0]
 
 
+@pytest.mark.parametrize("value", ["0", "-1", "4", "two"])
+def test_bad_min_vehicles_is_bad_input(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], repo_root: Path, value: str
+) -> None:
+    fleet = repo_root / "configs" / "fleet.yaml"  # three vehicles
+    argv = ["--fleet", str(fleet), "--min-vehicles", value, "--log-dir", str(tmp_path / "log")]
+    rc, err = _run(argv, capsys)
+    assert rc == 2 and len(err) == 1 and "--min-vehicles" in err[0]
+    if value.lstrip("-").isdigit():
+        assert "3 vehicles" in err[0] and value in err[0]
+    assert not (tmp_path / "log").exists()  # rejected before anything was opened
+
+
+def test_help_explains_start_up_and_hand_over(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert info.value.code == 0
+    assert "--min-vehicles" in out and "retried" in out and "handed over" in out
+
+
 @pytest.mark.parametrize("name", ["fleet.yaml", "fleet.sitl.yaml", "fleet.compose.yaml"])
 def test_shipped_fleet_files_load(repo_root: Path, name: str) -> None:
     from link.config import load_fleet

@@ -1,0 +1,623 @@
+"""uavplan-gcs start-up and exit: no path ends with a vehicle left in GUIDED without its exit.
+
+The service runs for real (its links, record, mission clock and loop) against fake
+autopilots: small TCP servers on 127.0.0.1 that speak MAVLink (HEARTBEAT and
+GLOBAL_POSITION_INT on a simulated clock at 20x, COMMAND_ACK to every command) and
+record the commands they receive. A fake strategy puts its vehicle in GUIDED with a
+real DO_SET_MODE over that link and hands it over with another. Each exit path is
+one test: it asserts that every vehicle put in GUIDED received its exit command
+before `run` (or the service's context) returned, and that `restore_settings` ran on
+the clean ends (normal end, SIGINT, SIGTERM, too few vehicles) and only on those.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import os
+import signal
+from collections.abc import AsyncIterator, Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import pytest
+import yaml
+
+from link.autopilots.base import AutopilotStrategy, StartupReport
+from link.cli import stop_on_signals
+from link.codec import dialect
+from link.config import Fleet, VehicleConfig, load_fleet
+from link.geo import GeoFrame
+from link.missionlog import DB_NAME, read_events, read_missions
+from link.service import GcsOptions, GcsService, QuorumNotReached
+from link.sysid import describe_mismatch, sysid_parameter
+from link.vehicle import Vehicle
+from planner.scenario import Scenario, load_scenario
+from planner.world import World
+from sitl_mock.ports import free_base_port
+
+SPEEDUP = 20.0
+"""Simulated seconds per host second of the fake autopilots."""
+TICK_S = 0.02
+"""Host seconds between telemetry frames."""
+GUIDED, LOITER, RTL = 15, 12, 11
+EVENT_AT_S = 8.0
+"""Mission time at which a test's fault or signal happens."""
+DURATION_S = 30.0
+
+
+def _version(major: int, minor: int, patch: int) -> int:
+    return (major << 24) | (minor << 16) | (patch << 8) | 255
+
+
+# ---- a fake autopilot on a real TCP socket ---------------------------------------------
+
+
+class FakeAutopilot:
+    """A TCP server on 127.0.0.1 that flies east at 25 m/s on a simulated clock."""
+
+    def __init__(self, sysid: int, frame: GeoFrame, x_m: float, y_m: float, port: int = 0) -> None:
+        self.sysid = sysid
+        self.frame = frame
+        self.x0_m, self.y0_m = x_m, y_m
+        self.port = port
+        self.mode = 7  # CRUISE
+        self.commands: list[tuple[int, tuple[float, ...]]] = []
+        """(command, params) of every COMMAND_LONG / COMMAND_INT received, in order."""
+        self.version = _version(4, 7, 0)
+        self.guided = asyncio.Event()
+        """Set once a DO_SET_MODE to GUIDED arrived."""
+        self._t0 = 0.0
+        self._server: asyncio.Server | None = None
+        self._writers: set[asyncio.StreamWriter] = set()
+
+    def t_s(self) -> float:
+        return (asyncio.get_running_loop().time() - self._t0) * SPEEDUP
+
+    def modes_set(self) -> list[int]:
+        return [int(p[1]) for c, p in self.commands if c == dialect.MAV_CMD_DO_SET_MODE]
+
+    async def __aenter__(self) -> FakeAutopilot:
+        self._t0 = asyncio.get_running_loop().time()
+        self._server = await asyncio.start_server(self._client, "127.0.0.1", self.port)
+        self.port = int(self._server.sockets[0].getsockname()[1])
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        self.drop()
+        assert self._server is not None
+        self._server.close()
+        await self._server.wait_closed()
+
+    def drop(self) -> None:
+        """Close every client connection (the link drops)."""
+        for w in list(self._writers):
+            w.close()
+
+    async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        mav = dialect.MAVLink(None, srcSystem=self.sysid, srcComponent=1)
+        mav.robust_parsing = True
+        self._writers.add(writer)
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(self._telemetry(mav, writer))
+                await self._commands(mav, reader, writer)
+                raise _Closed
+        except* (_Closed, ConnectionError):
+            pass
+        finally:
+            self._writers.discard(writer)
+            writer.close()
+
+    async def _telemetry(self, mav: Any, writer: asyncio.StreamWriter) -> None:
+        while True:
+            t = self.t_s()
+            x = self.x0_m + 25.0 * t
+            lat, lon = self.frame.to_int_e7(x, self.y0_m)
+            hb = mav.heartbeat_encode(
+                dialect.MAV_TYPE_FIXED_WING,
+                dialect.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                dialect.MAV_MODE_FLAG_SAFETY_ARMED | dialect.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                self.mode,
+                dialect.MAV_STATE_ACTIVE,
+            )
+            pos = mav.global_position_int_encode(
+                int(t * 1000), lat, lon, 1_000_000, 100_000, 0, 2500, 0, 9000
+            )
+            writer.write(hb.pack(mav) + pos.pack(mav))
+            await writer.drain()
+            await asyncio.sleep(TICK_S)
+
+    async def _commands(
+        self, mav: Any, reader: asyncio.StreamReader, writer: asyncio.StreamWriter
+    ) -> None:
+        while data := await reader.read(4096):
+            for msg in mav.parse_buffer(data) or []:
+                mtype = msg.get_type()
+                if mtype not in ("COMMAND_LONG", "COMMAND_INT"):
+                    continue
+                if msg.target_system != self.sysid:
+                    continue
+                params = (msg.param1, msg.param2, msg.param3, msg.param4)
+                self.commands.append((int(msg.command), params))
+                if msg.command == dialect.MAV_CMD_DO_SET_MODE:
+                    self.mode = int(msg.param2)
+                    if self.mode == GUIDED:
+                        self.guided.set()
+                reply = [mav.command_ack_encode(msg.command, dialect.MAV_RESULT_ACCEPTED)]
+                if (
+                    msg.command == dialect.MAV_CMD_REQUEST_MESSAGE
+                    and int(msg.param1) == dialect.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+                ):
+                    reply.append(self._autopilot_version(mav))
+                writer.write(b"".join(m.pack(mav) for m in reply))
+
+    def _autopilot_version(self, mav: Any) -> Any:
+        return mav.autopilot_version_encode(
+            0, self.version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0, [0] * 18
+        )
+
+
+class _Closed(Exception):
+    """The GCS closed its end."""
+
+
+# ---- a fake strategy ---------------------------------------------------------------------
+
+
+@dataclass
+class Faults:
+    """What the fake strategies do wrong, by vehicle id."""
+
+    supervise_raises_at_s: dict[int, float] = field(default_factory=dict)
+
+
+class FakeStrategy(AutopilotStrategy):
+    """GUIDED by a real DO_SET_MODE, the exit by another; records what it was asked."""
+
+    name = "fake"
+
+    def __init__(self, config: VehicleConfig, vehicle: Vehicle, faults: Faults) -> None:
+        super().__init__(config, vehicle)
+        self.faults = faults
+        self.exit_calls = 0
+        self.restored = 0
+
+    async def start(self) -> StartupReport:
+        await self.vehicle.wait_heartbeat(5.0)
+        self.guided_by_us = True
+        await self.vehicle.commands.set_mode(GUIDED)
+        return StartupReport(self.vehicle.system_id, (), None, 110.0, 110.0)
+
+    async def command_course(self, course_deg: float) -> None:
+        pass
+
+    async def command_point(self, x_m: float, y_m: float) -> None:
+        pass
+
+    async def supervise(self) -> None:
+        at = self.faults.supervise_raises_at_s.get(self.config.id)
+        if at is None:
+            await asyncio.Event().wait()
+            return
+        await self.vehicle.wait_until(lambda s: (s.time_boot_ms or 0) >= at * 1000, 30.0)
+        raise RuntimeError(f"strategy task of vehicle {self.config.id} failed")
+
+    async def shutdown(self, loiter: Any = None) -> None:
+        self.exit_calls += 1
+        await self.vehicle.commands.set_mode(RTL if self.config.on_exit.value == "rtl" else LOITER)
+
+    async def restore_settings(self) -> None:
+        self.restored += 1
+
+
+# ---- a fake planner ----------------------------------------------------------------------
+
+
+class FakePlanner:
+    """Steers every live vehicle north-east; calls `hook(t_s)` at every step."""
+
+    def __init__(self, hook: Callable[[float], None] = lambda _t: None) -> None:
+        self.hook = hook
+        self.alive: list[set[int]] = []
+        """The live vehicles of every step's World."""
+
+    def step(self, world: World) -> Any:
+        self.alive.append({v.id for v in world.vehicles if v.alive})
+        self.hook(world.t_s)
+        decisions = [
+            SimpleNamespace(
+                vehicle_id=v.id, target_id=None, mode="transit", course_rad=0.8, path=None
+            )
+            for v in world.vehicles
+            if v.alive
+        ]
+        return SimpleNamespace(decisions=decisions)
+
+
+def _no_follower() -> tuple[Any, Any]:
+    return (lambda *_a: (0.8, 0.0)), (lambda *_a: (0.0, 0.0))
+
+
+# ---- the harness ---------------------------------------------------------------------------
+
+
+def _scenario(tmp: Path, n: int) -> Path:
+    path = tmp / "scenario.yaml"
+    doc = {
+        "name": "lifecycle",
+        "duration_s": DURATION_S,
+        "step_s": 1.0,
+        "region": {"x_min": 0, "y_min": 0, "x_max": 10000, "y_max": 6000},
+        "origin": {"lat_deg": 39.9, "lon_deg": 32.8, "alt_m": 900},
+        "uavs": [
+            {"id": i + 1, "x": 1000, "y": 1000 + 1500 * i, "heading_deg": 90, "speed_mps": 25,
+             "max_bank_deg": 30}
+            for i in range(n)
+        ],
+        "targets": [{"id": 1, "x": 5000, "y": 3000, "radius_m": 300}],
+        "forbidden": [{"id": 1, "x": 9000, "y": 5500, "radius_m": 300}],
+    }  # fmt: skip
+    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    return path
+
+
+def _fleet(tmp: Path, scenario: Path, ports: list[int], sysids: list[int] | None = None) -> Path:
+    path = tmp / "fleet.yaml"
+    doc = {
+        "mission": str(scenario),
+        "gcs": {"heartbeat_timeout_s": 3.0, "command_timeout_s": 0.3, "command_retries": 2},
+        "vehicles": [
+            {"id": i + 1, "connection": f"tcp:127.0.0.1:{p}", "speed_mps": 25,
+             "max_bank_deg": 30, "altitude_m": 100, "calibrate_turn": False,
+             **({"system_id": sysids[i]} if sysids else {})}
+            for i, p in enumerate(ports)
+        ],
+    }  # fmt: skip
+    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    return path
+
+
+@dataclass
+class Rig:
+    fleet: Fleet
+    scenario: Scenario
+    autopilots: dict[int, FakeAutopilot]
+    """Vehicle id -> its fake autopilot (absent: nothing listens on its port)."""
+    strategies: dict[int, FakeStrategy] = field(default_factory=dict)
+    faults: Faults = field(default_factory=Faults)
+
+    def service(self, tmp: Path, planner: FakePlanner, **options: Any) -> GcsService:
+        def make(vc: VehicleConfig, v: Vehicle) -> FakeStrategy:
+            s = self.strategies[vc.id] = FakeStrategy(vc, v, self.faults)
+            return s
+
+        opts = GcsOptions(
+            log_dir=tmp / "log", figures=False, retry_first_s=0.2, exit_timeout_s=3.0, **options
+        )
+        return GcsService(
+            self.fleet,
+            self.scenario,
+            opts,
+            planner=planner,
+            follower=_no_follower(),
+            strategy_factory=make,
+        )
+
+    def not_handed_over(self, reachable: bool = True) -> list[str]:
+        """What is wrong now: a vehicle put in GUIDED without its exit (none: [])."""
+        took = [vid for vid, s in self.strategies.items() if s.guided_by_us]
+        if not took:
+            return ["no vehicle was put in GUIDED: the test exercised nothing"]
+        calls = {v: self.strategies[v].exit_calls for v in took}
+        wrong = [f"vehicle {v}: {n} exit calls" for v, n in calls.items() if n != 1]
+        for vid in took if reachable else ():
+            modes = self.autopilots[vid].modes_set() if vid in self.autopilots else []
+            if not modes or modes[-1] != LOITER:
+                wrong.append(f"vehicle {vid}: its autopilot was told modes {modes}")
+        return wrong
+
+    def assert_handed_over(self) -> None:
+        """Every vehicle put in GUIDED got its exit, and its autopilot received it."""
+        assert self.not_handed_over() == []
+
+    def restored(self) -> dict[int, int]:
+        return {vid: s.restored for vid, s in self.strategies.items() if s.guided_by_us}
+
+
+@contextlib.asynccontextmanager
+async def rig(
+    tmp: Path, n: int, dead: tuple[int, ...] = (), sysids: list[int] | None = None
+) -> AsyncIterator[Rig]:
+    """n vehicles; those in `dead` point at a port nothing listens on."""
+    scenario_path = _scenario(tmp, n)
+    scenario = load_scenario(scenario_path)
+    assert scenario.origin is not None
+    frame = GeoFrame(scenario.origin)
+    async with contextlib.AsyncExitStack() as stack:
+        aps: dict[int, FakeAutopilot] = {}
+        ports: list[int] = []
+        for i in range(n):
+            vid = i + 1
+            if vid in dead:
+                ports.append(free_base_port(1))
+                continue
+            u = scenario.uavs[i]
+            sid = vid
+            aps[vid] = await stack.enter_async_context(FakeAutopilot(sid, frame, u.x_m, u.y_m))
+            ports.append(aps[vid].port)
+        fleet = load_fleet(_fleet(tmp, scenario_path, ports, sysids))
+        yield Rig(fleet, scenario, aps)
+
+
+def _status(tmp: Path) -> str:
+    db = tmp / "log" / DB_NAME
+    return read_missions(db)[-1].status
+
+
+def _signal_at(sig: int, t_s: float) -> Callable[[float], None]:
+    sent = []
+
+    def hook(now: float) -> None:
+        if now >= t_s and not sent:
+            sent.append(sig)
+            os.kill(os.getpid(), sig)
+
+    return hook
+
+
+# ---- one test per exit path --------------------------------------------------------------
+
+
+async def test_normal_end_hands_over_every_vehicle_and_restores_settings(tmp_path: Path) -> None:
+    async with rig(tmp_path, 2) as r, r.service(tmp_path, FakePlanner(), min_vehicles=2) as gcs:
+        summary = await gcs.run(asyncio.Event())
+        r.assert_handed_over()
+        assert r.restored() == {1: 1, 2: 1}
+    assert summary["replans"] > 0
+    assert _status(tmp_path) == "finished"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+async def test_signal_hands_over_every_vehicle_and_restores_settings(
+    tmp_path: Path, sig: int
+) -> None:
+    planner = FakePlanner(_signal_at(sig, EVENT_AT_S))
+    async with (
+        rig(tmp_path, 2) as r,
+        stop_on_signals() as stop,
+        r.service(tmp_path, planner, min_vehicles=2) as gcs,
+    ):
+        await gcs.run(stop)
+        r.assert_handed_over()
+        assert r.restored() == {1: 1, 2: 1}
+    assert stop.is_set()
+    assert _status(tmp_path) == "stopped"
+
+
+async def test_planner_exception_hands_over_every_vehicle_without_restoring(
+    tmp_path: Path,
+) -> None:
+    def boom(t_s: float) -> None:
+        if t_s >= EVENT_AT_S:
+            raise ZeroDivisionError("planner bug")
+
+    async with rig(tmp_path, 2) as r:
+        when_run_ended: list[list[str]] = []
+        with pytest.raises(ZeroDivisionError, match="planner bug"):
+            async with r.service(tmp_path, FakePlanner(boom), min_vehicles=2) as gcs:
+                try:
+                    await gcs.run(asyncio.Event())
+                finally:
+                    when_run_ended.append(r.not_handed_over())
+        assert when_run_ended == [[]]  # by `run` itself, before it raised
+        assert r.restored() == {1: 0, 2: 0}
+
+
+async def test_failing_strategy_task_hands_over_every_vehicle_without_restoring(
+    tmp_path: Path,
+) -> None:
+    async with rig(tmp_path, 2) as r:
+        r.faults.supervise_raises_at_s[2] = EVENT_AT_S
+        when_run_ended: list[list[str]] = []
+        with pytest.raises(BaseExceptionGroup) as info:
+            async with r.service(tmp_path, FakePlanner(), min_vehicles=2) as gcs:
+                try:
+                    await gcs.run(asyncio.Event())
+                finally:
+                    when_run_ended.append(r.not_handed_over())
+        assert when_run_ended == [[]]
+        assert "strategy task of vehicle 2 failed" in repr(info.value.exceptions)
+        assert r.restored() == {1: 0, 2: 0}
+
+
+async def test_dying_transport_hands_over_the_others_and_names_the_unreachable_one(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    caplog.set_level(logging.ERROR, logger="link.service")
+
+    async def dead_opener() -> Any:
+        raise RuntimeError("transport died")
+
+    async with rig(tmp_path, 2) as r:
+        services: list[GcsService] = []
+
+        def kill_link(t_s: float) -> None:
+            if t_s >= EVENT_AT_S and r.autopilots[2].modes_set():
+                conn = services[0].hub.connections[r.fleet.vehicles[1].connection]
+                conn.transport._opener = dead_opener  # type: ignore[attr-defined]
+                r.autopilots[2].drop()  # the reconnect hits the failing opener
+
+        when_run_ended: list[tuple[list[str], list[int]]] = []
+        with pytest.raises(BaseExceptionGroup) as info:
+            async with r.service(tmp_path, FakePlanner(kill_link), min_vehicles=2) as gcs:
+                services.append(gcs)
+                try:
+                    await gcs.run(asyncio.Event())
+                finally:
+                    modes1 = r.autopilots[1].modes_set()
+                    when_run_ended.append((r.not_handed_over(reachable=False), modes1))
+        # Both were owed an exit and got it; vehicle 1's autopilot received it.
+        assert when_run_ended == [([], [GUIDED, LOITER])]
+        assert "transport died" in repr(info.value.exceptions)
+        assert r.autopilots[2].modes_set() == [GUIDED]  # its link was gone
+        lines = [rec.getMessage() for rec in caplog.records]
+        assert any("vehicle 2: NOT handed over" in m for m in lines), lines
+        assert r.restored() == {1: 0, 2: 0}
+
+
+async def test_too_few_vehicles_exit_after_handing_over_the_ones_that_came_up(
+    tmp_path: Path,
+) -> None:
+    async with rig(tmp_path, 2, dead=(2,)) as r:
+        when_run_ended: list[list[str]] = []
+        with pytest.raises(QuorumNotReached) as info:
+            async with r.service(tmp_path, FakePlanner(), min_vehicles=2) as gcs:
+                try:
+                    await gcs.run(asyncio.Event())
+                finally:
+                    when_run_ended.append(r.not_handed_over())
+    assert when_run_ended == [[]]
+    msg = str(info.value)
+    assert "1 of 2 vehicles" in msg and "--min-vehicles 2" in msg
+    assert "vehicle 2: cannot connect to tcp:127.0.0.1:" in msg
+    assert "\n" not in msg
+    assert r.restored() == {1: 1}  # a clean end
+    assert not r.strategies[2].guided_by_us
+
+
+async def test_sigint_before_the_quorum_is_a_clean_exit(tmp_path: Path) -> None:
+    async with rig(tmp_path, 2, dead=(2,)) as r, stop_on_signals() as stop:
+
+        async def interrupt_once_guided() -> None:
+            await r.autopilots[1].guided.wait()
+            os.kill(os.getpid(), signal.SIGINT)
+
+        when_run_ended: list[list[str]] = []
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(interrupt_once_guided())
+            with pytest.raises(QuorumNotReached, match="stopped before the mission started"):
+                async with r.service(tmp_path, FakePlanner(), min_vehicles=2) as gcs:
+                    try:
+                        await gcs.run(stop)
+                    finally:
+                        when_run_ended.append(r.not_handed_over())
+        assert when_run_ended == [[]]
+        assert r.restored() == {1: 1}
+
+
+# ---- degraded start-up -------------------------------------------------------------------
+
+
+async def test_vehicle_that_comes_up_late_joins_as_a_rejoin(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    caplog.set_level(logging.WARNING, logger="link.service")
+    async with rig(tmp_path, 2, dead=(2,)) as r:
+        port2 = int(r.fleet.vehicles[1].connection.rsplit(":", 1)[1])
+        assert r.scenario.origin is not None
+        late = FakeAutopilot(2, GeoFrame(r.scenario.origin), 1000.0, 2500.0, port=port2)
+        up, done, stop = asyncio.Event(), asyncio.Event(), asyncio.Event()
+
+        def hook(t_s: float) -> None:
+            if t_s >= EVENT_AT_S:
+                up.set()  # vehicle 2's autopilot starts now
+            if sum(2 in a for a in planner.alive) >= 5:
+                stop.set()  # it has been planned with for 5 steps: enough
+
+        async def serve_late() -> None:
+            await up.wait()
+            async with late:
+                r.autopilots[2] = late
+                await done.wait()
+
+        planner = FakePlanner(hook)
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(serve_late())
+            try:
+                async with r.service(tmp_path, planner, duration_s=600.0) as gcs:
+                    await gcs.run(stop)
+                    r.assert_handed_over()
+            finally:
+                up.set()
+                done.set()
+    assert planner.alive[0] == {1}
+    assert stop.is_set(), "vehicle 2 never joined the mission"
+    db = tmp_path / "log" / DB_NAME
+    events = read_events(db, read_missions(db)[-1].id)
+    joined = [e for e in events if e.kind == "rejoined" and e.vehicle_id == 2]
+    assert joined and "came up late" in (joined[0].detail or "")
+    assert joined[0].t_s >= EVENT_AT_S
+    lines = [m.getMessage() for m in caplog.records]
+    fails = [m for m in lines if m.startswith("vehicle 2: start-up attempt")]
+    assert fails and all("cannot connect to tcp:127.0.0.1:" in m for m in fails), lines
+
+
+class _StopOnLog(logging.Handler):
+    """Sets `stop` when a log line containing `text` is emitted."""
+
+    def __init__(self, text: str, stop: asyncio.Event) -> None:
+        super().__init__()
+        self.text, self.stop = text, stop
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if self.text in record.getMessage():
+            self.stop.set()
+
+
+async def test_heartbeat_under_another_system_id_is_named(tmp_path: Path) -> None:
+    stop = asyncio.Event()
+    handler = _StopOnLog("heartbeat from system id", stop)
+    logging.getLogger("link.service").addHandler(handler)
+    try:
+        async with rig(tmp_path, 2, sysids=[1, 5]) as r:
+            with pytest.raises(QuorumNotReached) as info:
+                async with r.service(
+                    tmp_path, FakePlanner(), min_vehicles=2, duration_s=10_000.0
+                ) as gcs:
+                    await gcs.run(stop)
+    finally:
+        logging.getLogger("link.service").removeHandler(handler)
+    msg = str(info.value)
+    assert "vehicle 2: heartbeat from system id 2 on tcp:127.0.0.1:" in msg
+    assert "expected system id 5" in msg
+    assert "set MAV_SYSID (ArduPilot 4.7.0) to 5" in msg
+    assert "vehicles[1].system_id: 2" in msg
+
+
+# ---- the message itself ------------------------------------------------------------------
+
+
+def _heartbeat(autopilot: int) -> Any:
+    return dialect.MAVLink_heartbeat_message(dialect.MAV_TYPE_FIXED_WING, autopilot, 0, 0, 0, 3)
+
+
+@pytest.mark.parametrize(
+    ("autopilot", "version", "param"),
+    [
+        (dialect.MAV_AUTOPILOT_ARDUPILOTMEGA, _version(4, 7, 0), "MAV_SYSID (ArduPilot 4.7.0)"),
+        (dialect.MAV_AUTOPILOT_ARDUPILOTMEGA, _version(4, 8, 1), "MAV_SYSID (ArduPilot 4.8.1)"),
+        (dialect.MAV_AUTOPILOT_ARDUPILOTMEGA, _version(4, 5, 7), "SYSID_THISMAV (ArduPilot 4.5.7)"),
+        (dialect.MAV_AUTOPILOT_ARDUPILOTMEGA, None, "MAV_SYSID (ArduPilot 4.7+; SYSID_THISMAV"),
+        (dialect.MAV_AUTOPILOT_PX4, None, "MAV_SYS_ID (PX4)"),
+    ],
+)
+def test_sysid_message_names_seen_expected_and_parameter(
+    autopilot: int, version: int | None, param: str
+) -> None:
+    ver = None if version is None else SimpleNamespace(flight_sw_version=version)
+    msg = describe_mismatch(
+        "tcp:127.0.0.1:5770", 2, 1, _heartbeat(autopilot), ver, fleet_field="vehicles[1].system_id"
+    )
+    assert "system id 1 on tcp:127.0.0.1:5770" in msg
+    assert "expected system id 2" in msg
+    assert f"set {param}" in msg and " to 2 " in msg
+    assert "vehicles[1].system_id: 1" in msg
+
+
+def test_unknown_ardupilot_version_names_both_parameters() -> None:
+    text = sysid_parameter(dialect.MAV_AUTOPILOT_ARDUPILOTMEGA, 0)
+    assert "MAV_SYSID" in text and "SYSID_THISMAV" in text
