@@ -242,6 +242,8 @@ class GcsService:
         self._handed_over: dict[int, bool] = {}
         """Vehicle id -> its exit command was confirmed (False: tried and failed)."""
         self._restored = False
+        self._flying = False
+        """True once the mission loop runs (the quorum was reached)."""
 
     # ---- lifecycle -----------------------------------------------------------------
 
@@ -341,6 +343,7 @@ class GcsService:
         resumed = record.resumed and bool(record.clocks())
         start_s = record.elapsed_s if resumed else 0.0
         await self._await_quorum(stop, start_s)
+        self._flying = True
         airborne = {
             vid: all(st.step != "on-ground" for st in rep.steps) for vid, rep in self._ready.items()
         }
@@ -459,6 +462,28 @@ class GcsService:
         )
         self._ready_changed.set()
         self._wakeup.set()
+        if not self._flying and len(self._ready) < self.options.min_vehicles:
+            await self._hold(vid)
+
+    async def _hold(self, vid: int) -> None:
+        """Until the mission starts, circle a zone-clear point instead of flying on.
+
+        A vehicle ready before `min_vehicles` are would otherwise hold its last course
+        in GUIDED for as long as the others take; it circles where it is (or, where that
+        would come too close to a zone, the exit loiter circle's centre), by a guided
+        reposition that the planner's first course command replaces.
+        """
+        circle = self._exit_circle(vid)
+        s = self._vehicles[vid].state
+        point = (s.x_m, s.y_m) if circle is None else (circle.x_m, circle.y_m)
+        if not all(math.isfinite(c) for c in point):
+            return
+        try:
+            await self._strategies[vid].command_point(*point)
+        except LinkError as exc:
+            log.warning("vehicle %d: hold while waiting for the others refused: %s", vid, exc)
+        else:
+            log.info("vehicle %d: circling (%.0f, %.0f) until the mission starts", vid, *point)
 
     async def _heard_or_reason(self, vid: int, wait_s: float) -> str | None:
         """None once the vehicle's heartbeat is heard; else, after `wait_s`, why not."""

@@ -172,7 +172,8 @@ class _Closed(Exception):
 class Faults:
     """What the fake strategies do wrong, by vehicle id."""
 
-    supervise_raises_at_s: dict[int, float] = field(default_factory=dict)
+    supervise_raises_after_s: dict[int, float] = field(default_factory=dict)
+    """Vehicle seconds after its start-up at which its supervision task raises."""
 
 
 class FakeStrategy(AutopilotStrategy):
@@ -185,25 +186,31 @@ class FakeStrategy(AutopilotStrategy):
         self.faults = faults
         self.exit_calls = 0
         self.restored = 0
+        self.points: list[tuple[float, float]] = []
+        """Every command_point (x, y) asked for."""
+        self.started = asyncio.Event()
 
     async def start(self) -> StartupReport:
         await self.vehicle.wait_heartbeat(5.0)
         self.guided_by_us = True
         await self.vehicle.commands.set_mode(GUIDED)
+        self.started.set()
         return StartupReport(self.vehicle.system_id, (), None, 110.0, 110.0)
 
     async def command_course(self, course_deg: float) -> None:
         pass
 
     async def command_point(self, x_m: float, y_m: float) -> None:
-        pass
+        self.points.append((x_m, y_m))
 
     async def supervise(self) -> None:
-        at = self.faults.supervise_raises_at_s.get(self.config.id)
-        if at is None:
+        after = self.faults.supervise_raises_after_s.get(self.config.id)
+        if after is None:
             await asyncio.Event().wait()
             return
-        await self.vehicle.wait_until(lambda s: (s.time_boot_ms or 0) >= at * 1000, 30.0)
+        await self.started.wait()
+        at_ms = (self.vehicle.state.time_boot_ms or 0) + after * 1000
+        await self.vehicle.wait_until(lambda s: (s.time_boot_ms or 0) >= at_ms, 30.0)
         raise RuntimeError(f"strategy task of vehicle {self.config.id} failed")
 
     async def shutdown(self, loiter: Any = None) -> None:
@@ -421,7 +428,7 @@ async def test_failing_strategy_task_hands_over_every_vehicle_without_restoring(
     tmp_path: Path,
 ) -> None:
     async with rig(tmp_path, 2) as r:
-        r.faults.supervise_raises_at_s[2] = EVENT_AT_S
+        r.faults.supervise_raises_after_s[2] = EVENT_AT_S
         when_run_ended: list[list[str]] = []
         with pytest.raises(BaseExceptionGroup) as info:
             async with r.service(tmp_path, FakePlanner(), min_vehicles=2) as gcs:
@@ -487,6 +494,10 @@ async def test_too_few_vehicles_exit_after_handing_over_the_ones_that_came_up(
     assert "\n" not in msg
     assert r.restored() == {1: 1}  # a clean end
     assert not r.strategies[2].guided_by_us
+    # While it waited for vehicle 2, vehicle 1 circled where it was instead of flying on.
+    assert len(r.strategies[1].points) == 1
+    x, y = r.strategies[1].points[0]
+    assert 1000.0 < x < 1000.0 + 25.0 * DURATION_S and y == pytest.approx(1000.0, abs=1.0)
 
 
 async def test_sigint_before_the_quorum_is_a_clean_exit(tmp_path: Path) -> None:
