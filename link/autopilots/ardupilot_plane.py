@@ -368,6 +368,7 @@ class ArduPlaneStrategy(AutopilotStrategy):
 
         for attempt in range(GUIDED_ATTEMPTS):
             self._want_guided = False
+            self.guided_by_us = True
             await self._set_mode(PlaneMode.GUIDED, "guided")
             self._record("guided")
             self._want_guided = True

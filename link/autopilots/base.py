@@ -27,6 +27,9 @@ autopilot the zones as its fence and sets its GCS failsafe, and
 `settings_changes` lists every parameter changed with its previous value (for
 the mission record). `restore_settings()` writes those values back; it is
 called at every clean end and never raises for a link failure.
+`guided_by_us` becomes True the moment the strategy commands its vehicle into
+the guided mode (before the ACK: a lost ACK may hide an accepted mode change);
+from then on the service owes that vehicle a `shutdown()` on every exit path.
 
 A second family (PX4 offboard or guided course via MAVSDK or raw MAVLink) is a
 new subclass registered in `link.autopilots.STRATEGIES`; the service does not
@@ -126,10 +129,13 @@ class AutopilotStrategy(ABC):
         self.measured_turn: TurnMeasurement | None = None
         self.in_control = True
         """False once the strategy has yielded the vehicle to someone else."""
+        self.guided_by_us = False
+        """True once this strategy has commanded the guided mode (a shutdown is owed)."""
         self.last_guidance: Guidance | None = None
         self._scope = TaskScope()
         self._pending: Guidance | None = None
         self._wake = asyncio.Event()
+        self._guiding = True
         self.safety_plan: SafetyPlan | None = None
         """Fence and failsafe to set at start-up (None: leave the autopilot's alone)."""
 
@@ -141,10 +147,6 @@ class AutopilotStrategy(ABC):
     def settings_changes(self) -> tuple[SettingChange, ...]:
         """Every autopilot parameter start-up changed, with its previous value."""
         return ()
-
-    async def restore_settings(self) -> None:
-        """Give back the parameters start-up changed (none here); never raises LinkError."""
-        return None
 
     @property
     def measured_turn_radius_m(self) -> float | None:
@@ -172,12 +174,24 @@ class AutopilotStrategy(ABC):
 
     def request(self, guidance: Guidance) -> None:
         """Queue guidance without waiting; only the newest pending request is sent."""
+        if not self._guiding:
+            return
         self._pending = guidance
         self._wake.set()
 
+    def hold_guidance(self) -> None:
+        """Send no more guidance: drop what is pending, abandon a send awaiting its ACK.
+
+        The service calls it before `shutdown()`, so no resent course command can land
+        after the exit command and override it.
+        """
+        self._guiding = False
+        self._pending = None
+        self._wake.set()  # supersedes a guidance send still waiting for its ACK
+
     async def guide(self, guidance: Guidance) -> None:
         """Send one guidance request now, by the configured method."""
-        if not self.in_control:
+        if not (self.in_control and self._guiding):
             return
         self.last_guidance = guidance
         if self.config.guidance is GuidanceMode.REPOSITION:
@@ -249,3 +263,11 @@ class AutopilotStrategy(ABC):
         (planner.loiter): a loiter exit holds that circle rather than circling
         wherever the vehicle happens to be.
         """
+
+    async def restore_settings(self) -> None:
+        """At a clean end, after `shutdown()`: put back the parameters `start()` changed.
+
+        A no-op here; a family that changes vehicle settings at start-up (failsafes,
+        fences) overrides it.
+        """
+        return None
