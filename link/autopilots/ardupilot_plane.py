@@ -106,7 +106,9 @@ TELEMETRY_RATES_HZ: dict[int, float] = {
 }
 """Message intervals requested at start-up, Hz on the vehicle clock."""
 RALLY_PERIOD_S = 5.0
-"""Vehicle seconds between refreshes of the failsafe rally point."""
+"""Vehicle seconds between refreshes of the failsafe rally point..."""
+RALLY_MIN_HOST_S = 0.5
+"""... and at least this many host seconds (at speedup N: N / 2 vehicle seconds)."""
 GUIDED_ATTEMPTS = 3
 """Times start-up enters GUIDED when something else takes the vehicle out of it at once."""
 
@@ -158,9 +160,12 @@ class ArduPlaneStrategy(AutopilotStrategy):
         while True:
             await self._flying.wait()
             safety, plan = self._safety, self.safety_plan
+            # Every RALLY_PERIOD_S of the vehicle's clock, but no more often than
+            # RALLY_MIN_HOST_S of host time (a fast simulator would flood the link).
+            period_s = max(RALLY_PERIOD_S, RALLY_MIN_HOST_S * v.clock_rate)
             if safety is not None and plan is not None and safety.rally_enabled:
                 s = v.state
-                drift = (RALLY_PERIOD_S + plan.failsafe.long_timeout_s) * self.config.speed_mps
+                drift = (period_s + plan.failsafe.long_timeout_s) * self.config.speed_mps
                 point = (
                     failsafe_rally_point(
                         s.x_m,
@@ -179,7 +184,7 @@ class ArduPlaneStrategy(AutopilotStrategy):
                         last = point
                     except LinkError as exc:
                         log.warning("vehicle %d: rally point not updated: %s", v.system_id, exc)
-            await asyncio.sleep(RALLY_PERIOD_S / max(v.clock_rate, 1e-3))
+            await asyncio.sleep(period_s / max(v.clock_rate, 1e-3))
 
     @property
     def settings_changes(self) -> tuple[SettingChange, ...]:
