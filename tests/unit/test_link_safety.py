@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import asyncio
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from link.autopilots.ardupilot_safety import (
@@ -21,7 +23,13 @@ from link.errors import ConfigError, MissionRejected, MissionTimeout, StartupErr
 from link.geo import GeoFrame, Origin
 from link.mission_protocol import MissionClient, MissionItem, MissionResult, MissionType
 from link.missionlog import MissionLog
-from link.safety import FenceCircle, SafetyPlan, SettingChange
+from link.safety import (
+    FenceCircle,
+    SafetyPlan,
+    SettingChange,
+    failsafe_rally_point,
+    segment_clearance_m,
+)
 from planner.world import ForbiddenZone
 
 ARDUPLANE_47 = {
@@ -383,3 +391,22 @@ def test_mission_record_keeps_the_first_previous_value_and_marks_the_restore(
     again = MissionLog.open(tmp_path, name="m", scenario_path="s", fleet_path="f")
     assert again.resumed and again.settings(1)[0].restored_wall_s is not None
     again.close()
+
+
+ZONE = np.array([[0.0, 0.0, 700.0]])
+
+
+def test_rally_point_far_from_the_zones_is_the_vehicle_itself() -> None:
+    assert failsafe_rally_point(3000.0, 0.0, 0.0, 150.0, ZONE, drift_m=250.0) == (3000.0, 0.0)
+
+
+def test_rally_point_near_a_zone_is_a_clear_loiter_centre_reached_without_crossing_it() -> None:
+    r = 150.0
+    # 200 m outside the zone, flying north along its east side
+    point = failsafe_rally_point(900.0, 0.0, 0.0, r, ZONE, drift_m=250.0)
+    assert point is not None and point != (900.0, 0.0)
+    x, y = point
+    assert math.hypot(x, y) - 700.0 >= r + 0.3 * r - 1e-6  # the whole loiter keeps the margin
+    assert segment_clearance_m(900.0, 0.0, x, y, ZONE) >= 0.3 * r - 1e-6
+    # the straight line home from there would cut the zone: what RTL would fly without it
+    assert segment_clearance_m(900.0, 0.0, -1500.0, 0.0, ZONE) < 0
