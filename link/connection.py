@@ -6,7 +6,9 @@ carrying a whole fleet). Incoming frames are parsed by the decoder of the peer
 that sent them and delivered to the sink registered for the frame's *source
 system id*; a reply to a vehicle goes back to the peer that vehicle was last
 heard from. Frames from system ids nobody registered are counted in
-`unrouted` (and their ids kept in `seen_system_ids`), never an error.
+`unrouted` (and their ids kept in `seen_system_ids`), never an error; the
+latest HEARTBEAT and AUTOPILOT_VERSION of each such id are kept in `foreign`,
+so a vehicle that answers under the wrong id can be named (`link.sysid`).
 
 The connection also sends the GCS HEARTBEAT (MAV_TYPE_GCS) once a second to
 every peer, as ground stations do: ArduPilot uses it for its GCS failsafe and,
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 from collections.abc import Callable
 from types import TracebackType
 from typing import Any, Self
@@ -34,6 +37,10 @@ from link.transport import Peer, Transport, open_transport
 log = logging.getLogger(__name__)
 
 MessageSink = Callable[[Any], None]
+
+MIN_HEARTBEAT_INTERVAL_S = 0.02
+"""Shortest host interval between GCS heartbeats (50 Hz), whatever the vehicles' speedup."""
+_FOREIGN_KEPT = frozenset({"HEARTBEAT", "AUTOPILOT_VERSION"})
 
 
 class MavConnection:
@@ -58,10 +65,15 @@ class MavConnection:
         """Valid frames from system ids with no registered sink."""
         self.seen_system_ids: set[int] = set()
         """Every source system id heard on this connection."""
+        self.foreign: dict[int, dict[str, Any]] = {}
+        """System id -> message type -> latest HEARTBEAT / AUTOPILOT_VERSION, for ids
+        with no registered sink."""
+        self._foreign_waiters: list[tuple[int, str, asyncio.Future[Any]]] = []
         self._decoders: dict[Peer, Decoder] = {}
         self._sinks: dict[int, MessageSink] = {}
         self._route: dict[int, Peer] = {}
         self._heartbeat_period_s = heartbeat_period_s
+        self._clock_rates: list[Callable[[], float]] = []
         self._scope = TaskScope()
         self.transport: Transport = open_transport(
             connection, self._on_bytes, on_peer_gone=self._on_peer_gone, backoff_max_s=backoff_max_s
@@ -131,23 +143,76 @@ class MavConnection:
             sink = self._sinks.get(src)
             if sink is None:
                 self.unrouted += 1
+                self._keep_foreign(src, msg)
                 continue
             try:
                 sink(msg)
             except Exception:  # contain a handler's failure to this one message
                 log.exception("%s: sink for system %d failed on %s", self.connection, src, msg)
 
+    def _keep_foreign(self, src: int, msg: Any) -> None:
+        mtype = msg.get_type()
+        if mtype not in _FOREIGN_KEPT or msg.get_srcComponent() != 1:
+            return
+        self.foreign.setdefault(src, {})[mtype] = msg
+        for entry in tuple(self._foreign_waiters):
+            sid, want, fut = entry
+            if sid == src and want == mtype and not fut.done():
+                fut.set_result(msg)
+
+    async def request_foreign(
+        self, system_id: int, msg_type: str, request: Any, timeout_s: float
+    ) -> Any:
+        """Send `request` to an unregistered system id; its next `msg_type` in reply.
+
+        `msg_type` is HEARTBEAT or AUTOPILOT_VERSION. The reply is awaited from before
+        the request goes out (STYLE 4). Raises `TimeoutError` after `timeout_s` host s.
+        """
+        fut: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
+        entry = (system_id, msg_type, fut)
+        self._foreign_waiters.append(entry)
+        try:
+            self.send(request, system_id)
+            async with asyncio.timeout(timeout_s):
+                return await fut
+        finally:
+            self._foreign_waiters.remove(entry)
+
     async def _heartbeats(self) -> None:
+        loop = asyncio.get_running_loop()
+        sent_s = -math.inf
         while True:
-            try:
-                hb = self.mav.heartbeat_encode(
-                    dialect.MAV_TYPE_GCS,
-                    dialect.MAV_AUTOPILOT_INVALID,
-                    0,
-                    0,
-                    dialect.MAV_STATE_ACTIVE,
-                )
-                self.send(hb)
-            except Exception:
-                log.exception("%s: GCS heartbeat failed", self.connection)
-            await asyncio.sleep(self._heartbeat_period_s)
+            # Short naps, so a clock rate measured meanwhile shortens the current wait too.
+            interval = self.heartbeat_interval_s()
+            if loop.time() >= sent_s + interval:
+                sent_s = loop.time()
+                self._send_heartbeat()
+            await asyncio.sleep(min(interval, MIN_HEARTBEAT_INTERVAL_S * 2.5))
+
+    def _send_heartbeat(self) -> None:
+        try:
+            hb = self.mav.heartbeat_encode(
+                dialect.MAV_TYPE_GCS,
+                dialect.MAV_AUTOPILOT_INVALID,
+                0,
+                0,
+                dialect.MAV_STATE_ACTIVE,
+            )
+            self.send(hb)
+        except Exception:
+            log.exception("%s: GCS heartbeat failed", self.connection)
+
+    def add_clock_rate(self, rate: Callable[[], float]) -> None:
+        """A vehicle's clock rate (vehicle seconds per host second) for the heartbeat period."""
+        self._clock_rates.append(rate)
+
+    def heartbeat_interval_s(self) -> float:
+        """Host seconds between GCS heartbeats: `heartbeat_period_s` on the vehicles' clock.
+
+        An autopilot times GCS silence on its own clock (ArduPlane's FS_LONG_TIMEOUT),
+        so a simulator at speedup N must hear us N times as often in host time; the
+        fastest vehicle on this connection sets the pace, floored at
+        MIN_HEARTBEAT_INTERVAL_S.
+        """
+        rate = max((r() for r in self._clock_rates), default=1.0)
+        return max(self._heartbeat_period_s / max(rate, 1.0), MIN_HEARTBEAT_INTERVAL_S)

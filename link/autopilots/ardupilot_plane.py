@@ -23,7 +23,9 @@ Facts taken from ArduPlane's GCS_Mavlink.cpp (`handle_command_int_guided_slew_co
 
 Start-up (`start()`), each step recorded in the `StartupReport` transcript:
 heartbeat -> message intervals (GLOBAL_POSITION_INT, ATTITUDE, SYS_STATUS,
-VFR_HUD, EXTENDED_SYS_STATE) -> first position -> if on the ground: TAKEOFF
+VFR_HUD, EXTENDED_SYS_STATE) -> with a safety plan: the zones as the fence
+(upload, read back, compare, enable) and the GCS failsafe
+(`link.autopilots.ardupilot_safety`) -> first position -> if on the ground: TAKEOFF
 mode (13), arm, climb to TKOFF_ALT -> GUIDED (15) -> speed (43000) and altitude
 (43001) -> wait until both are reached -> optional 90 degree calibration turn
 that measures the effective turn radius (`link.turning`).
@@ -39,12 +41,18 @@ import logging
 import math
 import time
 from enum import IntEnum
+from typing import Self
 
+import numpy as np
+
+from link.autopilots.ardupilot_safety import ArduPilotSafety
 from link.autopilots.base import AutopilotStrategy, StartupReport, StartupStep
 from link.codec import dialect
 from link.commands import MavCmd
 from link.config import OnExit
 from link.errors import CommandUnsupported, LinkError, ParamError, StartupError
+from link.mission_protocol import MissionClient
+from link.safety import SettingChange, failsafe_rally_point
 from link.turning import TrackPoint, turn_radius_from_track
 from link.vehicle import VehicleState
 from planner.loiter import LoiterCircle
@@ -97,6 +105,12 @@ TELEMETRY_RATES_HZ: dict[int, float] = {
     dialect.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
 }
 """Message intervals requested at start-up, Hz on the vehicle clock."""
+RALLY_PERIOD_S = 5.0
+"""Vehicle seconds between refreshes of the failsafe rally point..."""
+RALLY_MIN_HOST_S = 0.5
+"""... and at least this many host seconds (at speedup N: N / 2 vehicle seconds)."""
+GUIDED_ATTEMPTS = 3
+"""Times start-up enters GUIDED when something else takes the vehicle out of it at once."""
 
 
 class ArduPlaneStrategy(AutopilotStrategy):
@@ -127,6 +141,106 @@ class ArduPlaneStrategy(AutopilotStrategy):
         self.heading_supported = True
         """False once the vehicle answered UNSUPPORTED to 43002 (then DO_REPOSITION)."""
         self.vehicle.add_listener("HEARTBEAT", self._on_heartbeat)
+        cmds = self.vehicle.commands
+        self.missions = MissionClient(self.vehicle, timeout_s=cmds.timeout_s, retries=cmds.retries)
+        """Mission-protocol transfers (the fence) with this vehicle."""
+        self._safety: ArduPilotSafety | None = None
+        self._flying = asyncio.Event()
+        """Set once start() has the vehicle in guided flight; cleared by shutdown()."""
+
+    async def __aenter__(self) -> Self:
+        await super().__aenter__()
+        self._scope.start(self._rally_loop(), name=f"rally-{self.vehicle.system_id}")
+        return self
+
+    async def _rally_loop(self) -> None:
+        """Keep the failsafe rally point near the vehicle and clear of every zone."""
+        v = self.vehicle
+        last: tuple[float, float] | None = None
+        while True:
+            await self._flying.wait()
+            safety, plan = self._safety, self.safety_plan
+            # Every RALLY_PERIOD_S of the vehicle's clock, but no more often than
+            # RALLY_MIN_HOST_S of host time (a fast simulator would flood the link).
+            period_s = max(RALLY_PERIOD_S, RALLY_MIN_HOST_S * v.clock_rate)
+            if safety is not None and plan is not None and safety.rally_enabled:
+                s = v.state
+                drift = (period_s + plan.failsafe.long_timeout_s) * self.config.speed_mps
+                point = (
+                    failsafe_rally_point(
+                        s.x_m,
+                        s.y_m,
+                        s.course_deg,
+                        self.planner_turn_radius_m,
+                        np.array(plan.zones_xyr, dtype=np.float64).reshape(-1, 3),
+                        drift,
+                    )
+                    if math.isfinite(s.x_m) and math.isfinite(s.course_deg)
+                    else None
+                )
+                if point is not None and (last is None or math.dist(point, last) > 1.0):
+                    try:
+                        await safety.set_rally(*v.frame.to_int_e7(*point), self.config.altitude_m)
+                        last = point
+                    except LinkError as exc:
+                        log.warning("vehicle %d: rally point not updated: %s", v.system_id, exc)
+            await asyncio.sleep(period_s / max(v.clock_rate, 1e-3))
+
+    @property
+    def settings_changes(self) -> tuple[SettingChange, ...]:
+        return () if self._safety is None else tuple(self._safety.changes)
+
+    async def restore_settings(self) -> None:
+        """Every parameter start-up set gets its previous value back; the fence items stay.
+
+        The circles are left on the autopilot: with FENCE_ENABLE back at its old
+        value they do nothing, and the owner can see (or enable) the last mission's
+        zones. Never raises LinkError: a parameter that could not be written is logged.
+        """
+        if self._safety is None or not self._safety.changes:
+            return
+        failed = await self._safety.restore()
+        sid = self.vehicle.system_id
+        if failed:
+            log.warning("vehicle %d: parameters not restored: %s", sid, ", ".join(failed))
+        else:
+            log.info("vehicle %d: fence and failsafe parameters restored", sid)
+
+    async def _apply_safety(self) -> None:
+        plan = self.safety_plan
+        if plan is None or not (plan.fence.enabled or plan.failsafe.enabled):
+            return
+        if self._safety is None or self._safety.plan != plan:
+            previous = [] if self._safety is None else self._safety.changes
+            self._safety = ArduPilotSafety(self.vehicle, plan, self.missions)
+            self._safety.changes = list(previous)
+        await self._safety.apply()
+        fs = plan.failsafe
+        rate = self.vehicle.clock_rate
+        if fs.enabled and rate > 2.0:
+            log.warning(
+                "vehicle %d runs %.0fx faster than the host: FS_LONG_TIMEOUT %g s is %.2f s of "
+                "host time; a GCS stall that long starts the failsafe (the GCS then takes the "
+                "vehicle back)",
+                self.vehicle.system_id,
+                rate,
+                fs.long_timeout_s,
+                fs.long_timeout_s / rate,
+            )
+        self._record(
+            "safety",
+            (
+                f"fence {len(plan.circles)} circle(s), action {plan.fence.action}"
+                if plan.fence.enabled
+                else "fence untouched"
+            )
+            + "; "
+            + (
+                f"GCS failsafe {fs.long_action} after {fs.long_timeout_s:g} s"
+                if fs.enabled
+                else "failsafe untouched"
+            ),
+        )
 
     # ---- helpers ------------------------------------------------------------------
 
@@ -248,6 +362,7 @@ class ArduPlaneStrategy(AutopilotStrategy):
         self._record(
             "intervals", ", ".join(f"{m}@{hz:g}Hz" for m, hz in TELEMETRY_RATES_HZ.items())
         )
+        await self._apply_safety()
         await self._wait("position", lambda s: s.has_position, 30.0)
         self._record("position", f"x={v.state.x_m:.0f} y={v.state.y_m:.0f}")
 
@@ -256,15 +371,26 @@ class ArduPlaneStrategy(AutopilotStrategy):
         else:
             self._record("airborne", f"found in {mode_name(v.state.mode)}")
 
-        self._want_guided = False
-        await self._set_mode(PlaneMode.GUIDED, "guided")
-        self._record("guided")
-        self._want_guided = True
-        self._left_guided.clear()
-        try:
-            await self._apply_guided_targets()
-        except LinkError as exc:
-            raise StartupError(v.system_id, "guided-targets", str(exc)) from exc
+        for attempt in range(GUIDED_ATTEMPTS):
+            self._want_guided = False
+            self.guided_by_us = True
+            await self._set_mode(PlaneMode.GUIDED, "guided")
+            self._record("guided")
+            self._want_guided = True
+            self._left_guided.clear()
+            try:
+                await self._apply_guided_targets()
+                break
+            except LinkError as exc:
+                # A failsafe (a GCS stall at a high speedup) can take GUIDED away
+                # between the mode change and its targets: enter GUIDED again.
+                if v.state.mode == PlaneMode.GUIDED or attempt + 1 == GUIDED_ATTEMPTS:
+                    raise StartupError(v.system_id, "guided-targets", str(exc)) from exc
+                log.warning(
+                    "vehicle %d: left GUIDED for %s during start-up; entering it again",
+                    v.system_id,
+                    mode_name(v.state.mode),
+                )
         self._record("targets-sent", f"speed {c.speed_mps:g} m/s, alt {c.altitude_m:g} m")
         await self._wait(
             "settle",
@@ -275,6 +401,7 @@ class ArduPlaneStrategy(AutopilotStrategy):
             self.climb_budget_s,
         )
         self._record("at-speed-altitude")
+        self._flying.set()
         if c.calibrate_turn:
             await self._calibrate()
         return StartupReport(
@@ -416,6 +543,7 @@ class ArduPlaneStrategy(AutopilotStrategy):
 
     async def shutdown(self, loiter: LoiterCircle | None = None) -> None:
         self._want_guided = False
+        self._flying.clear()
         mode = PlaneMode.RTL if self.config.on_exit is OnExit.RTL else PlaneMode.LOITER
         if not self.in_control:
             log.info(
