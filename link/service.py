@@ -615,7 +615,7 @@ class GcsService:
                     detail, note = f"silent {silent:.1f} s", ""
                     if up and vid in late:
                         late.discard(vid)
-                        detail = f"came up late (start-up attempt {self._attempts.get(vid, 1)})"
+                        detail = f"came up late, start-up attempt {self._attempts.get(vid, 1)}"
                         note = f" ({detail})"
                     record.add_event(now, kind, vehicle_id=vid, detail=detail)
                     self._say(f"  t={now:7.1f} s  vehicle {vid} {kind}{note}")

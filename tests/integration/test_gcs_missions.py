@@ -9,22 +9,28 @@ within its wall-time budget:
 - B: scenario 8 with its pop-ups moved to 150 s, a bad link (10 % loss, 50 ms real
   latency each way) and a 12 s link outage of UAV 2;
 - C: scenario 1, the GCS SIGKILLed mid-mission and restarted on the same --log-dir;
-  UAV 2 steered by DO_REPOSITION look-ahead points instead of course commands.
+  UAV 2 steered by DO_REPOSITION look-ahead points instead of course commands;
+- D: scenario 2 with --min-vehicles 2, a fourth vehicle on a dead port and UAV 3's link
+  up only after the mission started (it joins as a rejoin); stopped by SIGTERM.
 
-All three pin the 'gain' objective: the planner's default ('rate') may let a UAV camp on
+All four pin the 'gain' objective: the planner's default ('rate') may let a UAV camp on
 one target when that pays more, and these checks need UAVs that cycle through targets.
 """
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import json
+import math
 import signal
 import socket
 import sqlite3
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -145,13 +151,15 @@ class Fly:
         wait_listening([base + 10 * i for i in range(n)])
         return base
 
-    def gcs(self, fleet: Path, duration_s: float, log_dir: Path) -> subprocess.Popen[bytes]:
+    def gcs(
+        self, fleet: Path, duration_s: float, log_dir: Path, extra: Sequence[str] = ()
+    ) -> subprocess.Popen[bytes]:
         """Start uavplan-gcs, its console into a file (read it with `wait_gcs`)."""
         k = len(self.procs)
         with (self.tmp / f"gcs{k}.out").open("wb") as out:
             proc = subprocess.Popen(
                 [str(BIN / "uavplan-gcs"), "--fleet", str(fleet), "--duration", str(duration_s),
-                 "--log-dir", str(log_dir), "--progress", "100"],
+                 "--log-dir", str(log_dir), "--progress", "100", *extra],
                 stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
             )  # fmt: skip
         self.procs.append(proc)
@@ -482,3 +490,183 @@ def test_restart_loses_no_visit(mission_c: dict[str, Any]) -> None:
 def test_reposition_guided_vehicle_visits_targets(mission_c: dict[str, Any]) -> None:
     truth = ground_truth(mission_c["mission"])
     assert len({v.target_id for v in truth.visits if v.uav_id == 2}) >= 2
+
+
+# ---- mission D: degraded start-up ------------------------------------------------------
+
+FLY_ON_AFTER_JOIN_S = 100.0
+"""Mission-s flown after the late vehicle joined, before the GCS is stopped (SIGTERM)."""
+
+
+def _event(db: Path, kind: str, vehicle_id: int | None = None) -> Any:
+    """The first event of `kind` (for `vehicle_id`) in the latest mission, or None."""
+    try:
+        ms = read_missions(db)
+        events = read_events(db, ms[-1].id) if ms else []
+    except sqlite3.Error:
+        return None
+    return next((e for e in events if e.kind == kind and vehicle_id in (None, e.vehicle_id)), None)
+
+
+def _elapsed(db: Path) -> float:
+    try:
+        ms = read_missions(db)
+    except sqlite3.Error:
+        return 0.0
+    return ms[-1].elapsed_s if ms else 0.0
+
+
+class LateLink:
+    """A TCP forwarder to a mock vehicle's port that starts listening only when opened.
+
+    Until `open()`, nothing listens on `port` (a vehicle whose link is not up yet); then
+    every connection to it is relayed to `target`. One simulator keeps every vehicle on
+    one clock (two mock processes drift apart on a loaded host).
+    """
+
+    def __init__(self, target: int) -> None:
+        self.port = free_base_port(10)
+        self.target = target
+        self._server: socket.socket | None = None
+        self._threads: list[threading.Thread] = []
+
+    def open(self) -> None:
+        self._server = socket.create_server(("127.0.0.1", self.port))
+        self._spawn(self._accept, self._server)
+
+    def close(self) -> None:
+        if self._server is not None:
+            self._server.close()
+
+    def _spawn(self, fn: Callable[..., None], *args: Any) -> None:
+        t = threading.Thread(target=fn, args=args, daemon=True)
+        t.start()
+        self._threads.append(t)
+
+    def _accept(self, server: socket.socket) -> None:
+        while True:
+            try:
+                client, _ = server.accept()
+            except OSError:
+                return  # closed
+            upstream = socket.create_connection(("127.0.0.1", self.target))
+            self._spawn(self._pipe, client, upstream)
+            self._spawn(self._pipe, upstream, client)
+
+    @staticmethod
+    def _pipe(src: socket.socket, dst: socket.socket) -> None:
+        try:
+            while data := src.recv(65536):
+                dst.sendall(data)
+        except OSError:
+            pass
+        finally:
+            for sock in (src, dst):
+                with contextlib.suppress(OSError):
+                    sock.shutdown(socket.SHUT_RDWR)
+
+
+@pytest.fixture(scope="module")
+def mission_d(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    """Scenario 2 (UAV 3 spawned heading west, clear of the zones), --min-vehicles 2. UAV 3's
+    link comes up only once the mission has started (`LateLink`); a fourth vehicle points
+    at a port nothing listens on. Stopped by SIGTERM once UAV 3 has been in the plan for
+    100 mission-s."""
+    tmp = tmp_path_factory.mktemp("gcs_d")
+    src = yaml.safe_load((SCENARIOS / "scenario-2.yaml").read_text(encoding="utf-8"))
+    src["uavs"][2]["heading_deg"] = 270
+    sc_path = derived_scenario(
+        SCENARIOS / "scenario-2.yaml", tmp / "scenario-2.yaml", planner=CYCLE, uavs=src["uavs"]
+    )
+    runner = Fly(tmp)
+    log_dir = tmp / "gcs"
+    db = log_dir / DB_NAME
+    late: LateLink | None = None
+    try:
+        base = runner.mock(sc_path, 30.0)
+        late, dead_port = LateLink(base + 20), free_base_port(10)
+        fleet = write_fleet(tmp / "fleet.yaml", sc_path, base, 3)
+        doc = yaml.safe_load(fleet.read_text(encoding="utf-8"))
+        doc["vehicles"][2]["connection"] = f"tcp:127.0.0.1:{late.port}"
+        doc["vehicles"].append(
+            {**doc["vehicles"][0], "id": 4, "connection": f"tcp:127.0.0.1:{dead_port}"}
+        )
+        fleet.write_text(yaml.safe_dump(doc), encoding="utf-8")
+        gcs = runner.gcs(fleet, 3000.0, log_dir, ["--min-vehicles", "2", "--no-figures"])
+        deadline = time.monotonic() + 180.0  # a bound for a stuck run, not a timing
+
+        def wait_for(what: str, done: Callable[[], bool]) -> None:
+            while not done():
+                assert gcs.poll() is None, runner.wait_gcs(gcs, 5.0)
+                assert time.monotonic() < deadline, what
+                time.sleep(0.05)
+
+        wait_for("the mission did not start", lambda: _event(db, "start") is not None)
+        late.open()
+        wait_for("vehicle 3 did not join", lambda: _event(db, "rejoined", 3) is not None)
+        joined_s = _event(db, "rejoined", 3).t_s
+        wait_for("no flight after the join", lambda: _elapsed(db) >= joined_s + FLY_ON_AFTER_JOIN_S)
+        gcs.send_signal(signal.SIGTERM)
+        out = runner.wait_gcs(gcs, 90.0)  # the hand-over, then the summary
+    finally:
+        runner.close()
+        if late is not None:
+            late.close()
+    yield {
+        "rc": gcs.returncode,
+        "out": out,
+        "db": db,
+        "dead_port": dead_port,
+        "joined_s": joined_s,
+        "mission": Mission(load_scenario(sc_path), tmp / "truth.jsonl", log_dir, out, 0),
+    }
+
+
+def test_dead_vehicle_does_not_stop_the_mission(mission_d: dict[str, Any]) -> None:
+    assert mission_d["rc"] == 0, mission_d["out"]
+    start = _event(mission_d["db"], "start")
+    assert json.loads(start.detail)["vehicles"] == [1, 2]
+    assert "mission stopped" in mission_d["out"]
+    assert "NOT handed over" not in mission_d["out"]
+    assert ground_truth(mission_d["mission"]).summary["fr_violation_s"] == 0.0
+
+
+def test_dead_vehicles_failures_are_logged_with_the_reason(mission_d: dict[str, Any]) -> None:
+    reason = f"cannot connect to tcp:127.0.0.1:{mission_d['dead_port']}"
+    lines = [ln for ln in mission_d["out"].splitlines() if "vehicle 4: start-up attempt" in ln]
+    assert len(lines) >= 2 and all(reason in ln for ln in lines), mission_d["out"]
+
+
+def test_late_vehicle_joins_as_a_rejoin_and_is_planned(mission_d: dict[str, Any]) -> None:
+    joined = _event(mission_d["db"], "rejoined", 3)
+    assert "came up late" in joined.detail
+    assert joined.t_s > _event(mission_d["db"], "start").t_s
+    t = mission_d["joined_s"]
+    assert assigned_targets(mission_d["db"], 3, t, t + FLY_ON_AFTER_JOIN_S)
+    # and in truth it is steered: on average it closes on whichever target it is assigned
+    with sqlite3.connect(f"file:{mission_d['db']}?mode=ro", uri=True) as conn:
+        plan = conn.execute(
+            "SELECT t_s, target_id FROM decisions WHERE vehicle_id = 3 AND t_s >= ? ORDER BY t_s",
+            (t,),
+        ).fetchall()
+    where = {g.id: (g.x_m, g.y_m) for g in mission_d["mission"].scenario.targets}
+
+    def assigned(at: float) -> int | None:
+        return next((tid for ts, tid in reversed(plan) if ts <= at), None)
+
+    track = [
+        (float(r["t"]), u["x"], u["y"])
+        for r in ground_truth(mission_d["mission"]).rows
+        if t <= r["t"] <= t + FLY_ON_AFTER_JOIN_S
+        for u in r["uavs"]
+        if u["id"] == 3
+    ]
+    closed_m = flown_s = 0.0
+    for (t0, x0, y0), (t1, x1, y1) in itertools.pairwise(track):
+        tid = assigned(t0)
+        if tid is None or tid != assigned(t1):
+            continue
+        tx, ty = where[tid]
+        closed_m += math.hypot(x0 - tx, y0 - ty) - math.hypot(x1 - tx, y1 - ty)
+        flown_s += t1 - t0
+    assert flown_s > 0.5 * FLY_ON_AFTER_JOIN_S and closed_m / flown_s > 8.0, (closed_m, flown_s)
