@@ -95,6 +95,19 @@ VERSION_WAIT_S = 2.0
 """Host seconds to wait for AUTOPILOT_VERSION from a vehicle that answers under another id."""
 
 
+async def _uncancellable(work: asyncio.Future[Any]) -> None:
+    """Await `work` to its end even if the caller is cancelled meanwhile, then re-raise.
+
+    A task that fails while the vehicles are being handed over cancels the task doing
+    it (its TaskGroup aborts); the hand-over finishes first (it has its own deadline).
+    """
+    try:
+        await asyncio.shield(work)
+    except asyncio.CancelledError:
+        await work
+        raise
+
+
 class QuorumNotReached(LinkError):
     """Fewer than `min_vehicles` came up before the mission's duration passed or a stop."""
 
@@ -504,13 +517,16 @@ class GcsService:
                 continue
             version = msgs.get("AUTOPILOT_VERSION") or await self._ask_version(conn, seen)
             index = next(i for i, c in enumerate(self.fleet.vehicles) if c.id == vid)
+            # The hub keys vehicles by system id: the fleet file may only take the id
+            # seen if no other vehicle has it.
+            taken = any(c.mav_system_id == seen for c in self.fleet.vehicles)
             return describe_mismatch(
                 vc.connection,
                 v.system_id,
                 seen,
                 hb,
                 version,
-                fleet_field=f"vehicles[{index}].system_id",
+                fleet_field=None if taken else f"vehicles[{index}].system_id",
             )
         return f"no heartbeat from system id {v.system_id} on {vc.connection} in {wait_s:g} s"
 
@@ -843,7 +859,7 @@ class GcsService:
             else:
                 self._handed_over[vid] = True
 
-        await asyncio.gather(*(one(vid) for vid in owed))
+        await _uncancellable(asyncio.gather(*(one(vid) for vid in owed)))
 
     def _exit_circle(self, vid: int) -> LoiterCircle | None:
         """A zone-clear loiter circle for `vid`'s exit, or None (LOITER mode here is clear,
@@ -875,7 +891,7 @@ class GcsService:
             except Exception as exc:  # every vehicle is tried
                 log.error("vehicle %d: settings not restored: %s", vid, exc)
 
-        await asyncio.gather(*(one(vid) for vid in vids))
+        await _uncancellable(asyncio.gather(*(one(vid) for vid in vids)))
 
     def _summary(self) -> dict[str, Any]:
         assert self.record is not None

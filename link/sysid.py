@@ -63,16 +63,17 @@ def describe_mismatch(
     heartbeat: Any,
     version: Any | None = None,
     *,
-    fleet_field: str = "system_id",
+    fleet_field: str | None = None,
 ) -> str:
     """One line: system `seen` answers on `connection` where `expected` was configured.
 
-    `heartbeat` is the foreign HEARTBEAT; `version`, if heard, its AUTOPILOT_VERSION.
+    `heartbeat` is the foreign HEARTBEAT; `version`, if heard, its AUTOPILOT_VERSION;
+    `fleet_field`, if given, the fleet-file field that could take `seen` instead.
     """
     sw = None if version is None else int(version.flight_sw_version)
     param = sysid_parameter(int(heartbeat.autopilot), sw)
+    other = "" if fleet_field is None else f", or {fleet_field}: {seen} in the fleet file"
     return (
         f"heartbeat from system id {seen} on {connection}, expected system id {expected}: "
-        f"set {param} to {expected} on that autopilot (and reboot it), "
-        f"or {fleet_field}: {seen} in the fleet file"
+        f"set {param} to {expected} on that autopilot (and reboot it){other}"
     )

@@ -174,6 +174,9 @@ class Faults:
 
     supervise_raises_after_s: dict[int, float] = field(default_factory=dict)
     """Vehicle seconds after its start-up at which its supervision task raises."""
+    supervise_raises_on_exit: set[int] = field(default_factory=set)
+    """These vehicles' supervision tasks raise as soon as any exit command is being sent."""
+    exit_begun: asyncio.Event = field(default_factory=asyncio.Event)
 
 
 class FakeStrategy(AutopilotStrategy):
@@ -204,6 +207,9 @@ class FakeStrategy(AutopilotStrategy):
         self.points.append((x_m, y_m))
 
     async def supervise(self) -> None:
+        if self.config.id in self.faults.supervise_raises_on_exit:
+            await self.faults.exit_begun.wait()
+            raise RuntimeError(f"strategy task of vehicle {self.config.id} failed at the exit")
         after = self.faults.supervise_raises_after_s.get(self.config.id)
         if after is None:
             await asyncio.Event().wait()
@@ -215,6 +221,11 @@ class FakeStrategy(AutopilotStrategy):
 
     async def shutdown(self, loiter: Any = None) -> None:
         self.exit_calls += 1
+        self.faults.exit_begun.set()
+        # Like ArduPlane's zone-clear loiter (GUIDED, then DO_REPOSITION), more than one
+        # step: here, the next second of telemetry before the command.
+        t_ms = (self.vehicle.state.time_boot_ms or 0) + 1000
+        await self.vehicle.wait_until(lambda s: (s.time_boot_ms or 0) >= t_ms, 5.0)
         await self.vehicle.commands.set_mode(RTL if self.config.on_exit.value == "rtl" else LOITER)
 
     async def restore_settings(self) -> None:
@@ -337,9 +348,15 @@ class Rig:
 
 @contextlib.asynccontextmanager
 async def rig(
-    tmp: Path, n: int, dead: tuple[int, ...] = (), sysids: list[int] | None = None
+    tmp: Path,
+    n: int,
+    dead: tuple[int, ...] = (),
+    sysids: list[int] | None = None,
+    answer_as: dict[int, int] | None = None,
 ) -> AsyncIterator[Rig]:
-    """n vehicles; those in `dead` point at a port nothing listens on."""
+    """n vehicles; those in `dead` point at a port nothing listens on. `sysids`: the fleet
+    file's system ids (default: the vehicle ids); `answer_as`: vehicle id -> the system id
+    its autopilot answers as (default: its own id)."""
     scenario_path = _scenario(tmp, n)
     scenario = load_scenario(scenario_path)
     assert scenario.origin is not None
@@ -353,7 +370,7 @@ async def rig(
                 ports.append(free_base_port(1))
                 continue
             u = scenario.uavs[i]
-            sid = vid
+            sid = (answer_as or {}).get(vid, vid)
             aps[vid] = await stack.enter_async_context(FakeAutopilot(sid, frame, u.x_m, u.y_m))
             ports.append(aps[vid].port)
         fleet = load_fleet(_fleet(tmp, scenario_path, ports, sysids))
@@ -441,6 +458,20 @@ async def test_failing_strategy_task_hands_over_every_vehicle_without_restoring(
         assert r.restored() == {1: 0, 2: 0}
 
 
+async def test_task_failing_during_the_hand_over_does_not_cut_it_short(tmp_path: Path) -> None:
+    async with rig(tmp_path, 2) as r:
+        r.faults.supervise_raises_on_exit.add(2)
+        when_run_ended: list[list[str]] = []
+        with pytest.raises(BaseExceptionGroup) as info:
+            async with r.service(tmp_path, FakePlanner(), min_vehicles=2) as gcs:
+                try:
+                    await gcs.run(asyncio.Event())
+                finally:
+                    when_run_ended.append(r.not_handed_over())
+        assert when_run_ended == [[]]  # both exits were sent and acknowledged
+        assert "failed at the exit" in repr(info.value.exceptions)
+
+
 async def test_dying_transport_hands_over_the_others_and_names_the_unreachable_one(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -482,7 +513,8 @@ async def test_too_few_vehicles_exit_after_handing_over_the_ones_that_came_up(
     async with rig(tmp_path, 2, dead=(2,)) as r:
         when_run_ended: list[list[str]] = []
         with pytest.raises(QuorumNotReached) as info:
-            async with r.service(tmp_path, FakePlanner(), min_vehicles=2) as gcs:
+            # 80 mission-s for vehicle 1 to come up (a loaded host), then too few: the exit
+            async with r.service(tmp_path, FakePlanner(), min_vehicles=2, duration_s=80.0) as gcs:
                 try:
                     await gcs.run(asyncio.Event())
                 finally:
@@ -497,7 +529,7 @@ async def test_too_few_vehicles_exit_after_handing_over_the_ones_that_came_up(
     # While it waited for vehicle 2, vehicle 1 circled where it was instead of flying on.
     assert len(r.strategies[1].points) == 1
     x, y = r.strategies[1].points[0]
-    assert 1000.0 < x < 1000.0 + 25.0 * DURATION_S and y == pytest.approx(1000.0, abs=1.0)
+    assert 1000.0 < x < 1000.0 + 25.0 * 80.0 and y == pytest.approx(1000.0, abs=1.0)
 
 
 async def test_sigint_before_the_quorum_is_a_clean_exit(tmp_path: Path) -> None:
@@ -579,24 +611,38 @@ class _StopOnLog(logging.Handler):
             self.stop.set()
 
 
-async def test_heartbeat_under_another_system_id_is_named(tmp_path: Path) -> None:
+async def _mismatch_message(tmp: Path, **rig_args: Any) -> str:
+    """The too-few-vehicles message once vehicle 2's sysid mismatch was logged."""
     stop = asyncio.Event()
     handler = _StopOnLog("heartbeat from system id", stop)
     logging.getLogger("link.service").addHandler(handler)
     try:
-        async with rig(tmp_path, 2, sysids=[1, 5]) as r:
+        async with rig(tmp, 2, **rig_args) as r:
             with pytest.raises(QuorumNotReached) as info:
                 async with r.service(
-                    tmp_path, FakePlanner(), min_vehicles=2, duration_s=10_000.0
+                    tmp, FakePlanner(), min_vehicles=2, duration_s=10_000.0
                 ) as gcs:
                     await gcs.run(stop)
     finally:
         logging.getLogger("link.service").removeHandler(handler)
-    msg = str(info.value)
+    return str(info.value)
+
+
+async def test_heartbeat_under_another_system_id_is_named(tmp_path: Path) -> None:
+    msg = await _mismatch_message(tmp_path, sysids=[1, 5])
     assert "vehicle 2: heartbeat from system id 2 on tcp:127.0.0.1:" in msg
     assert "expected system id 5" in msg
     assert "set MAV_SYSID (ArduPilot 4.7.0) to 5" in msg
-    assert "vehicles[1].system_id: 2" in msg
+    assert "vehicles[1].system_id: 2" in msg  # free: the fleet file may take it instead
+
+
+async def test_second_autopilot_answering_as_system_1_is_named(tmp_path: Path) -> None:
+    """Issue 11's case: two instances, the second left at system id 1."""
+    msg = await _mismatch_message(tmp_path, answer_as={2: 1})
+    assert "vehicle 2: heartbeat from system id 1 on tcp:127.0.0.1:" in msg
+    assert "expected system id 2" in msg
+    assert "set MAV_SYSID (ArduPilot 4.7.0) to 2" in msg
+    assert "fleet file" not in msg  # system id 1 is vehicle 1's
 
 
 # ---- the message itself ------------------------------------------------------------------
