@@ -1,4 +1,6 @@
-"""`uavplan-gcs --fleet FLEET.yaml [--duration S] [--log-dir DIR]`: fly a mission.
+"""`uavplan-gcs --fleet FLEET.yaml [--duration S] [--log-dir DIR] [--web [HOST:]PORT]`.
+
+Flies a mission; `--web` serves the live dashboard (link.web) from the same loop.
 
 Exit status (DESIGN §5): 0 the mission ended (its duration reached, or stopped
 cleanly by SIGINT/SIGTERM); 2 bad input, with one line on stderr naming what to
@@ -9,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import logging
 import signal
 import sys
@@ -18,6 +21,8 @@ from typing import NoReturn
 
 from link.config import load_fleet
 from link.errors import ConfigError, ConnectionStringError, LinkError
+from link.web.options import add_web_args, checked_bind
+from link.web.server import WebError
 from planner.errors import PlannerError, ScenarioError
 from planner.scenario import load_scenario
 
@@ -58,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="mission seconds between progress lines (default 60)",
     )
     p.add_argument("--no-figures", action="store_true", help="do not draw figures at the end")
+    add_web_args(p)
     p.add_argument("-v", "--verbose", action="count", default=0)
     return p
 
@@ -80,15 +86,24 @@ async def _fly(args: argparse.Namespace) -> int:
         progress_every_s=args.progress,
         figures=not args.no_figures,
     )
+    bind = checked_bind(args)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
     try:
-        async with GcsService(
-            fleet, scenario, options, fleet_path=args.fleet, out=sys.stdout
-        ) as gcs:
-            await gcs.run(stop)
+        async with contextlib.AsyncExitStack() as stack:
+            observer = None
+            if bind is not None:
+                from link.web.live import live_dashboard
+
+                observer = await stack.enter_async_context(
+                    live_dashboard(bind, fleet, scenario, args.web_token, sys.stdout)
+                )
+            async with GcsService(
+                fleet, scenario, options, fleet_path=args.fleet, out=sys.stdout, observer=observer
+            ) as gcs:
+                await gcs.run(stop)
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
@@ -113,7 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except Exception as exc:  # translated at the boundary: one line, never a traceback
         err = _leaf(exc)
-        if isinstance(err, (ConfigError, ConnectionStringError, ScenarioError)):
+        if isinstance(err, (ConfigError, ConnectionStringError, ScenarioError, WebError)):
             return _bad(str(err))
         if isinstance(err, PlannerError):
             return _bad(f"{args.fleet}: planner settings: {err}")

@@ -56,6 +56,7 @@ from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSam
 from link.geo import GeoFrame
 from link.hub import LinkHub
 from link.missionlog import MissionLog, TlogWriter
+from link.observer import MissionObserver, PeriodView
 from link.vehicle import EventKind, Vehicle, VehicleEvent
 from planner.kinematics import ArduPlaneLike
 from planner.loiter import LoiterCircle, exit_loiter_circle, loiter_mode_is_clear
@@ -161,6 +162,7 @@ class GcsService:
         perf: Callable[[], float] = time.perf_counter,
         planner: PlannerLike | None = None,
         follower: tuple[Follower, LookAhead] | None = None,
+        observer: MissionObserver | None = None,
     ) -> None:
         self.fleet = fleet
         self.scenario = scenario
@@ -190,6 +192,8 @@ class GcsService:
         self.summary: dict[str, Any] | None = None
         self._planner = planner
         self._follower = follower
+        self._observer = observer
+        """Handed a read-only PeriodView every planning period (the web dashboard)."""
 
     # ---- lifecycle -----------------------------------------------------------------
 
@@ -521,6 +525,10 @@ class GcsService:
         self._trace.flush()
         for tlog in self._tlogs.values():
             tlog.flush()
+        if self._observer is not None:
+            decisions = {vid: (f.decision, f.progress_m) for vid, f in self._follow.items()}
+            view = PeriodView(now, samples, decisions, self._vehicles, state.targets, record)
+            self._observer.period(view)
 
     def _guide(self, now: float, samples: dict[int, VehicleSample], guidance_dt: float) -> None:
         """Turn each decision into guidance for its vehicle (at most every guidance_dt)."""
