@@ -2,12 +2,17 @@
 # make demo: mock ArduPlane-like vehicles + the GCS flying a paper scenario faster than real time.
 # Starts uavplan-mock and uavplan-gcs, prints the GCS's progress, ends with the summary and
 # where the figures and the mission record are. Stops everything it started, also on Ctrl-C.
+# The GCS serves the live dashboard (uavplan-gcs --web); its URL is printed first.
 # Knobs (environment): DEMO_SPEEDUP (25), DEMO_DURATION_S (2400), DEMO_OUT (out/demo),
-# DEMO_FLEET (configs/fleet.yaml), DEMO_SCENARIO (the fleet's mission).
+# DEMO_FLEET (configs/fleet.yaml), DEMO_SCENARIO (the fleet's mission),
+# DEMO_WEB (127.0.0.1:8080, the dashboard's [HOST:]PORT).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 BIN=.venv/bin
+WEB=${DEMO_WEB:-127.0.0.1:8080}
+case "$WEB" in *:*) WEB_URL="http://$WEB/" ;; *) WEB_URL="http://127.0.0.1:$WEB/" ;; esac
+echo "demo: live dashboard on $WEB_URL (open it in a browser; it fills in once the GCS starts)"
 SPEEDUP=${DEMO_SPEEDUP:-25}
 DURATION=${DEMO_DURATION_S:-2400}
 OUT=${DEMO_OUT:-out/demo}
@@ -47,8 +52,8 @@ if ! kill -0 "$MOCK_PID" 2>/dev/null; then
     exit 1
 fi
 
-echo "demo: uavplan-gcs --fleet $FLEET --duration $DURATION --log-dir $OUT"
-"$BIN/uavplan-gcs" --fleet "$FLEET" --duration "$DURATION" --log-dir "$OUT" &
+echo "demo: uavplan-gcs --fleet $FLEET --duration $DURATION --log-dir $OUT --web $WEB"
+"$BIN/uavplan-gcs" --fleet "$FLEET" --duration "$DURATION" --log-dir "$OUT" --web "$WEB" &
 GCS_PID=$!
 set +e
 wait "$GCS_PID"
@@ -67,3 +72,4 @@ echo
 echo "demo: figures:        $(ls "$OUT"/*.png 2>/dev/null | tr '\n' ' ')"
 echo "demo: mission record: $OUT/mission.sqlite (schema: docs/missionlog.md)"
 echo "demo: telemetry logs: $(ls "$OUT"/*.tlog 2>/dev/null | tr '\n' ' ')"
+echo "demo: replay it:      $BIN/uavplan-replay $OUT"
