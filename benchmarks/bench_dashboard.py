@@ -1,0 +1,223 @@
+"""Load of the live dashboard with 100 mock vehicles: GCS CPU, update size, page frame time.
+
+Two GCS runs on the same generated mission (100 UAVs, 60 targets, 6 zones; fresh
+mock each), each measured over the same wall window after start-up:
+
+- A: `uavplan-gcs` without --web;
+- B: `uavplan-gcs --web` with the page open in headless Chromium.
+
+Prints JSON: GCS CPU seconds per wall second in each run and their ratio, the largest
+WebSocket message the page received (bytes), and the page's frame time (the interval
+between requestAnimationFrame callbacks: median, p95) over the window.
+
+    .venv/bin/python benchmarks/bench_dashboard.py [--speedup 2] [--window 40] [--json PATH]
+
+Runs once (about 3 minutes); never loop it on a shared machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import re
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+
+from sitl_mock.ports import free_base_port
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+STARTED = re.compile(r"starting \S+ at t=(\d+) s")
+N_UAV, N_TARGET, N_ZONE = 100, 60, 6
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def scenario(path: Path) -> Path:
+    rng = random.Random(13)
+    zones = [
+        {"id": i + 1, "x": 4000 + 6000 * (i % 3), "y": 9000 + 7000 * (i // 3), "radius_m": 900}
+        for i in range(N_ZONE)
+    ]
+    uavs = [
+        {"id": i + 1, "x": 1000 + 180 * i, "y": 1500 + 300 * (i % 5), "heading_deg": 0,
+         "speed_mps": 25, "max_bank_deg": 30}
+        for i in range(N_UAV)
+    ]  # fmt: skip
+    targets = []
+    while len(targets) < N_TARGET:
+        x, y = rng.uniform(1000, 19000), rng.uniform(4000, 23000)
+        if all((x - z["x"]) ** 2 + (y - z["y"]) ** 2 > (z["radius_m"] + 600) ** 2 for z in zones):
+            targets.append({"id": len(targets) + 1, "x": round(x), "y": round(y), "radius_m": 300})
+    doc = {
+        "name": "dashboard-load",
+        "duration_s": 100000,
+        "region": {"x_min": 0, "y_min": 0, "x_max": 20000, "y_max": 24000},
+        "origin": {"lat_deg": 39.9, "lon_deg": 32.8, "alt_m": 900},
+        "uavs": uavs,
+        "targets": targets,
+        "forbidden": zones,
+    }
+    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    return path
+
+
+def fleet(path: Path, sc: Path, base: int) -> Path:
+    doc = {
+        "mission": str(sc),
+        # patient commands: 100 vehicles start up at once on a shared 2-core machine
+        "gcs": {"system_id": 255, "heartbeat_timeout_s": 3.0, "command_timeout_s": 3.0,
+                "command_retries": 10},
+        "vehicles": [
+            {"id": i + 1, "connection": f"tcp:127.0.0.1:{base + 10 * i}",
+             "autopilot": "ardupilot-plane", "speed_mps": 25, "max_bank_deg": 30,
+             "altitude_m": 100, "calibrate_turn": False}
+            for i in range(N_UAV)
+        ],
+    }  # fmt: skip
+    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    return path
+
+
+def cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICK
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def browser(profile: Path) -> webdriver.Chrome:
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = "/usr/bin/chromium"
+    for arg in (
+        "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        f"--user-data-dir={profile}", "--window-size=1600,1000",
+    ):  # fmt: skip
+        opts.add_argument(arg)
+    return webdriver.Chrome(options=opts, service=Service("/usr/bin/chromedriver"))
+
+
+RAF = """
+window.__ft = []; let last = performance.now();
+function f(t) { window.__ft.push(t - last); last = t; requestAnimationFrame(f); }
+requestAnimationFrame(f);
+"""
+
+
+def run(tmp: Path, sc: Path, speedup: float, window_s: float, web: bool) -> dict[str, Any]:
+    base = free_base_port(10 * N_UAV)
+    fl = fleet(tmp / f"fleet-{web}.yaml", sc, base)
+    port = free_port()
+    procs = []
+    driver = None
+    try:
+        procs.append(
+            subprocess.Popen(
+                [
+                    str(BIN / "uavplan-mock"),
+                    "--scenario",
+                    str(sc),
+                    "--speedup",
+                    str(speedup),
+                    "--base-port",
+                    str(base),
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                cwd=ROOT,
+            )
+        )
+        out = tmp / f"gcs-{web}.out"
+        cmd = [str(BIN / "uavplan-gcs"), "--fleet", str(fl), "--log-dir", str(tmp / f"log-{web}"),
+               "--no-figures", "--progress", "100000"]  # fmt: skip
+        if web:
+            cmd += ["--web", f"127.0.0.1:{port}"]
+        with out.open("wb") as fh:
+            gcs = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=ROOT)
+        procs.append(gcs)
+        deadline = time.monotonic() + 300
+        while not STARTED.search(out.read_text(errors="replace")):
+            if gcs.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"GCS did not start: {out.read_text(errors='replace')}")
+            time.sleep(0.5)
+        print(f"bench_dashboard: GCS up (web={web})", file=sys.stderr, flush=True)
+        if web:
+            driver = browser(tmp / "profile")
+            driver.get(f"http://127.0.0.1:{port}/")
+        time.sleep(10.0)  # warm-up: the page's first full message, the planner's caches
+        if driver is not None:
+            driver.execute_script(RAF)
+        c0, w0 = cpu_s(gcs.pid), time.monotonic()
+        time.sleep(window_s)
+        c1, w1 = cpu_s(gcs.pid), time.monotonic()
+        res: dict[str, Any] = {"gcs_cpu_per_wall_s": round((c1 - c0) / (w1 - w0), 3)}
+        if driver is not None:
+            ft = [float(x) for x in driver.execute_script("return window.__ft")]
+            st = driver.execute_script(
+                "const d = window.uavplanDash; return [d.maxBytes, d.frames, d.counts()]"
+            )
+            res.update(
+                max_update_bytes=int(st[0]),
+                updates=int(st[1]),
+                drawn=st[2],
+                frame_ms_median=round(statistics.median(ft), 1),
+                frame_ms_p95=round(sorted(ft)[int(0.95 * (len(ft) - 1))], 1),
+                frames_measured=len(ft),
+            )
+        return res
+    finally:
+        if driver is not None:
+            driver.quit()
+        for p in reversed(procs):
+            p.terminate()
+            try:
+                p.wait(20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--speedup", type=float, default=2.0)
+    ap.add_argument("--window", type=float, default=40.0, help="wall seconds measured")
+    ap.add_argument("--json", default="-")
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="bench-dash-"))
+    sc = scenario(tmp / "scenario.yaml")
+    without = run(tmp, sc, args.speedup, args.window, web=False)
+    with_page = run(tmp, sc, args.speedup, args.window, web=True)
+    out = {
+        "vehicles": N_UAV,
+        "targets": N_TARGET,
+        "speedup": args.speedup,
+        "window_s": args.window,
+        "without_web": without,
+        "with_page_open": with_page,
+        "cpu_ratio": round(with_page["gcs_cpu_per_wall_s"] / without["gcs_cpu_per_wall_s"], 3),
+    }
+    text = json.dumps(out, indent=2)
+    if args.json == "-":
+        print(text)
+    else:
+        Path(args.json).write_text(text + "\n", encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
