@@ -23,7 +23,8 @@ leaving cancels and awaits all of them and closes the files, in reverse order.
    (MAV_CMD_DO_REPOSITION), handed to the strategy without waiting (its steering
    task sends only the newest request);
 5. every planning period the record gets decisions, vehicle states, target
-   states and the elapsed time, and is committed (restart loses nothing);
+   states and the elapsed time, and is committed (restart loses nothing); an
+   optional observer (the web dashboard, `link.observer`) is handed a read-only view;
 6. at the end (duration reached, or `stop` set by SIGINT/SIGTERM) the vehicles are
    told LOITER or RTL as configured, the summary (DESIGN §5) is recomputed from
    the telemetry trace, written to the log directory with figures, and stored in

@@ -138,8 +138,12 @@
       if (lost && dash.firstLostClock[id] === undefined) dash.firstLostClock[id] = t;
       if (!lost) delete dash.firstLostClock[id];
       v.marker.setLatLng(ll(x, y));
-      if (v.heading !== hdg || v.lost !== lost) {
+      if (v.lost !== lost) {
         v.marker.setIcon(arrowIcon(v.color, hdg, lost, id)); v.heading = hdg; v.lost = lost;
+      } else if (v.heading !== hdg) { // turn the arrow in place: no new DOM per update
+        const g = v.marker.getElement() && v.marker.getElement().querySelector("g");
+        if (g) g.setAttribute("transform", `rotate(${hdg})`);
+        v.heading = hdg;
       }
       posById.set(id, [x, y]);
       while (v.trailPts.length && v.trailPts[0][0] < t - TRAIL_S) v.trailPts.shift();
