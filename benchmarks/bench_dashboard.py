@@ -10,7 +10,7 @@ Prints JSON: GCS CPU seconds per wall second in each run and their ratio, the la
 WebSocket message the page received (bytes), and the page's frame time (the interval
 between requestAnimationFrame callbacks: median, p95) over the window.
 
-    .venv/bin/python benchmarks/bench_dashboard.py [--speedup 2] [--window 40] [--json PATH]
+    .venv/bin/python benchmarks/bench_dashboard.py [--speedup 1] [--window 40] [--json PATH]
 
 Runs once (about 3 minutes); never loop it on a shared machine.
 """
@@ -77,8 +77,8 @@ def fleet(path: Path, sc: Path, base: int) -> Path:
     doc = {
         "mission": str(sc),
         # patient commands: 100 vehicles start up at once on a shared 2-core machine
-        "gcs": {"system_id": 255, "heartbeat_timeout_s": 3.0, "command_timeout_s": 3.0,
-                "command_retries": 10},
+        "gcs": {"system_id": 255, "heartbeat_timeout_s": 3.0, "command_timeout_s": 5.0,
+                "command_retries": 20},
         "vehicles": [
             {"id": i + 1, "connection": f"tcp:127.0.0.1:{base + 10 * i}",
              "autopilot": "ardupilot-plane", "speed_mps": 25, "max_bank_deg": 30,
@@ -110,6 +110,7 @@ def browser(profile: Path) -> webdriver.Chrome:
         f"--user-data-dir={profile}", "--window-size=1600,1000",
     ):  # fmt: skip
         opts.add_argument(arg)
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     return webdriver.Chrome(options=opts, service=Service("/usr/bin/chromedriver"))
 
 
@@ -137,6 +138,8 @@ def run(tmp: Path, sc: Path, speedup: float, window_s: float, web: bool) -> dict
                     str(speedup),
                     "--base-port",
                     str(base),
+                    "--physics-step",
+                    "0.1",
                 ],
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
@@ -170,7 +173,7 @@ def run(tmp: Path, sc: Path, speedup: float, window_s: float, web: bool) -> dict
         if driver is not None:
             ft = [float(x) for x in driver.execute_script("return window.__ft")]
             st = driver.execute_script(
-                "const d = window.uavplanDash; return [d.maxBytes, d.frames, d.counts()]"
+                "const d = window.uavplanDash;return [d.maxBytes, d.frames, d.counts(), d.connects]"
             )
             res.update(
                 max_update_bytes=int(st[0]),
@@ -179,6 +182,8 @@ def run(tmp: Path, sc: Path, speedup: float, window_s: float, web: bool) -> dict
                 frame_ms_median=round(statistics.median(ft), 1),
                 frame_ms_p95=round(sorted(ft)[int(0.95 * (len(ft) - 1))], 1),
                 frames_measured=len(ft),
+                websocket_connects=int(st[3]),
+                console=[e["message"] for e in driver.get_log("browser")][:5],
             )
         return res
     finally:
@@ -194,7 +199,7 @@ def run(tmp: Path, sc: Path, speedup: float, window_s: float, web: bool) -> dict
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--speedup", type=float, default=2.0)
+    ap.add_argument("--speedup", type=float, default=1.0)
     ap.add_argument("--window", type=float, default=40.0, help="wall seconds measured")
     ap.add_argument("--json", default="-")
     args = ap.parse_args()

@@ -45,8 +45,8 @@ PUSH_HZ = 4.0
 """Updates per second pushed to every client."""
 URGENT_MIN_S = 0.05
 """Shortest host time between two pushes when a loss/rejoin is pushed at once."""
-SEND_TIMEOUT_S = 2.0
-"""A client that cannot take a message within this is dropped."""
+SEND_TIMEOUT_S = 10.0
+"""A client that cannot take a message within this (host seconds) is dropped."""
 MAX_CLIENT_MSG = 4096
 """Largest control message a client may send, bytes."""
 
@@ -212,10 +212,11 @@ class DashboardServer:
 
     async def _ws(self, request: web.Request) -> web.StreamResponse:
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=MAX_CLIENT_MSG)
-        await ws.prepare(request)
         try:
+            await ws.prepare(request)
             await self._send(ws, self._message(full=True))
-        except (ConnectionError, TimeoutError):
+        except (ConnectionError, TimeoutError) as exc:
+            log.info("dashboard client left during the handshake: %r", exc)
             return ws
         self._clients.add(ws)
         try:
@@ -288,7 +289,8 @@ class DashboardServer:
             for ws in list(self._clients):
                 try:
                     await self._send(ws, data)
-                except (ConnectionError, TimeoutError, RuntimeError):
+                except (ConnectionError, TimeoutError, RuntimeError) as exc:
+                    log.info("dashboard client dropped: %r", exc)
                     self._clients.discard(ws)
                     with contextlib.suppress(Exception):
                         await ws.close(code=WSCloseCode.GOING_AWAY, message=b"too slow")

@@ -12,7 +12,7 @@
   const dash = {
     layout: null, state: null, frames: 0, epoch: null,
     firstLostClock: {}, // vehicle id -> mission time shown when the page first drew it lost
-    lastBytes: 0, maxBytes: 0,
+    lastBytes: 0, maxBytes: 0, connects: 0,
     positions() { // vehicle id -> [x_m, y_m] as drawn (the markers' own coordinates)
       const out = {};
       for (const [id, v] of vehicles) { const ll = v.marker.getLatLng(); out[id] = [ll.lng, ll.lat]; }
@@ -300,6 +300,7 @@
     const proto = location.protocol === "https:" ? "wss:" : "ws:";
     const token = new URLSearchParams(location.search).get("token");
     ws = new WebSocket(`${proto}//${location.host}/ws${token ? `?token=${encodeURIComponent(token)}` : ""}`);
+    dash.connects += 1;
     ws.onopen = () => { conn.textContent = "connected"; conn.className = "badge conn-ok"; backoff = 500; };
     ws.onmessage = (e) => {
       dash.lastBytes = e.data.length; dash.maxBytes = Math.max(dash.maxBytes, e.data.length);
