@@ -35,6 +35,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+import numpy as np
+
 TRAIL_S = 120.0
 """Length of the trail drawn behind each vehicle, mission seconds."""
 TRAIL_STEP_S = 2.0
@@ -195,14 +197,10 @@ class _VehicleTrack:
 def _sample_path(path: PathLike, progress_m: float) -> list[int]:
     """The rest of a planned path as flat [x, y, x, y, ...] whole metres."""
     length = float(path.length_m)
-    start = min(max(progress_m, 0.0), length)
-    n = PATH_POINTS
-    s = [start + (length - start) * k / (n - 1) for k in range(n)]
+    s = np.linspace(min(max(progress_m, 0.0), length), length, PATH_POINTS)
     xs, ys, _ = path.pose_at(s)
-    out: list[int] = []
-    for x, y in zip(xs, ys, strict=True):
-        out += [round(float(x)), round(float(y))]
-    return out
+    pts: list[int] = np.rint(np.column_stack((xs, ys))).astype(np.int64).ravel().tolist()
+    return pts
 
 
 def _num(v: float | None, nd: int = 1) -> float | None:
