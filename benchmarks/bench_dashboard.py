@@ -6,7 +6,8 @@ mock each), each measured over the same wall window after start-up:
 - A: `uavplan-gcs` without --web;
 - B: `uavplan-gcs --web` with the page open in headless Chromium.
 
-Prints JSON: GCS CPU seconds per wall second in each run and their ratio, the largest
+Prints JSON: GCS CPU seconds per wall second and per mission second in each run and their
+ratios (per mission second is the fair one on a loaded machine), the largest
 WebSocket message the page received (bytes), and the page's frame time (the interval
 between requestAnimationFrame callbacks: median, p95) over the window.
 
@@ -23,6 +24,7 @@ import os
 import random
 import re
 import socket
+import sqlite3
 import statistics
 import subprocess
 import sys
@@ -93,6 +95,13 @@ def fleet(path: Path, sc: Path, base: int) -> Path:
 def cpu_s(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / TICK
+
+
+def mission_s(db: Path) -> float:
+    """Mission time the GCS has reached (its record's last checkpoint)."""
+    with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as conn:
+        row = conn.execute("SELECT elapsed_s FROM missions ORDER BY id DESC LIMIT 1").fetchone()
+    return float(row[0])
 
 
 def free_port() -> int:
@@ -166,10 +175,16 @@ def run(tmp: Path, sc: Path, speedup: float, window_s: float, web: bool) -> dict
         time.sleep(10.0)  # warm-up: the page's first full message, the planner's caches
         if driver is not None:
             driver.execute_script(RAF)
-        c0, w0 = cpu_s(gcs.pid), time.monotonic()
+        db = tmp / f"log-{web}" / "mission.sqlite"
+        c0, w0, m0 = cpu_s(gcs.pid), time.monotonic(), mission_s(db)
         time.sleep(window_s)
-        c1, w1 = cpu_s(gcs.pid), time.monotonic()
-        res: dict[str, Any] = {"gcs_cpu_per_wall_s": round((c1 - c0) / (w1 - w0), 3)}
+        c1, w1, m1 = cpu_s(gcs.pid), time.monotonic(), mission_s(db)
+        res: dict[str, Any] = {
+            "gcs_cpu_per_wall_s": round((c1 - c0) / (w1 - w0), 3),
+            # per mission second: the same work whatever share of the CPU the GCS got
+            "gcs_cpu_per_mission_s": round((c1 - c0) / max(m1 - m0, 1e-9), 4),
+            "mission_s": round(m1 - m0, 1),
+        }
         if driver is not None:
             ft = [float(x) for x in driver.execute_script("return window.__ft")]
             st = driver.execute_script(
@@ -214,7 +229,12 @@ def main() -> int:
         "window_s": args.window,
         "without_web": without,
         "with_page_open": with_page,
-        "cpu_ratio": round(with_page["gcs_cpu_per_wall_s"] / without["gcs_cpu_per_wall_s"], 3),
+        "cpu_ratio_per_wall_s": round(
+            with_page["gcs_cpu_per_wall_s"] / without["gcs_cpu_per_wall_s"], 3
+        ),
+        "cpu_ratio_per_mission_s": round(
+            with_page["gcs_cpu_per_mission_s"] / without["gcs_cpu_per_mission_s"], 3
+        ),
     }
     text = json.dumps(out, indent=2)
     if args.json == "-":
