@@ -156,8 +156,9 @@
       const badge = r.querySelector(".link");
       badge.textContent = link; badge.className = `link ${link}`;
       r.dataset.link = link;
-      r.querySelector(".spd").textContent = spd === null ? "—" : spd.toFixed(1);
-      r.querySelector(".alt").textContent = alt === null ? "—" : String(Math.round(alt));
+      // a lost vehicle's last telemetry is stale: not shown as if current
+      r.querySelector(".spd").textContent = spd === null || lost ? "—" : spd.toFixed(1);
+      r.querySelector(".alt").textContent = alt === null || lost ? "—" : String(Math.round(alt));
       r.querySelector(".tgt").textContent = target === null ? "—" : `T${target}`;
       r.querySelector(".eta").textContent = eta === null ? "—" : fmtS(eta);
     }
