@@ -12,6 +12,7 @@ WebSocket message the page received (bytes), and the page's frame time (the inte
 between requestAnimationFrame callbacks: median, p95) over the window.
 
     .venv/bin/python benchmarks/bench_dashboard.py [--speedup 1] [--window 40] [--json PATH]
+    .venv/bin/python benchmarks/bench_dashboard.py --model-only   # the model's CPU, seconds
 
 Runs once (about 3 minutes); never loop it on a shared machine.
 """
@@ -212,17 +213,78 @@ def run(tmp: Path, sc: Path, speedup: float, window_s: float, web: bool) -> dict
                 p.kill()
 
 
+class _Line:
+    """A straight planned path with SafePath's interface, for the model-only figures."""
+
+    def __init__(self, x: float, y: float) -> None:
+        self.x, self.y, self.length_m = x, y, 8000.0
+
+    def pose_at(self, s: Any) -> tuple[Any, Any, Any]:
+        import numpy as np
+
+        arr = np.asarray(s, dtype=float)
+        return self.x + arr, np.full_like(arr, self.y), np.zeros_like(arr)
+
+
+def model_cost(periods: int = 300) -> dict[str, Any]:
+    """CPU of the dashboard's own work with 100 vehicles and 60 targets, no processes.
+
+    One frame per planning period (every vehicle's path new every 5th), one delta per
+    two periods: what the GCS pays per period and per push, and the message sizes.
+    """
+    from link.web.model import DashboardModel, Frame, Layout, TargetSpec, TargetView, VehicleView
+
+    lay = Layout(
+        "load", (0.0, 0.0, 20000.0, 24000.0), (),
+        tuple(TargetSpec(i, 300.0, 1.0, 100.0, 0.0) for i in range(1, N_TARGET + 1)), 3600.0,
+    )  # fmt: skip
+    model = DashboardModel(lay)
+    paths = [_Line(100.0 * v, 200.0 * v) for v in range(N_UAV + 1)]
+    apply_s = push_s = 0.0
+    sizes = []
+    for k in range(periods):
+        t = float(k)
+        vs = [
+            VehicleView(
+                v, 1000.0 + 25 * t + v, 2000.0 + 10 * v, 123.0, 25.0, 100.0, "GUIDED", "target",
+                True, v % N_TARGET + 1, 60.0, paths[v] if k % 5 else _Line(t, v), 10.0,
+            )
+            for v in range(1, N_UAV + 1)
+        ]  # fmt: skip
+        ts = [TargetView(i, 500.0 * i, 9000.0, True, t - i % 50) for i in range(1, N_TARGET + 1)]
+        c0 = time.process_time()
+        model.apply(Frame(t, vs, ts))
+        apply_s += time.process_time() - c0
+        if k % 2:
+            c0 = time.process_time()
+            sizes.append(len(json.dumps(model.delta(), separators=(",", ":"))))
+            push_s += time.process_time() - c0
+    full = len(json.dumps(model.full(), separators=(",", ":")))
+    return {
+        "apply_ms_per_period": round(1000 * apply_s / periods, 3),
+        "delta_ms_per_push": round(1000 * push_s / len(sizes), 3),
+        "delta_bytes_max": max(sizes),
+        "full_bytes_after_300_s": full,
+    }
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--speedup", type=float, default=1.0)
     ap.add_argument("--window", type=float, default=40.0, help="wall seconds measured")
     ap.add_argument("--json", default="-")
+    ap.add_argument("--model-only", action="store_true", help="only the model's own CPU")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench-dash-"))
+    cost = model_cost()
+    if args.model_only:
+        print(json.dumps({"model": cost}, indent=2))
+        return 0
     sc = scenario(tmp / "scenario.yaml")
     without = run(tmp, sc, args.speedup, args.window, web=False)
     with_page = run(tmp, sc, args.speedup, args.window, web=True)
     out = {
+        "model": cost,
         "vehicles": N_UAV,
         "targets": N_TARGET,
         "speedup": args.speedup,

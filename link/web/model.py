@@ -45,6 +45,8 @@ FULL_TRAIL_EVERY = 6
 """A full message sends every n-th trail point (deltas send each new one)."""
 PATH_POINTS = 12
 """Most points of a planned path sent to the page."""
+PATH_REFRESH_S = 2.0
+"""A changed planned path for the same target is resampled at most this often, mission s."""
 SPARK_POINTS = 300
 """Most points of the total-information history."""
 EVENT_LOG = 100
@@ -186,9 +188,16 @@ class _VehicleTrack:
     new_trail: list[tuple[int, int, int]] = field(default_factory=list)
     path_obj: PathLike | None = None
     path_version: int = 0
+    """Counts changes of the planned path object."""
+    path_target: int | None = None
     path_pts: list[int] = field(default_factory=list)
     pts_version: int = -1
-    sent_version: int = 0
+    """path_version when path_pts was sampled."""
+    pts_t_s: float = -math.inf
+    pts_target: int | None = None
+    pts_serial: int = 0
+    """Counts samplings; a delta sends path_pts when this moved on since the last one."""
+    sent_serial: int = 0
     path_progress_m: float = 0.0
     lost_since_s: float | None = None
     rejoined_s: float | None = None
@@ -274,6 +283,7 @@ class DashboardModel:
             if v.path is not tr.path_obj or (not v.alive and tr.path_obj is not None):
                 tr.path_obj = v.path if v.alive else None
                 tr.path_progress_m = v.progress_m
+                tr.path_target = v.target_id if v.alive else None
                 tr.path_version += 1
         worst, worst_id, total = self.worst_idle_s, self.worst_idle_target, 0.0
         for tg in frame.targets:
@@ -375,13 +385,21 @@ class DashboardModel:
     def _paths(self, only_new: bool) -> dict[str, list[int]]:
         """Sampled planned paths: all of them, or those changed since the last delta()."""
         out: dict[str, list[int]] = {}
+        t = self.frame.t_s if self.frame is not None else 0.0
         for vid, tr in self._tracks.items():
-            if only_new and tr.sent_version == tr.path_version:
-                continue
-            if tr.pts_version != tr.path_version:
+            # The planner issues a new path object at nearly every step; one for the same
+            # target is drawn anew at most every PATH_REFRESH_S (sampling is the cost here).
+            if tr.pts_version != tr.path_version and (
+                tr.path_obj is None
+                or tr.path_target != tr.pts_target
+                or t - tr.pts_t_s >= PATH_REFRESH_S
+            ):
                 path = tr.path_obj
                 tr.path_pts = [] if path is None else _sample_path(path, tr.path_progress_m)
-                tr.pts_version = tr.path_version
+                tr.pts_version, tr.pts_t_s, tr.pts_target = tr.path_version, t, tr.path_target
+                tr.pts_serial += 1
+            if only_new and tr.sent_serial == tr.pts_serial:
+                continue
             out[str(vid)] = tr.path_pts
         return out
 
@@ -428,7 +446,7 @@ class DashboardModel:
         """Forget the change marks (what the next delta() would have sent)."""
         for tr in self._tracks.values():
             tr.new_trail = []
-            tr.sent_version = tr.path_version
+            tr.sent_serial = tr.pts_serial
         self._new_events = []
         self._new_spark = []
         self.changed = False
