@@ -6,8 +6,9 @@ and starts the push task in a TaskGroup; leaving closes every client and the
 site, then cancels and awaits the task.
 
 - `GET /` the page, `GET /static/...` its assets (Leaflet vendored, no CDN);
-- `GET /ws` a WebSocket: the server sends a full message first, then deltas at
-  `push_hz` (and at once when a vehicle is lost or rejoins), JSON text frames.
+- `GET /ws` a WebSocket: the server sends a full message first, then a delta at
+  `push_hz` whenever the model has a new frame (at once when a vehicle is lost or
+  rejoins) and a small tick when it has none for `TICK_EVERY_S`; JSON text frames.
   A client sends only small JSON controls (`{"type": "seek", "t": 120}` for a
   replay); anything else — not JSON, not an object, an unknown type, a binary
   frame — closes that client alone (1003 / 1007).
@@ -43,6 +44,8 @@ log = logging.getLogger(__name__)
 COOKIE = "uavplan_token"
 PUSH_HZ = 4.0
 """Updates per second pushed to every client."""
+TICK_EVERY_S = 0.5
+"""With no new period, a tick message this often (host s): pushes never fall below 2 Hz."""
 URGENT_MIN_S = 0.05
 """Shortest host time between two pushes when a loss/rejoin is pushed at once."""
 SEND_TIMEOUT_S = 10.0
@@ -264,7 +267,7 @@ class DashboardServer:
 
     async def _push_loop(self) -> None:
         loop = asyncio.get_running_loop()
-        last = -1e9
+        last = last_data = -1e9
         epoch = self.model.epoch
         while True:
             wait = max(0.0, last + self._period_s - loop.time())
@@ -283,9 +286,17 @@ class DashboardServer:
                 continue
             reset = self.model.epoch != epoch
             epoch = self.model.epoch
-            if not (self.model.changed or reset or self._controls is not None):
+            if self.model.changed or reset or self._controls is not None:
+                data = self._message(full=reset)
+                last_data = last
+            elif last - last_data >= TICK_EVERY_S:
+                # Nothing new (the GCS plans once per period: at 1x, once a second), but
+                # the page hears at least every TICK_EVERY_S that the feed is alive.
+                f = self.model.frame
+                data = json.dumps({"type": "tick", "t": None if f is None else f.t_s})
+                last_data = last
+            else:
                 continue
-            data = self._message(full=reset)
             for ws in list(self._clients):
                 try:
                     await self._send(ws, data)

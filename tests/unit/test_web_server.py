@@ -169,3 +169,21 @@ async def test_malformed_frames_close_that_client_only() -> None:
                 msg = json.loads((await good.receive(timeout=5)).data)
                 t_before = t_before if t_before is not None else msg["state"]["t"]
             assert msg["type"] == "delta" and msg["state"]["t"] > t_before
+
+
+async def test_with_no_new_period_ticks_still_come_at_2_hz() -> None:
+    model = _model()
+    model.apply(_frame(7.0))
+    loop = asyncio.get_running_loop()
+    got = []
+    async with (
+        DashboardServer(model, port=0) as srv,
+        aiohttp.ClientSession() as s,
+        s.ws_connect(f"http://127.0.0.1:{srv.port}/ws") as ws,
+    ):
+        assert json.loads((await ws.receive(timeout=5)).data)["type"] == "full"
+        t0 = loop.time()
+        while loop.time() - t0 < 2.0:
+            got.append(json.loads((await ws.receive(timeout=5)).data))
+    assert len(got) >= 4
+    assert {m["type"] for m in got[1:]} == {"tick"} and got[-1]["t"] == 7.0

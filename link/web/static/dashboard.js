@@ -292,9 +292,19 @@
     }
     if (msg.replay) drawReplay(msg.replay);
     dash.frames += 1;
+    lastMsgAt = performance.now();
   }
 
   // ---- connection, with reconnects (the server sends the full state first) ----
+  let lastMsgAt = performance.now();
+  setInterval(() => { // the server pushes at least every 0.5 s: silence means a stalled feed
+    const conn = $("conn");
+    if (ws && ws.readyState === WebSocket.OPEN && performance.now() - lastMsgAt > 3000) {
+      conn.textContent = "no data"; conn.className = "badge conn-wait";
+    } else if (ws && ws.readyState === WebSocket.OPEN) {
+      conn.textContent = "connected"; conn.className = "badge conn-ok";
+    }
+  }, 1000);
   let backoff = 500;
   function connect() {
     const conn = $("conn");
