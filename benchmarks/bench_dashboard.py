@@ -226,6 +226,52 @@ class _Line:
         return self.x + arr, np.full_like(arr, self.y), np.zeros_like(arr)
 
 
+def live_feed_cost(periods: int) -> float:
+    """CPU of LiveFeed.period (the GCS's hook: view -> frame -> model), ms per period."""
+    from types import SimpleNamespace
+
+    from link.gcs_mission import VehicleSample
+    from link.missionlog import MissionLog
+    from link.observer import PeriodView
+    from link.web.live import LiveFeed
+    from link.web.model import DashboardModel, Layout, TargetSpec
+    from planner.world import Target
+
+    lay = Layout(
+        "load", (0.0, 0.0, 20000.0, 24000.0), (),
+        tuple(TargetSpec(i, 300.0, 1.0, 100.0, 0.0) for i in range(1, N_TARGET + 1)), 3600.0,
+    )  # fmt: skip
+    feed = LiveFeed(DashboardModel(lay))
+    state = SimpleNamespace(mode=15, alt_m=100.0)
+    vehicles = {
+        v: SimpleNamespace(state=state, add_listener=lambda *_a: None) for v in range(1, N_UAV + 1)
+    }
+    targets = [Target(i, 500.0 * i, 9000.0, 300.0) for i in range(1, N_TARGET + 1)]
+    with tempfile.TemporaryDirectory() as d:
+        rec = MissionLog.open(Path(d), name="load", scenario_path="s", fleet_path="f")
+        used = 0.0
+        for k in range(periods):
+            t = float(k)
+            samples = {
+                v: VehicleSample(v, 1000.0 + 25 * t, 2000.0 + 10 * v, 1.0, 25.0, t)
+                for v in range(1, N_UAV + 1)
+            }
+            dec = SimpleNamespace(target_id=1, mode="target", path=_Line(t, 0.0))
+            view = PeriodView(
+                t,
+                samples,
+                dict.fromkeys(samples, (dec, 10.0)),
+                vehicles,
+                targets,
+                rec,  # type: ignore[arg-type]
+            )
+            c0 = time.process_time()
+            feed.period(view)
+            used += time.process_time() - c0
+        rec.close()
+    return round(1000 * used / periods, 3)
+
+
 def model_cost(periods: int = 300) -> dict[str, Any]:
     """CPU of the dashboard's own work with 100 vehicles and 60 targets, no processes.
 
@@ -261,6 +307,7 @@ def model_cost(periods: int = 300) -> dict[str, Any]:
             push_s += time.process_time() - c0
     full = len(json.dumps(model.full(), separators=(",", ":")))
     return {
+        "live_feed_ms_per_period": live_feed_cost(periods),
         "apply_ms_per_period": round(1000 * apply_s / periods, 3),
         "delta_ms_per_push": round(1000 * push_s / len(sizes), 3),
         "delta_bytes_max": max(sizes),

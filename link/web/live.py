@@ -33,7 +33,6 @@ from link.web.model import (
 )
 from link.web.options import serving
 from planner.scenario import Scenario
-from planner.units import theta_to_compass_deg
 
 log = logging.getLogger(__name__)
 
@@ -104,7 +103,7 @@ class LiveFeed:
                     id=vid,
                     x_m=s.x_m,
                     y_m=s.y_m,
-                    heading_deg=float(theta_to_compass_deg(s.course_rad)),
+                    heading_deg=(90.0 - math.degrees(s.course_rad)) % 360.0,
                     speed_mps=s.speed_mps,
                     alt_m=st.alt_m if st is not None else math.nan,
                     mode=mode_name(st.mode) if st is not None and st.mode is not None else "",
