@@ -30,7 +30,8 @@ leaving cancels and awaits all of them and closes the files, in reverse order.
    (MAV_CMD_DO_REPOSITION), handed to the strategy without waiting (its steering
    task sends only the newest request);
 5. every planning period the record gets decisions, vehicle states, target
-   states and the elapsed time, and is committed (restart loses nothing);
+   states and the elapsed time, and is committed (restart loses nothing); an
+   optional observer (the web dashboard, `link.observer`) is handed a read-only view;
 6. at the end (duration reached, or `stop` set by SIGINT/SIGTERM) the vehicles are
    told LOITER or RTL as configured, the summary (DESIGN §5) is recomputed from
    the telemetry trace, written to the log directory with figures, and stored in
@@ -75,6 +76,7 @@ from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSam
 from link.geo import GeoFrame
 from link.hub import LinkHub
 from link.missionlog import MissionLog, TlogWriter
+from link.observer import MissionObserver, PeriodView
 from link.safety import SafetyPlan
 from link.sysid import autopilot_heartbeat, describe_mismatch
 from link.tasks import TaskScope
@@ -215,6 +217,7 @@ class GcsService:
         planner: PlannerLike | None = None,
         follower: tuple[Follower, LookAhead] | None = None,
         strategy_factory: StrategyFactory = make_strategy,
+        observer: MissionObserver | None = None,
     ) -> None:
         self.fleet = fleet
         self.scenario = scenario
@@ -258,6 +261,8 @@ class GcsService:
         self._restored = False
         self._flying = False
         """True once the mission loop runs (the quorum was reached)."""
+        self._observer = observer
+        """Handed a read-only PeriodView every planning period (the web dashboard)."""
 
     # ---- lifecycle -----------------------------------------------------------------
 
@@ -785,6 +790,10 @@ class GcsService:
         self._trace.flush()
         for tlog in self._tlogs.values():
             tlog.flush()
+        if self._observer is not None:
+            decisions = {vid: (f.decision, f.progress_m) for vid, f in self._follow.items()}
+            view = PeriodView(now, samples, decisions, self._vehicles, state.targets, record)
+            self._observer.period(view)
 
     def _guide(self, now: float, samples: dict[int, VehicleSample], guidance_dt: float) -> None:
         """Turn each decision into guidance for its vehicle (at most every guidance_dt)."""
