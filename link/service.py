@@ -848,14 +848,15 @@ class GcsService:
                 async with asyncio.timeout(self.options.exit_timeout_s):
                     await self._strategies[vid].shutdown(self._exit_circle(vid))
             except Exception as exc:  # every vehicle is tried, whatever one of them raises
+                why = str(exc) or type(exc).__name__
                 log.error(
                     "vehicle %d: NOT handed over: exit (%s) not confirmed: %s; it may still "
                     "be in GUIDED on its last course",
                     vid,
                     exit_mode,
-                    str(exc) or type(exc).__name__,
+                    why,
                 )
-                self._say(f"uavplan-gcs: vehicle {vid} NOT handed over ({exit_mode}): {exc}")
+                self._say(f"uavplan-gcs: vehicle {vid} NOT handed over ({exit_mode}): {why}")
             else:
                 self._handed_over[vid] = True
 

@@ -189,7 +189,10 @@ def fly(
         base = runner.mock(scenario_path, speedup, mock_args)
         scenario = load_scenario(scenario_path)
         fleet = write_fleet(tmp / "fleet.yaml", scenario_path, base, len(scenario.uavs))
-        gcs = runner.gcs(fleet, duration_s, tmp / "gcs")
+        # the whole fleet from the start (these missions check every vehicle from t = 0)
+        gcs = runner.gcs(
+            fleet, duration_s, tmp / "gcs", ["--min-vehicles", str(len(scenario.uavs))]
+        )
         out = runner.wait_gcs(gcs, timeout_s)
     finally:
         runner.close()
@@ -413,7 +416,7 @@ def mission_c(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, An
         base = runner.mock(sc_path, 30.0)
         # UAV 2 is steered by look-ahead points (MAV_CMD_DO_REPOSITION), UAV 1 by course
         fleet = write_fleet(tmp / "fleet.yaml", sc_path, base, 2, reposition=[2])
-        first = runner.gcs(fleet, 3000.0, log_dir)
+        first = runner.gcs(fleet, 3000.0, log_dir, ["--min-vehicles", "2"])
         deadline = time.monotonic() + 60.0
         while not _ready_to_kill(log_dir / DB_NAME):
             assert first.poll() is None, runner.wait_gcs(first, 5.0)
@@ -428,7 +431,7 @@ def mission_c(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, An
         }
         # the user may give the resumed mission a new end; here: a fixed time after the kill
         end_s = killed["mission"].elapsed_s + RUN_ON_AFTER_RESTART_S
-        second = runner.gcs(fleet, end_s, log_dir)
+        second = runner.gcs(fleet, end_s, log_dir, ["--min-vehicles", "2"])
         out = runner.wait_gcs(second, 90.0)
     finally:
         runner.close()
