@@ -248,11 +248,11 @@ class TruthRecorder:
             sock.settimeout(0.2)
             next_request = 0.0
             while not self._stop.is_set():
-                # Ask again every 2 host-s until positions come at the rate asked for: a
+                # Ask again every 0.5 host-s until positions come at the rate asked for: a
                 # booting autopilot drops early requests.
                 if self._at_rate < 3 and time.monotonic() >= next_request:
                     self._request(sock, codec)
-                    next_request = time.monotonic() + 2.0
+                    next_request = time.monotonic() + 0.5
                 try:
                     data = sock.recv(65536)
                 except TimeoutError:
@@ -276,6 +276,8 @@ class TruthRecorder:
             t = msg.time_boot_ms / 1000.0
             if self._last_t is not None and 0.0 < t - self._last_t <= 1.5 / self.rate_hz:
                 self._at_rate += 1
+            else:
+                self._at_rate = 0
             self._last_t = t
             if not self._has_home:
                 return

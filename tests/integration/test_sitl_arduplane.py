@@ -76,7 +76,8 @@ class SitlMission:
     raw: dict[int, list[dict[str, Any]]] = field(default_factory=dict)
     """Vehicle id -> truth rows on the instance's own clock, copied at the end."""
     killed_at_s: float | None = None
-    """Mission time (the GCS's record) when vehicle 2's instance was killed."""
+    """Mission time (the GCS's record) when the instance was killed (B)."""
+    _offsets: dict[int, float] | None = None
 
     @property
     def db(self) -> Path:
@@ -104,7 +105,10 @@ class SitlMission:
         return judge(self.scenario, merge_truth(self.raw, clock_offsets(self.db), t_to_s=end))
 
     def mission_time(self, vid: int, boot_s: float) -> float:
-        return boot_s - clock_offsets(self.db)[vid]
+        """A vehicle's clock reading on the mission clock (offsets read once, at the end)."""
+        if self._offsets is None:
+            self._offsets = clock_offsets(self.db)
+        return boot_s - self._offsets[vid]
 
 
 def _frame(sc: Scenario) -> GeoFrame:

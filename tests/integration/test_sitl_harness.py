@@ -69,8 +69,11 @@ def test_sitl_instances_boot_at_their_homes_with_their_system_ids(
     assert a.truth.target_system == 1 and b.truth.target_system == 2
     assert a.instance != b.instance and len({a.port, a.truth_port, b.port, b.truth_port}) == 4
     for inst, (x, y) in ((a, (1000.0, 2000.0)), (b, (-500.0, 300.0))):
-        # 10 vehicle-s of truth at the rate asked for, on the ground at home, disarmed
-        rows = inst.truth.wait_for(lambda r: len(r) > 1 and r[-1]["t"] - r[0]["t"] > 10.0, 60.0)
+        # truth at the rate asked for (a booting autopilot drops the first requests), on the
+        # ground at home, disarmed
+        rows = inst.truth.wait_for(
+            lambda r: len(r) > 9 and r[-1]["t"] - r[-9]["t"] <= 2.4, 60.0, "at 4 Hz"
+        )
         u = rows[-1]["uavs"][0]
         assert math.hypot(u["x"] - x, u["y"] - y) < 3.0, u
         assert abs(u["alt_m"]) < 3.0 and u["mode"] == "MANUAL"
