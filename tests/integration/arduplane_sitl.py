@@ -4,8 +4,9 @@ The binary's path comes from the environment variable ARDUPLANE_SITL (`.ci/run`
 sets it to ../shared/sitl/arduplane where that file exists); without it the
 fixtures in conftest.py skip, saying so. The API, all of it:
 
-    with SitlFleet(binary, tmp_path, speedup=10) as fleet:
-        a, b = fleet.start([Home(-35.36, 149.16, 584), Home(-35.37, 149.16, 584)])
+    frame = GeoFrame(scenario.origin)      # the mission's local frame
+    with SitlFleet(binary, tmp_path, frame, speedup=10) as fleet:
+        a, b = fleet.start([Home.local(frame, 4000, 300), Home.local(frame, 6000, 300)])
         a.connection            # "tcp:127.0.0.1:P" (SERIAL0), for a fleet file
         fleet_entry(a, altitude_m=150)   # its fleet.yaml `vehicles` entry
         a.sysid                 # MAVLink system id (MAV_SYSID), 1-based order of start
@@ -30,6 +31,11 @@ fixtures in conftest.py skip, saying so. The API, all of it:
 - `merge_truth` puts several instances' traces on the GCS's mission clock (the
   offsets in its mission record, `clock_offsets`), so `planner.metrics` can judge
   the fleet as one trace (see `ground_truth.py`).
+- `Lockstep` (on by default, `lockstep_s=1.0`) keeps a fleet's instance clocks
+  within a vehicle-second of each other by pausing the one ahead: free-running
+  instances on a loaded host drift apart without bound, and the GCS then takes
+  the laggards for lost. A killed instance drops out of it.
+- Each instance's SERIAL2 (`spare_port`) is free for a test's own MAVLink client.
 
 Written by hand: nothing in pymavlink or ArduPilot's autotest starts SITL instances
 from Python without MAVProxy and the source tree; the MAVLink codec is pymavlink's.
