@@ -29,6 +29,18 @@ Objectives
   a rate does not.
 - ``greedy`` (baseline, not an assignment): `greedy_scores`, gain per second
   of ETA, each vehicle on its own.
+- ``fresh`` (the default; not in the paper): ``rate``, plus a staleness
+  (age-of-information) bonus added to a target's whole column after eq 14
+  (`staleness_bonus`). It is 0 while a target's idle time at the earliest
+  arrival, (t - t_last_j) + min_i ETA_ij, is under `after_tau` tau_j, and
+  grows linearly and without bound beyond (`weight` per tau_j). A column
+  constant changes *which targets* the assignment serves, never *which
+  vehicle* serves them (that is still the rate's and the switch penalty's
+  choice); once the bonus exceeds the span of a row (2 + the switch
+  penalty) the target is certain to be assigned, so every target is served
+  within a bounded idle time whatever the geometry. A never-visited target
+  is overdue from its appearance (threshold 0, idle from `appears_s`, no
+  lead): coverage first.
 
 Both assignment objectives share alpha = I_j / ETA_max with ETA_max = the time
 to fly from one corner of the region to the opposite one along its boundary,
@@ -65,8 +77,10 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 B = NDArray[np.bool_]
 
-Objective = Literal["paper", "gain", "rate", "greedy"]
-OBJECTIVES: tuple[str, ...] = ("paper", "gain", "rate", "greedy")
+Objective = Literal["paper", "gain", "rate", "greedy", "fresh"]
+OBJECTIVES: tuple[str, ...] = ("paper", "gain", "rate", "greedy", "fresh")
+ASSIGNED_OBJECTIVES: tuple[str, ...] = ("paper", "gain", "rate", "fresh")
+"""The objectives with a reward matrix (all but the uncoordinated `greedy`)."""
 
 NEVER = float("-inf")
 """Reward of an infeasible pair: the assignment must never choose it."""
@@ -178,6 +192,30 @@ def rate_ri(
     return np.asarray(np.where(finite, ri, NEVER), dtype=np.float64)
 
 
+def staleness_bonus(
+    idle_s: F64 | float, tau_s: F64 | float, after_tau: F64 | float, weight: float
+) -> F64:
+    """``fresh``'s column bonus, eq-14 units: weight * max(idle / tau - after_tau, 0).
+
+    `idle_s` is the target's idle time at the earliest arrival (see the module
+    doc). Unbounded in `idle_s`, so no target can be left out for ever.
+    """
+    over = np.asarray(idle_s, dtype=np.float64) / np.asarray(tau_s, dtype=np.float64) - after_tau
+    return np.asarray(weight * np.maximum(over, 0.0), dtype=np.float64)
+
+
+def arrival_idle_s(t_s: float, t_last_s: F64, appears_s: F64, lead_s: F64) -> F64:
+    """(K,) idle time a target will have when the earliest vehicle reaches it, seconds.
+
+    t - t_last + lead for a visited target (`lead_s` = its smallest finite ETA);
+    t - appears_s for a never-visited one (NaN t_last), which counts as overdue
+    at once. Negative when t_last lies ahead (a backup round's re-priced cover).
+    """
+    never = np.isnan(t_last_s)
+    since = np.where(never, t_s - appears_s, t_s - np.where(never, 0.0, t_last_s) + lead_s)
+    return np.asarray(since, dtype=np.float64)
+
+
 def normalize(ri: F64) -> F64:
     """Eq 14: 2 (RI - min) / (max - min) - 1 over the feasible entries; NEVER stays NEVER.
 
@@ -217,6 +255,9 @@ class RewardModel:
     as the functions above, in place where it can. Arguments are those of
     `reward_matrix`; `recent` may be None when `revisit` is False; `penalty`
     may pass `switch_penalty(prev_col, K, switch_weight)` computed beforehand.
+    ``fresh`` takes `stale_after_tau` and `stale_weight` (`staleness_bonus`)
+    and `lead_s` (K,), each target's earliest arrival (default: the column
+    minimum of the finite ETAs, 0 where none).
     """
 
     def __init__(
@@ -234,10 +275,14 @@ class RewardModel:
         revisit: bool = True,
         eta_floor_s: float = 1.0,
         penalty: F64 | None = None,
+        stale_after_tau: float = 1.5,
+        stale_weight: float = 2.0,
+        lead_s: F64 | None = None,
     ) -> None:
-        if objective not in ("paper", "gain", "rate"):
+        if objective not in ASSIGNED_OBJECTIVES:
             raise MatrixError(
-                f"objective {objective!r} has no reward matrix (use paper, gain or rate)"
+                f"objective {objective!r} has no reward matrix "
+                f"(use {', '.join(ASSIGNED_OBJECTIVES)})"
             )
         e = validate_eta(eta)
         n, k = e.shape
@@ -256,6 +301,7 @@ class RewardModel:
         self._args: dict[str, Any] = {
             "eta": e, "eta_max": emax, "prev_col": np.asarray(prev_col), "recent": recent,
             "switch_weight": switch_weight, "revisit": revisit, "eta_floor_s": eta_floor_s,
+            "stale_after_tau": stale_after_tau, "stale_weight": stale_weight,
         }  # fmt: skip
         e_rev = revisit_eta(e, rec) if rec is not None and revisit else e
         # ETAs are >= 0 (validated), so they are all finite iff the largest is.
@@ -277,6 +323,13 @@ class RewardModel:
             self._cost = alpha(self.info, emax) * zeroed(e_rev)
         else:
             self._cost = np.maximum(zeroed(e_rev), eta_floor_s)
+        self.lead_s: F64 | None = None
+        """``fresh``: (K,) each target's earliest arrival, seconds."""
+        if objective == "fresh":
+            if lead_s is None:
+                lead = np.where(np.isfinite(e), e, np.inf).min(axis=0) if n else np.zeros(k)
+                lead_s = np.where(np.isfinite(lead), lead, 0.0)
+            self.lead_s = _vector("lead_s", lead_s, k)
         if penalty is None:
             penalty = switch_penalty(prev_col, k, switch_weight)
         elif penalty.shape != (n, k):
@@ -294,7 +347,7 @@ class RewardModel:
             ri = np.maximum(self.info[None, :] * np.exp(expo) - self._cost, 0.0)
         else:
             ri = self._gain(t_last, t_s)
-            if self.objective == "rate":
+            if self.objective in ("rate", "fresh"):
                 np.divide(ri, self._cost, out=ri)
             else:
                 np.subtract(ri, self._cost, out=ri)
@@ -302,8 +355,17 @@ class RewardModel:
         if self.all_finite:
             lo, hi = float(ri.min()), float(ri.max())
             if math.isfinite(lo) and math.isfinite(hi):  # then every entry is finite
-                return _rescale_minus(ri, lo, hi, self.penalty)
-        return _normalized_minus(ri, self.finite, self.penalty)
+                return self._plus_bonus(_rescale_minus(ri, lo, hi, self.penalty), t_s, t_last)
+        return self._plus_bonus(_normalized_minus(ri, self.finite, self.penalty), t_s, t_last)
+
+    def _plus_bonus(self, r: F64, t_s: float, t_last: F64) -> F64:
+        """``fresh``: the staleness bonus added to each column, in place (NEVER stays)."""
+        if self.lead_s is None:
+            return r
+        idle = arrival_idle_s(t_s, t_last, self.appears, self.lead_s)
+        after = np.where(np.isnan(t_last), 0.0, self._args["stale_after_tau"])
+        r += staleness_bonus(idle, self.tau, after, self._args["stale_weight"])[None, :]
+        return r
 
     @property
     def finite(self) -> B:
@@ -325,6 +387,9 @@ class RewardModel:
             revisit=self._args["revisit"],
             eta_floor_s=self._args["eta_floor_s"],
             penalty=self.penalty[rows],
+            stale_after_tau=self._args["stale_after_tau"],
+            stale_weight=self._args["stale_weight"],
+            lead_s=self.lead_s,
         )
 
     def _gain(self, t_last: F64, t_s: float) -> F64:
