@@ -1,6 +1,6 @@
 """`uavplan-sim`: run a scenario offline in closed loop (DESIGN §5).
 
-    uavplan-sim SCENARIO.yaml [--duration S] [--objective paper|gain|rate|greedy]
+    uavplan-sim SCENARIO.yaml [--duration S] [--objective fresh|paper|gain|rate|greedy]
                 [--json PATH|-] [--trace PATH] [--plot DIR] [--seed N]
                 [--vehicle-model ideal|arduplane] [--physics-dt S]
 
@@ -56,7 +56,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--objective",
         choices=OBJECTIVES,
-        help="reward objective (default: the file's planner.objective, else the planner's)",
+        help=(
+            "reward objective (default: the file's planner.objective, else 'fresh': information"
+            " per second of flight, and no target left unvisited; 'rate' is the same without"
+            " the staleness term, 'gain' and 'paper' the paper's eq 8 readings, 'greedy'"
+            " uncoordinated)"
+        ),
     )
     p.add_argument("--json", metavar="PATH|-", help="write the summary JSON here ('-' = stdout)")
     p.add_argument("--trace", metavar="PATH", help="write the JSON Lines trace here")

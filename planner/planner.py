@@ -22,20 +22,17 @@ emitted.
 The planner is stateful across calls (assignments, visits, rule memory) but
 deterministic; timings use the injected clock (STYLE 5).
 
-Defaults, measured (benchmarks/results_table.py, ideal vehicle, full scenario
-durations, mean_information): objective 'rate' 1.688 / 2.512 / 3.833 / 4.204
-/ 3.931 on scenarios 1 / 2 / 3 / 4 / 5-tau100, against 'greedy' 1.688 / 1.804
-/ 3.833 / 4.280 / 4.102, 'gain' 1.399 / 1.599 / 2.270 / 3.843 / 3.261 and
-'paper' (eq 8 as printed) 1.487 / 2.158 / 0.585 / 3.702 / 2.729; over all 11
-scenario files 'rate' averages 3.280. 'gain' is the one that reproduces the
-paper's rotations (scenario 1: one UAV serves {1, 2}, the other {3, 4}).
-With 'rate' and the revisit penalty off, rules 1 and 4 cost information in
-closed loop (scenario 3, 1500 s: 4.10 without holds, 3.79 with; ArduPlane-like
-model 4.31 vs 3.77): a 300 m target is wider than two R_min, so a vehicle can
-circle through it without help, and a held straight run-out only lengthens the
-loop. They stay on by default because they are the paper's (and keep
-vehicles leaving and re-entering targets); switch them off per scenario with
-`planner: {rule1: false, rule4: false}`.
+The default objective is 'fresh' (planner.reward): 'rate''s information per
+second of flight plus a staleness bonus that grows without bound with a
+target's idle time, so no target is left behind. 'rate' alone scores the most
+information on the paper's scenarios by camping UAVs on the nearest targets
+and never visiting others; 'gain' is the one that reproduces the paper's
+rotations (scenario 1: one UAV serves {1, 2}, the other {3, 4}). The measured
+comparison of every objective (information, coverage, worst idle, Jain, plan
+times) is docs/results.md, with the command that produces it. Rules 1 and 4
+stay on by default because they are the paper's; switch them off per scenario
+with `planner: {rule1: false, rule4: false}` (docs/results.md has what they
+cost in closed loop).
 """
 
 from __future__ import annotations
@@ -82,10 +79,11 @@ REVISIT_MODES = ("auto", "always", "off")
 class PlannerConfig:
     """Planner settings; scenario files override them with `planner:` (from_overrides)."""
 
-    objective: str = "rate"
+    objective: str = "fresh"
     """Reward: 'paper' (eq 8 as printed), 'gain' (information added on arrival), 'rate'
-    (information added per second of flight) or 'greedy' (uncoordinated baseline).
-    Default 'rate': the highest mean information over the paper's scenarios (module doc)."""
+    (information added per second of flight), 'fresh' ('rate' plus a staleness bonus that
+    leaves no target behind, planner.reward) or 'greedy' (uncoordinated baseline).
+    Default 'fresh': every target visited, close to 'rate''s information (docs/results.md)."""
     switch_penalty: float = 0.1
     """Eq 15 penalty for changing a vehicle's assignment, eq-14 units (range 2)."""
     revisit_penalty: str = "auto"
@@ -104,6 +102,12 @@ class PlannerConfig:
     current position."""
     margin_m: float | None = None
     """Extra clearance passed to planner.avoid (None = its default, the R_min inflation)."""
+    stale_after_tau: float = 1.5
+    """'fresh': a visited target earns its staleness bonus once its idle time at the earliest
+    arrival exceeds this many of its tau (planner.reward.staleness_bonus)."""
+    stale_weight: float = 2.0
+    """'fresh': the staleness bonus per tau of idle time beyond stale_after_tau, eq-14 units
+    (a row spans 2 + switch_penalty, so weight w forces a target within (2.1 / w) tau)."""
     rules: R.RuleSet = field(default_factory=R.RuleSet)
     """Rules 1-4 switches and parameters."""
 
@@ -112,7 +116,7 @@ class PlannerConfig:
             raise PlannerError(
                 f"planner objective {self.objective!r}: use one of {', '.join(OBJECTIVES)}"
             )
-        for name in ("switch_penalty", "eta_floor_s"):
+        for name in ("switch_penalty", "eta_floor_s", "stale_after_tau", "stale_weight"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise PlannerError(f"planner {name}: must be a number")
@@ -333,6 +337,8 @@ class Planner:
                 revisit=revisit,
                 eta_floor_s=cfg.eta_floor_s,
                 penalty=self._switch_penalty(prev_col, k),
+                stale_after_tau=cfg.stale_after_tau,
+                stale_weight=cfg.stale_weight,
             )
             rew = self._locked(model.matrix(t, snap.t_last), snap)
         marks.append(clock())

@@ -121,7 +121,7 @@ def test_config_from_overrides_accepts_flat_and_nested_rule_keys() -> None:
     assert cfg.switch_penalty == 0.2
     assert cfg.rules == RuleSet(rule3=False, horizon_s=60)
     assert PlannerConfig.from_overrides({}) == PlannerConfig()
-    assert PlannerConfig().objective == "rate"
+    assert PlannerConfig().objective == "fresh"
 
 
 @pytest.mark.parametrize(
@@ -376,7 +376,7 @@ def test_intercept_aims_at_where_the_moving_target_will_be() -> None:
 def test_timings_come_from_the_injected_clock_for_every_stage() -> None:
     ticks = iter(np.arange(0.0, 1.0, 0.001))
     p = Planner(PlannerConfig(), oracle=DubinsOracle(), clock=lambda: float(next(ticks)))
-    assert p.config.objective == "rate"
+    assert p.config.objective == "fresh"
     res = p.step(world([uav(1, 1000, 1000)], [tgt(1, 3000, 3000)]))
     assert set(res.timings_ms) == set(STAGES)
     for stage in STAGES[:-1]:
