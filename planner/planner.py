@@ -103,8 +103,8 @@ class PlannerConfig:
     margin_m: float | None = None
     """Extra clearance passed to planner.avoid (None = its default, the R_min inflation)."""
     stale_after_tau: float = 1.5
-    """'fresh': a visited target earns its staleness bonus once its idle time at the earliest
-    arrival exceeds this many of its tau (planner.reward.staleness_bonus)."""
+    """'fresh': a visited target earns its staleness bonus once its idle time exceeds this
+    many of its tau (planner.reward.staleness_bonus)."""
     stale_weight: float = 2.0
     """'fresh': the staleness bonus per tau of idle time beyond stale_after_tau, eq-14 units
     (a row spans 2 + switch_penalty, so weight w forces a target within (2.1 / w) tau)."""

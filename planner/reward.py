@@ -31,16 +31,20 @@ Objectives
   of ETA, each vehicle on its own.
 - ``fresh`` (the default; not in the paper): ``rate``, plus a staleness
   (age-of-information) bonus added to a target's whole column after eq 14
-  (`staleness_bonus`). It is 0 while a target's idle time at the earliest
-  arrival, (t - t_last_j) + min_i ETA_ij, is under `after_tau` tau_j, and
-  grows linearly and without bound beyond (`weight` per tau_j). A column
+  (`staleness_bonus`). It is 0 while a target's idle time t - t_last_j is
+  under `after_tau` tau_j, and grows linearly and without bound beyond
+  (`weight` per tau_j). Idle time *now*, not at arrival: every overdue
+  target's bonus then grows at the same rate, so the order among them holds
+  while a vehicle flies to one (with the arrival time added, the target being
+  approached stops ageing and the others overtake it: vehicles turned away
+  mid-flight). A column
   constant changes *which targets* the assignment serves, never *which
   vehicle* serves them (that is still the rate's and the switch penalty's
   choice); once the bonus exceeds the span of a row (2 + the switch
   penalty) the target is certain to be assigned, so every target is served
   within a bounded idle time whatever the geometry. A never-visited target
-  is overdue from its appearance (threshold 0, idle from `appears_s`, no
-  lead): coverage first.
+  is overdue from its appearance (threshold 0, idle from `appears_s`):
+  coverage first.
 
 Both assignment objectives share alpha = I_j / ETA_max with ETA_max = the time
 to fly from one corner of the region to the opposite one along its boundary,
@@ -197,22 +201,20 @@ def staleness_bonus(
 ) -> F64:
     """``fresh``'s column bonus, eq-14 units: weight * max(idle / tau - after_tau, 0).
 
-    `idle_s` is the target's idle time at the earliest arrival (see the module
-    doc). Unbounded in `idle_s`, so no target can be left out for ever.
+    `idle_s` is the target's idle time now (`idle_s`). Unbounded in it, so no
+    target can be left out for ever.
     """
     over = np.asarray(idle_s, dtype=np.float64) / np.asarray(tau_s, dtype=np.float64) - after_tau
     return np.asarray(weight * np.maximum(over, 0.0), dtype=np.float64)
 
 
-def arrival_idle_s(t_s: float, t_last_s: F64, appears_s: F64, lead_s: F64) -> F64:
-    """(K,) idle time a target will have when the earliest vehicle reaches it, seconds.
+def idle_s(t_s: float, t_last_s: F64, appears_s: F64) -> F64:
+    """(K,) each target's idle time now, seconds: t - t_last, or t - appears_s if never visited.
 
-    t - t_last + lead for a visited target (`lead_s` = its smallest finite ETA);
-    t - appears_s for a never-visited one (NaN t_last), which counts as overdue
-    at once. Negative when t_last lies ahead (a backup round's re-priced cover).
+    Negative when t_last lies ahead (a backup round's re-priced cover): no bonus then.
     """
     never = np.isnan(t_last_s)
-    since = np.where(never, t_s - appears_s, t_s - np.where(never, 0.0, t_last_s) + lead_s)
+    since = t_s - np.where(never, appears_s, t_last_s)
     return np.asarray(since, dtype=np.float64)
 
 
@@ -255,9 +257,7 @@ class RewardModel:
     as the functions above, in place where it can. Arguments are those of
     `reward_matrix`; `recent` may be None when `revisit` is False; `penalty`
     may pass `switch_penalty(prev_col, K, switch_weight)` computed beforehand.
-    ``fresh`` takes `stale_after_tau` and `stale_weight` (`staleness_bonus`)
-    and `lead_s` (K,), each target's earliest arrival (default: the column
-    minimum of the finite ETAs, 0 where none).
+    ``fresh`` takes `stale_after_tau` and `stale_weight` (`staleness_bonus`).
     """
 
     def __init__(
@@ -277,7 +277,6 @@ class RewardModel:
         penalty: F64 | None = None,
         stale_after_tau: float = 1.5,
         stale_weight: float = 2.0,
-        lead_s: F64 | None = None,
     ) -> None:
         if objective not in ASSIGNED_OBJECTIVES:
             raise MatrixError(
@@ -323,13 +322,6 @@ class RewardModel:
             self._cost = alpha(self.info, emax) * zeroed(e_rev)
         else:
             self._cost = np.maximum(zeroed(e_rev), eta_floor_s)
-        self.lead_s: F64 | None = None
-        """``fresh``: (K,) each target's earliest arrival, seconds."""
-        if objective == "fresh":
-            if lead_s is None:
-                lead = np.where(np.isfinite(e), e, np.inf).min(axis=0) if n else np.zeros(k)
-                lead_s = np.where(np.isfinite(lead), lead, 0.0)
-            self.lead_s = _vector("lead_s", lead_s, k)
         if penalty is None:
             penalty = switch_penalty(prev_col, k, switch_weight)
         elif penalty.shape != (n, k):
@@ -360,10 +352,10 @@ class RewardModel:
 
     def _plus_bonus(self, r: F64, t_s: float, t_last: F64) -> F64:
         """``fresh``: the staleness bonus added to each column, in place (NEVER stays)."""
-        if self.lead_s is None:
+        if self.objective != "fresh":
             return r
-        idle = arrival_idle_s(t_s, t_last, self.appears, self.lead_s)
         after = np.where(np.isnan(t_last), 0.0, self._args["stale_after_tau"])
+        idle = idle_s(t_s, t_last, self.appears)
         r += staleness_bonus(idle, self.tau, after, self._args["stale_weight"])[None, :]
         return r
 
@@ -389,7 +381,6 @@ class RewardModel:
             penalty=self.penalty[rows],
             stale_after_tau=self._args["stale_after_tau"],
             stale_weight=self._args["stale_weight"],
-            lead_s=self.lead_s,
         )
 
     def _gain(self, t_last: F64, t_s: float) -> F64:

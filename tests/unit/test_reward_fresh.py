@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from planner.assign import assign
-from planner.reward import NEVER, RewardModel, arrival_idle_s, staleness_bonus
+from planner.reward import NEVER, RewardModel, idle_s, staleness_bonus
 
 
 def a1(*v: float) -> np.ndarray:
@@ -29,12 +29,11 @@ def test_staleness_bonus_counts_idle_time_in_each_targets_own_tau() -> None:
     assert b.tolist() == pytest.approx([2.5, 0.5])
 
 
-def test_arrival_idle_adds_the_earliest_eta_and_counts_never_visited_from_appearance() -> None:
-    # t = 300: target 0 last visited at 100 and 40 s from its nearest vehicle -> 240 s;
-    # target 1 never visited, appeared at 250 -> 50 s (no lead: overdue from the start);
-    # target 2's t_last lies ahead (a backup round's re-priced cover) -> negative.
-    idle = arrival_idle_s(300.0, a1(100.0, np.nan, 350.0), a1(0.0, 250.0, 0.0), a1(40.0, 9.0, 5.0))
-    assert idle.tolist() == pytest.approx([240.0, 50.0, -45.0])
+def test_idle_counts_from_the_last_visit_or_from_appearance() -> None:
+    # t = 300: target 0 last visited at 100 -> 200 s; target 1 never visited, appeared at
+    # 250 -> 50 s; target 2's t_last lies ahead (a backup round's re-priced cover) -> -50 s.
+    idle = idle_s(300.0, a1(100.0, np.nan, 350.0), a1(0.0, 250.0, 0.0))
+    assert idle.tolist() == pytest.approx([200.0, 50.0, -50.0])
     assert staleness_bonus(idle[2], 100.0, 0.0, 2.0) == 0.0
 
 
@@ -63,26 +62,26 @@ def test_fresh_is_rate_plus_a_column_bonus_after_eq14() -> None:
     # rate: gain / ETA, gain = 1 - exp(-age/100), age = t + ETA - t_last.
     ri = (1.0 - np.exp(-(1000.0 + eta - t_last[None, :]) / 100.0)) / eta
     norm = 2 * (ri - ri.min()) / (ri.max() - ri.min()) - 1
-    # Target 1: idle at the earliest arrival 300 + 200 s = 5 tau -> 2 * (5 - 1.5) = 7.
-    assert r == pytest.approx(norm + np.array([[0.0, 7.0]]))
+    # Target 1: idle 300 s = 3 tau -> 2 * (3 - 1.5) = 3 on its whole column.
+    assert r == pytest.approx(norm + np.array([[0.0, 3.0]]))
     # Without the bonus both vehicles' best is target 0; with it target 1 is certain to be
     # served, by the vehicle that loses least by taking it.
     assert int(np.argmax(norm[1])) == 0
     assert sorted(assign(r).tolist()) == [0, 1]
 
 
-def test_fresh_keeps_infeasible_pairs_never_and_a_stale_column_only_where_reachable() -> None:
+def test_fresh_keeps_infeasible_pairs_never_and_the_bonus_where_reachable() -> None:
     eta = np.array([[10.0, np.inf], [30.0, 400.0]])
     r = _fresh(eta, 2000.0, a1(1990.0, 0.0))
     assert r[0, 1] == NEVER
-    # Target 1's bonus uses the finite ETA 400 s: idle 2000 + 400 = 24 tau.
-    assert math.isfinite(r[1, 1]) and r[1, 1] > 40.0
+    # Target 1: idle 2000 s = 20 tau -> 2 * 18.5 = 37.
+    assert math.isfinite(r[1, 1]) and r[1, 1] > 35.0
     assert assign(r).tolist() == [0, 1]
 
 
 def test_fresh_weight_and_threshold_are_the_models_parameters() -> None:
     eta = np.array([[10.0, 20.0]])
-    t_last = a1(995.0, 800.0)  # target 1: idle 200 + 20 = 2.2 tau at arrival
+    t_last = a1(995.0, 780.0)  # target 1: idle 220 s = 2.2 tau
     base = _fresh(eta, 1000.0, t_last, stale_after_tau=3.0)
     steep = _fresh(eta, 1000.0, t_last, stale_after_tau=2.0, stale_weight=5.0)
     assert steep[0, 1] - base[0, 1] == pytest.approx(5.0 * 0.2)
