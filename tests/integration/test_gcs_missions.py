@@ -482,3 +482,37 @@ def test_restart_loses_no_visit(mission_c: dict[str, Any]) -> None:
 def test_reposition_guided_vehicle_visits_targets(mission_c: dict[str, Any]) -> None:
     truth = ground_truth(mission_c["mission"])
     assert len({v.target_id for v in truth.visits if v.uav_id == 2}) >= 2
+
+
+# ---- mission D: the default objective, two clusters, one vehicle killed ----------------
+
+KILL_D_S = 350.0
+"""Late enough for both vehicles to be in GUIDED on a loaded machine (the take-off climb
+and start-up took up to 300 mission-s at 20x with the machine's other jobs running)."""
+END_D_S = 1500.0
+"""GCS mission seconds: after the kill, one vehicle alone has two clusters' four targets
+to tour (each leg 3.6-6 km with the zones' detours)."""
+
+
+@pytest.fixture(scope="module")
+def mission_d(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Mission]:
+    # Scenario 1 is two clusters (targets 1, 2 west of x = 5 km, 3, 4 east), one UAV each;
+    # no planner override: the planner's default objective.
+    tmp = tmp_path_factory.mktemp("gcs_d")
+    sc = derived_scenario(SCENARIOS / "scenario-1.yaml", tmp / "scenario-1.yaml")
+    yield fly(tmp, sc, END_D_S, 20.0, ["--kill", f"2@{KILL_D_S}"], timeout_s=240.0)
+
+
+def test_default_objective_survivor_serves_both_clusters(mission_d: Mission) -> None:
+    assert mission_d.gcs_rc == 0, mission_d.gcs_out
+    sc = mission_d.scenario
+    truth = ground_truth(mission_d)
+    assert truth.summary["fr_violation_s"] == 0.0
+    west = {t.id for t in sc.targets if t.x_m < 5000.0}
+    east = {t.id for t in sc.targets if t.x_m > 5000.0}
+    assert west and east
+    lost = [t for kind, vid, t in lost_events(mission_d) if kind == "lost" and vid == 2]
+    assert lost, lost_events(mission_d)
+    after = [v for v in truth.visits if v.t_s > lost[0] and v.uav_id == 1]
+    # The survivor (UAV 1) alone visits every target of both clusters after the loss.
+    assert {v.target_id for v in after} == west | east, after
