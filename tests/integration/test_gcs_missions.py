@@ -18,6 +18,7 @@ one target when that pays more, and these checks need UAVs that cycle through ta
 from __future__ import annotations
 
 import json
+import re
 import signal
 import socket
 import sqlite3
@@ -33,7 +34,14 @@ import pytest
 import yaml
 
 from link.missionlog import DB_NAME, read_events, read_missions, read_targets, read_visits
-from planner.metrics import MissionMetrics, TargetSample, UavSample, Visit, read_trace
+from planner.metrics import (
+    MissionMetrics,
+    TargetSample,
+    UavSample,
+    Visit,
+    read_trace,
+    summary_from_trace,
+)
 from planner.motion import advance_targets
 from planner.scenario import Scenario, load_scenario
 from sitl_mock.ports import free_base_port
@@ -50,7 +58,7 @@ CYCLE = {"objective": "gain"}
 SUMMARY_KEYS = {
     "scenario", "duration_s", "objective", "mean_information", "final_information",
     "fr_violation_s", "min_fr_clearance_m", "visits", "visit_sequence", "plan_time_ms",
-    "replans",
+    "replans", "coverage", "worst_idle_s", "worst_idle_tau", "jain", "min_share", "per_target",
 }  # fmt: skip
 
 
@@ -275,6 +283,13 @@ def test_gcs_exits_zero_and_writes_the_summary_and_record(mission_a: Mission) ->
     assert summary["replans"] >= 0.7 * (END_A_S - t_start)
     assert (mission_a.log_dir / "paths.png").stat().st_size > 10_000
     assert "alive 3/3" in mission_a.gcs_out  # progress lines
+    assert re.search(r"coverage [0-4]/4  worst idle \d+ s \(target [1-4]\)", mission_a.gcs_out)
+    # the summary's fairness keys are the GCS trace's, recomputed independently
+    again = summary_from_trace(mission_a.log_dir / "trace.jsonl", mission_a.scenario, "gain")
+    fairness = ("coverage", "worst_idle_s", "worst_idle_tau", "jain", "min_share", "per_target")
+    assert {k: summary[k] for k in fairness} == {k: again[k] for k in fairness}
+    assert set(summary["per_target"]) == {str(t.id) for t in mission_a.scenario.targets}
+    assert summary["coverage"] == len(summary["visits"]) / 4 and 0.0 < summary["jain"] <= 1.0
 
 
 def test_three_vehicles_fly_600_s_without_entering_a_zone(mission_a: Mission) -> None:
@@ -378,8 +393,10 @@ def test_vehicle_rejoins_the_plan_after_a_link_outage(mission_b: Mission) -> Non
 
 # ---- mission C: SIGKILL and restart ----------------------------------------------------
 
-RUN_ON_AFTER_RESTART_S = 250.0
-"""Mission-s the restarted GCS flies (its --duration is set from where the first stopped)."""
+RUN_ON_AFTER_RESTART_S = 400.0
+"""Mission-s after the kill at which the restarted GCS ends (its --duration). The restart
+itself costs mission time, the new GCS's start-up at 30x (up to 290 s seen at load average
+20; with 250 the resumed run once began after its own end), so this leaves it time to fly."""
 
 
 def _ready_to_kill(db: Path) -> bool:
@@ -406,7 +423,9 @@ def mission_c(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, An
         # UAV 2 is steered by look-ahead points (MAV_CMD_DO_REPOSITION), UAV 1 by course
         fleet = write_fleet(tmp / "fleet.yaml", sc_path, base, 2, reposition=[2])
         first = runner.gcs(fleet, 3000.0, log_dir)
-        deadline = time.monotonic() + 60.0
+        # Guards against a hang only: under load (average 25 on 2 cores) the first planning
+        # cycle, which loads the compiled kernels, alone took over 40 s of wall time.
+        deadline = time.monotonic() + 240.0
         while not _ready_to_kill(log_dir / DB_NAME):
             assert first.poll() is None, runner.wait_gcs(first, 5.0)
             assert time.monotonic() < deadline, "first GCS did not reach t=200 s and a visit"
@@ -421,11 +440,12 @@ def mission_c(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, An
         # the user may give the resumed mission a new end; here: a fixed time after the kill
         end_s = killed["mission"].elapsed_s + RUN_ON_AFTER_RESTART_S
         second = runner.gcs(fleet, end_s, log_dir)
-        out = runner.wait_gcs(second, 90.0)
+        out = runner.wait_gcs(second, 240.0)
     finally:
         runner.close()
     yield {
         "killed": killed,
+        "end_s": end_s,
         "rc": second.returncode,
         "out": out,
         "db": log_dir / DB_NAME,
@@ -467,7 +487,10 @@ def test_restart_loses_no_visit(mission_c: dict[str, Any]) -> None:
     t_start = next(e.t_s for e in events if e.kind == "start")
     t_resume = next(e.t_s for e in events if e.kind == "resume")
     t_kill = killed["mission"].elapsed_s
-    t_end = read_missions(mission_c["db"])[0].elapsed_s
+    # The GCS watches until the end it was given; the record's elapsed time goes on through
+    # the hand-over after it (LOITER/RTL commands), when no visit is watched for any more
+    # (seen under load: end 788 s, elapsed 889 s, a true visit at 811 s).
+    t_end = min(mission_c["end_s"], read_missions(mission_c["db"])[0].elapsed_s)
     up = [(t_start + 5.0, t_kill - 5.0), (t_resume + 5.0, t_end - 5.0)]
     truth = ground_truth(mission_c["mission"])
     recorded = [(v.t_s, v.target_id) for v in after]
