@@ -81,10 +81,11 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 B = NDArray[np.bool_]
 
-Objective = Literal["paper", "gain", "rate", "greedy", "fresh"]
-OBJECTIVES: tuple[str, ...] = ("paper", "gain", "rate", "greedy", "fresh")
+Objective = Literal["paper", "gain", "rate", "greedy", "patrol", "fresh"]
+OBJECTIVES: tuple[str, ...] = ("paper", "gain", "rate", "greedy", "patrol", "fresh")
+"""'patrol' (planner.patrol) flies closed tours and prices no reward matrix."""
 ASSIGNED_OBJECTIVES: tuple[str, ...] = ("paper", "gain", "rate", "fresh")
-"""The objectives with a reward matrix (all but the uncoordinated `greedy`)."""
+"""The objectives with a reward matrix (all but the uncoordinated `greedy` and `patrol`)."""
 
 NEVER = float("-inf")
 """Reward of an infeasible pair: the assignment must never choose it."""
