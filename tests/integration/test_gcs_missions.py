@@ -11,10 +11,12 @@ within its wall-time budget:
 - C: scenario 1, the GCS SIGKILLed mid-mission and restarted on the same --log-dir;
   UAV 2 steered by DO_REPOSITION look-ahead points instead of course commands;
 - D: scenario 2 with --min-vehicles 2, a fourth vehicle on a dead port and UAV 3's link
-  up only after the mission started (it joins as a rejoin); stopped by SIGTERM.
+  up only after the mission started (it joins as a rejoin); stopped by SIGTERM;
+- E: scenario 1 on the planner's default objective, UAV 2 killed: the survivor serves
+  both clusters.
 
-All four pin the 'gain' objective: the planner's default ('rate') may let a UAV camp on
-one target when that pays more, and these checks need UAVs that cycle through targets.
+A to D pin the 'gain' objective, whose UAVs cycle through every target, so visits and
+take-overs show whatever the default objective is.
 """
 
 from __future__ import annotations
@@ -628,3 +630,37 @@ def test_late_vehicle_joins_as_a_rejoin_and_is_planned(mission_d: dict[str, Any]
         closed_m += math.hypot(x0 - tx, y0 - ty) - math.hypot(x1 - tx, y1 - ty)
         flown_s += t1 - t0
     assert flown_s > 0.5 * FLY_ON_AFTER_JOIN_S and closed_m / flown_s > 8.0, (closed_m, flown_s)
+
+
+# ---- mission E: the default objective, two clusters, one vehicle killed ----------------
+
+KILL_E_S = 350.0
+"""Late enough for both vehicles to be in GUIDED on a loaded machine (the take-off climb
+and start-up took up to 300 mission-s at 20x with the machine's other jobs running)."""
+END_E_S = 1500.0
+"""GCS mission seconds: after the kill, one vehicle alone has two clusters' four targets
+to tour (each leg 3.6-6 km with the zones' detours)."""
+
+
+@pytest.fixture(scope="module")
+def mission_e(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Mission]:
+    # Scenario 1 is two clusters (targets 1, 2 west of x = 5 km, 3, 4 east), one UAV each;
+    # no planner override: the planner's default objective.
+    tmp = tmp_path_factory.mktemp("gcs_e")
+    sc = derived_scenario(SCENARIOS / "scenario-1.yaml", tmp / "scenario-1.yaml")
+    yield fly(tmp, sc, END_E_S, 20.0, ["--kill", f"2@{KILL_E_S}"], timeout_s=240.0)
+
+
+def test_default_objective_survivor_serves_both_clusters(mission_e: Mission) -> None:
+    assert mission_e.gcs_rc == 0, mission_e.gcs_out
+    sc = mission_e.scenario
+    truth = ground_truth(mission_e)
+    assert truth.summary["fr_violation_s"] == 0.0
+    west = {t.id for t in sc.targets if t.x_m < 5000.0}
+    east = {t.id for t in sc.targets if t.x_m > 5000.0}
+    assert west and east
+    lost = [t for kind, vid, t in lost_events(mission_e) if kind == "lost" and vid == 2]
+    assert lost, lost_events(mission_e)
+    after = [v for v in truth.visits if v.t_s > lost[0] and v.uav_id == 1]
+    # The survivor (UAV 1) alone visits every target of both clusters after the loss.
+    assert {v.target_id for v in after} == west | east, after
