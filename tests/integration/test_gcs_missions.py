@@ -40,7 +40,7 @@ from typing import Any
 
 import pytest
 import yaml
-from ground_truth import assigned_targets, derived_scenario, ground_truth, lost_events
+from ground_truth import assigned_targets, derived_scenario, ground_truth, judge, lost_events
 
 from link.missionlog import DB_NAME, read_events, read_missions, read_targets, read_visits
 from planner.metrics import summary_from_trace
@@ -79,6 +79,12 @@ def wait_listening(ports: Sequence[int], timeout_s: float = 30.0) -> None:
                 time.sleep(0.05)
 
 
+FAILSAFE_LONG_S = 60.0
+"""FS_LONG_TIMEOUT in these fleets, vehicle-s. The default 5 s is 0.25 s of host time at 20x,
+which a loaded host's stalls exceed: the vehicles went RTL mid-mission (straight home, across
+zones). 60 s is 2-3 host-s here; the failsafe itself is tested in test_gcs_failsafe.py."""
+
+
 def write_fleet(
     path: Path, scenario_path: Path, base_port: int, n: int, reposition: Sequence[int] = ()
 ) -> Path:
@@ -86,6 +92,7 @@ def write_fleet(
     fleet = {
         "mission": str(scenario_path),
         "gcs": {"system_id": 255, "heartbeat_timeout_s": HEARTBEAT_TIMEOUT_S},
+        "failsafe": {"long_timeout_s": FAILSAFE_LONG_S},
         "vehicles": [
             {
                 "id": i + 1,
@@ -282,8 +289,10 @@ def test_tlogs_hold_the_vehicles_telemetry(mission_a: Mission) -> None:
 
 # ---- mission B: bad link, outage, pop-up -----------------------------------------------
 
-POPUP_AT_S = 150.0
-OUTAGE = (250.0, 262.0)
+POPUP_AT_S = 400.0
+OUTAGE = (450.0, 462.0)
+"""Both after the GCS's start-up: over this link (10 % loss) the fence upload and the
+parameters alone take 100-250 mission-s at 20x."""
 
 
 @pytest.fixture(scope="module")
@@ -297,16 +306,21 @@ def mission_b(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Mission]:
     )
     args = ["--loss", "0.1", "--latency", "50", "--seed", "7",
             "--outage", f"2@{OUTAGE[0]:g}-{OUTAGE[1]:g}"]  # fmt: skip
-    # 600 s: after the outage a rejoined vehicle may be sent to the far side of the central
+    # 800 s: after the outage a rejoined vehicle may be sent to the far side of the central
     # zone (a ~5 km detour, ~210 mission-s) before its next visit.
-    yield fly(tmp, sc, 600.0, 20.0, args)
+    yield fly(tmp, sc, 800.0, 20.0, args)
 
 
 def test_bad_link_mission_has_zero_zone_entries(mission_b: Mission) -> None:
     assert mission_b.gcs_rc == 0, mission_b.gcs_out
     truth = ground_truth(mission_b)
-    assert truth.t_end_s >= 440.0
-    assert truth.summary["fr_violation_s"] == 0.0
+    assert truth.t_end_s >= 640.0
+    # From the mission's start, when every vehicle is the GCS's: before it, each autopilot
+    # flies its own mode (the mock spawns them in CRUISE, and scenario 8's UAV 2 holds a
+    # course into zone 3 by t = 121 s while this link's start-up is still going on).
+    t_start = _event(mission_b.db, "start").t_s
+    flown = judge(mission_b.scenario, [r for r in truth.rows if r["t"] >= t_start])
+    assert flown.summary["fr_violation_s"] == 0.0, t_start
 
 
 def test_popup_target_is_visited_soon_after_it_appears(mission_b: Mission) -> None:
