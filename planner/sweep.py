@@ -261,14 +261,15 @@ def run_sweep(
     ]
     missing = len(todo)
     last = time.monotonic()
+    tty = bool(getattr(stderr, "isatty", lambda: False)())
     bar = tqdm(
         total=len(todo),
-        file=stderr,
+        file=stderr if tty else _Lines(stderr),
         unit="run",
         desc=PROG,
-        mininterval=1.0,
+        mininterval=1.0 if tty else 10.0,
         ascii=True,
-        bar_format="{desc}: {n}/{total} runs {bar:20} {rate_fmt}, ETA {remaining}",
+        bar_format="{desc}: {n}/{total} runs {bar:20} {rate_noinv_fmt}, ETA {remaining}",
     )
     try:
         for fut in as_completed(futures):
@@ -296,6 +297,21 @@ def run_sweep(
         for fut in futures:
             fut.cancel()
     return missing
+
+
+class _Lines:
+    """A stream for tqdm off a terminal: each redraw becomes its own line (logs, pipes)."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+
+    def write(self, text: str) -> None:
+        text = text.replace("\r", "").strip("\n")
+        if text.strip():
+            self.stream.write(text + "\n")
+
+    def flush(self) -> None:
+        self.stream.flush()
 
 
 def _run_name(row: dict[str, Any]) -> str:

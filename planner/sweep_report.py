@@ -3,7 +3,9 @@
 Per family (scenario files count as family "files"), one table with a row per
 objective (and vehicle model, when there are several): the number of runs
 and the mean with its 95 % bootstrap confidence interval of each run's mean
-information, coverage, worst idle time and Jain index. Then the paired
+information, coverage, worst idle time and Jain index, and how many runs
+spent any time inside a forbidden zone (`fr_violation_s` > 0; the planner's
+first priority is that this is 0). Then the paired
 differences between objectives on the same missions (same scenario text,
 vehicle model, duration and physics step): the mean of B - A over the missions
 both flew, with its 95 % bootstrap interval (a difference whose interval
@@ -110,7 +112,7 @@ def report_markdown(rows: Sequence[dict[str, Any]]) -> str:
         frows = families[fam]
         lines += [f"## {fam}", ""]
         head = ["objective", *(["vehicle model"] if len(models) > 1 else []), "runs"]
-        head += [label for _, label in METRICS]
+        head += [label for _, label in METRICS] + ["runs entering a zone"]
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
         for r in frows:
@@ -118,6 +120,7 @@ def report_markdown(rows: Sequence[dict[str, Any]]) -> str:
         for (obj, model), g in sorted(groups.items()):
             cells = [obj, *([model] if len(models) > 1 else []), str(len(g))]
             cells += [_fmt(mean_ci(_values(g, k)), _digits(k)) for k, _ in METRICS]
+            cells.append(str(sum(1 for r in g if (r.get("fr_violation_s") or 0.0) > 0.0)))
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
         lines += _paired(fam, frows, len(models) > 1)

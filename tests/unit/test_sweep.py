@@ -211,6 +211,7 @@ def _report_rows() -> list[dict[str, Any]]:
                         "mean_information": 1.0 + 0.1 * i + bonus,
                         "coverage": 1.0,
                         "worst_idle_s": 300.0 - 10 * i,
+                        "fr_violation_s": 2.0 if (fam, i, obj) == ("dynamic", 1, "paper") else 0.0,
                         "jain": 0.9,
                     }
                 )
@@ -241,6 +242,8 @@ def test_report_tables_and_paired_differences(
     assert "## dynamic" in out and "## surveillance" in out
     # paper on surveillance: information 1.0..1.5 (mean 1.25), coverage all 1.0
     assert "| paper | 6 | 1.250 [" in out and "| 1.000 [1.000, 1.000] |" in out
+    assert out.count("| 0.900 [0.900, 0.900] | 0 |") == 3  # Jain, then no run in a zone
+    assert out.count("| 0.900 [0.900, 0.900] | 1 |") == 1  # dynamic, paper: one run
     # the paired difference is exactly 0.25 on every mission: a zero-width interval, marked
     assert "| rate - paper | 6 | 0.250 [0.250, 0.250]* | 0.000 [0.000, 0.000] |" in out
     names = sorted(p.name for p in (tmp_path / "fig").iterdir())
