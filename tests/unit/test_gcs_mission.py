@@ -6,6 +6,8 @@ import json
 import math
 from pathlib import Path
 
+import pytest
+
 from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSample
 from link.missionlog import ClockRecord, TargetRecord
 from planner.scenario import parse_scenario
@@ -121,3 +123,76 @@ def test_trace_survives_a_kill_mid_line_and_stays_in_time_order(tmp_path: Path) 
     rows = [json.loads(line) for line in path.read_text().splitlines()]
     assert [r["t"] for r in rows] == [1.0, 3.0]
     assert rows[1]["uavs"][0]["target"] == 2
+
+
+def test_freshness_reports_coverage_and_the_worst_idle_so_far() -> None:
+    still = SCENARIO.replace("speed_mps: 10, heading_deg: 90", "speed_mps: 0")
+    st = MissionState(parse_scenario(still), {1: 150.0}, {1: 30.0})
+    assert st.freshness().appeared == 2  # target 2 pops up at 10 s
+    on_1 = VehicleSample(1, 500.0, 500.0, 0.0, 25.0, 0.0)
+    st.observe([VehicleSample(1, 100.0, 100.0, 0.0, 25.0, 0.0)])  # watching from t = 0
+    st.advance_to(25.0)
+    st.observe([on_1])  # target 1 first visited after 25 s
+    st.advance_to(30.0)
+    st.observe([on_1])
+    f = st.freshness()
+    assert (f.visited, f.appeared) == (1, 3)
+    assert (f.worst_idle_s, f.worst_target) == (30.0, 3)  # 3 idles from 0, 2 from 10
+    st.advance_to(50.0)
+    st.observe([VehicleSample(1, 100.0, 100.0, 0.0, 25.0, 50.0)])  # target 1 left after 30 s
+    st.advance_to(60.0)
+    st.observe([on_1])  # back: a 30 s gap closed
+    f = st.freshness()
+    assert (f.visited, f.appeared, f.worst_idle_s, f.worst_target) == (1, 3, 60.0, 3)
+    st.advance_to(70.0)
+    st.observe([VehicleSample(1, 900.0, 500.0, 0.0, 25.0, 70.0)])
+    f = st.freshness()
+    # target 3's first visit closed a 70 s gap; target 2 has idled 60 s since it appeared
+    assert (f.visited, f.worst_idle_s, f.worst_target) == (2, 70.0, 3)
+
+
+def test_freshness_of_a_resumed_mission_counts_from_the_carried_last_visits() -> None:
+    st = _state(start_s=200.0, targets={1: TargetRecord(1, 500.0, 500.0, 0.0, 150.0)})
+    st.observe([])  # this run's first look, at 200 s
+    st.advance_to(210.0)
+    f = st.freshness()
+    assert (f.visited, f.appeared) == (1, 3)
+    # target 1 last seen at 150 s; the others only since this run began watching (200 s)
+    assert (f.worst_idle_s, f.worst_target) == (60.0, 1)
+
+
+def test_a_visit_between_two_passes_is_recorded_at_its_own_time() -> None:
+    """The GCS looks late (a long planning cycle): the reports it missed still count."""
+    st = _state()
+    st.advance_to(10.0)
+    # vehicle 1 crosses target 1 (500, 500, r 50) between two passes 10 s apart
+    track = [(10.0 + 0.2 * k, 400.0 + 5.0 * k, 500.0) for k in range(50)]  # x 400 .. 645
+    started = st.observe_tracks({1: track}, {1: True, 2: True})
+    assert started == [(12.0, 1, 1)]  # x = 450 m
+    assert {t.id: t.last_visit_s for t in st.targets}[1] == pytest.approx(16.0)  # x = 550 m
+    st.advance_to(20.0)
+    # a later pass with no new report changes nothing; a lost vehicle's reports count not
+    assert st.observe_tracks({1: []}, {1: True}) == []
+    assert st.observe_tracks({2: [(20.0, 500.0, 500.0)]}, {1: True, 2: False}) == []
+    assert st.freshness().visited == 1
+
+
+def test_reports_see_a_moving_target_where_it_was_at_their_time() -> None:
+    st = _state()
+    st.advance_to(0.0)
+    # target 3 starts at (900, 500) and moves east at 10 m/s, folding back at x = 1000 at
+    # 10 s; a vehicle parked at (865, 500) is inside its disk (r 50) at 0-1 s and from 19 s
+    parked = [(float(t), 865.0, 500.0) for t in range(0, 21)]
+    started = st.observe_tracks({1: parked}, {1: True})
+    assert [(t, tid) for t, tid, _ in started] == [(0.0, 3), (19.0, 3)]
+    # and a report older than the state's time sees the targets where they are now
+    st.advance_to(30.0)
+    assert st.observe_tracks({2: [(25.0, 100.0, 100.0)]}, {2: True}) == []
+
+
+def test_clock_maps_earlier_readings_without_moving() -> None:
+    clock = MissionClock(anchor_at_zero=False, start_s=40.0)
+    assert clock.earlier_time(1, 500.0) is None  # not anchored yet
+    clock.mission_time(1, 510.0)
+    assert clock.earlier_time(1, 505.5) == 35.5 and clock.now_s == 40.0
+    assert clock.earlier_time(1, 530.0) is None  # beyond the time reached: before a reboot
