@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv test lint lint-docker typecheck pytest demo clean
+.PHONY: venv test lint lint-docker typecheck pytest demo sweep-demo clean
 
 venv: $(STAMP)
 
@@ -50,6 +50,17 @@ test: lint lint-docker typecheck pytest
 # everything it started, also on Ctrl-C. Knobs: DEMO_SPEEDUP, DEMO_DURATION_S, DEMO_OUT.
 demo: $(STAMP)
 	scripts/demo.sh
+
+# 40 generated missions (2 families x 10 seeds x 2 objectives, 600 s each) as Dask tasks on a
+# LocalCluster, then the report and its figures. Re-running resumes (delete SWEEP_OUT to start
+# afresh). Knobs: SWEEP_FILE, SWEEP_OUT, SWEEP_ARGS (e.g. --scheduler tcp://HOST:8786).
+SWEEP_FILE ?= configs/sweeps/demo.yaml
+SWEEP_OUT  ?= out/sweep-demo
+sweep-demo: $(STAMP)
+	mkdir -p $(SWEEP_OUT)
+	$(BIN)/uavplan-sweep $(SWEEP_FILE) --out $(SWEEP_OUT)/results.parquet $(SWEEP_ARGS)
+	$(BIN)/uavplan-sweep report $(SWEEP_OUT)/results.parquet --plot $(SWEEP_OUT) > $(SWEEP_OUT)/report.md
+	cat $(SWEEP_OUT)/report.md
 
 clean:
 	rm -rf $(VENV) .mypy_cache .pytest_cache .ruff_cache .hypothesis build *.egg-info
