@@ -280,7 +280,10 @@ def run_sweep(
                     if row.get("status") == "error":
                         bar.write(f"{PROG}: failed: {_run_name(row)}: {row['error']}", file=stderr)
             else:
-                exc = fut.exception()
+                try:
+                    exc = fut.exception()
+                except Exception as cancelled:  # a cancelled future has no exception to give
+                    exc = cancelled
                 name = fut.key.removeprefix("uavplan-run-")
                 bar.write(
                     f"{PROG}: lost: run {name}: {type(exc).__name__}: {exc} (left for a resume)",
@@ -341,7 +344,9 @@ def build_parser() -> argparse.ArgumentParser:
             "  objectives: [paper, rate]\n"
             "  vehicle_models: [ideal]             # or arduplane\n"
             "  duration_s: 600                     # default: each file's\n\n"
-            f"Re-running with the same --out resumes. Then: {PROG} report RESULTS.parquet"
+            f"Re-running with the same --out resumes. Then: {PROG} report RESULTS.parquet "
+            "[--plot DIR].\nOn a cluster: `dask scheduler` on one host, `dask worker "
+            "tcp://HOST:8786 --nthreads 1`\non every host, then --scheduler tcp://HOST:8786."
         ),
     )
     p.add_argument("sweep", metavar="SWEEP.yaml", help="the sweep file")

@@ -240,10 +240,10 @@ def write_figures(rows: Sequence[dict[str, Any]], out_dir: Path) -> list[Path]:
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog=PROG,
-        description="Markdown tables (mean and 95 %% bootstrap interval per family and "
+        description="Markdown tables (mean and 95 % bootstrap interval per family and "
         "objective, paired differences) and figures from a uavplan-sweep results file.",
     )
-    p.add_argument("results", metavar="RESULTS.parquet")
+    p.add_argument("results", metavar="RESULTS.parquet", help="a uavplan-sweep --out file")
     p.add_argument("--plot", metavar="DIR", help="also write PNG figures here")
     return p
 
