@@ -216,9 +216,14 @@ class ResultsFile:
 
 
 def _connect(scheduler: str | None, workers: int, timeout_s: float) -> Any:
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is None:
+        # Workers sample their tasks' stacks every 10 ms for the dashboard's profile, which
+        # nobody sees here; it costs the CPU-bound missions time. Spawned workers take this
+        # process's dask config.
+        dask.config.set({"distributed.worker.profile.enabled": False})
         cluster = LocalCluster(
             n_workers=workers,
             threads_per_worker=1,

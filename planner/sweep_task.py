@@ -11,6 +11,8 @@ Row layout (one Parquet row per run, `planner.sweep` writes them):
   `scenario_file`, `scenario`, `objective`, `vehicle_model`, `duration_s`,
   `physics_dt_s`, `seed`;
 - `status`, `error`, `wall_s` (wall-clock seconds of the run on its worker),
+  `cpu_s` (CPU seconds of its worker process meanwhile: the steadier figure on
+  a shared machine),
   `worker` (host:pid), `version.uavplan`, `version.numpy`, ... ;
 - every summary key: scalars as columns of the same name; a mapping of
   fixed keys is flattened with dots (`plan_time_ms.median`); a mapping keyed
@@ -135,7 +137,7 @@ def run_mission(spec: RunSpec) -> dict[str, Any]:
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     for name, v in versions().items():
         row[f"version.{name}"] = v
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     try:
         scenario = parse_scenario(spec.scenario_text, spec.scenario_file or row["scenario"])
         config = planner_config(scenario, spec.objective)
@@ -151,8 +153,10 @@ def run_mission(spec: RunSpec) -> dict[str, Any]:
         reason = " ".join(str(exc).split()) or type(exc).__name__
         row.update(status="error", error=f"{type(exc).__name__}: {reason}")
         row["wall_s"] = time.perf_counter() - start
+        row["cpu_s"] = time.process_time() - cpu
         return row
     row["wall_s"] = time.perf_counter() - start
+    row["cpu_s"] = time.process_time() - cpu
     row.update(status="ok", error=None)
     row.update(flatten_summary(result.summary))
     return row

@@ -47,7 +47,7 @@ def test_run_mission_row_holds_the_uavplan_sim_summary() -> None:
     assert row["run_id"] == spec.run_id and row["mission_id"] == spec.mission_id
     assert row["scenario"] == "small" and row["objective"] == "paper"
     assert row["version.uavplan"] and row["version.numpy"] == np.__version__
-    assert row["wall_s"] > 0
+    assert row["wall_s"] > 0 and row["cpu_s"] > 0
 
 
 def test_a_mission_that_raises_is_a_row_with_its_error() -> None:
