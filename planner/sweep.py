@@ -37,12 +37,14 @@ Exit status: 0 every run has a row, 2 bad input (one line naming what to fix),
 from __future__ import annotations
 
 import argparse
+import asyncio
 import glob
 import logging
 import os
 import signal
 import sys
 import time
+import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, TextIO
@@ -224,13 +226,17 @@ def _connect(scheduler: str | None, workers: int, timeout_s: float) -> Any:
         # nobody sees here; it costs the CPU-bound missions time. Spawned workers take this
         # process's dask config.
         dask.config.set({"distributed.worker.profile.enabled": False})
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-        )
+        with warnings.catch_warnings():
+            # Without a dashboard the scheduler still serves its small HTTP API, on 8787 or
+            # another free port if that is taken (a warning the user can do nothing about).
+            warnings.filterwarnings("ignore", message="Port .* is already in use")
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
         return Client(cluster)
     try:
         return Client(scheduler, timeout=f"{timeout_s}s")
@@ -278,22 +284,22 @@ def run_sweep(
     )
     try:
         for fut in as_completed(futures):
-            if fut.status == "finished":
+            try:
+                # result(), not status: a finished task's result can still be in flight (its
+                # future briefly not "finished"); result() waits for it, and raises only if
+                # the cluster gave up on the task.
                 row = fut.result()
-                if results.add(row):
-                    missing -= 1
-                    if row.get("status") == "error":
-                        bar.write(f"{PROG}: failed: {_run_name(row)}: {row['error']}", file=stderr)
-            else:
-                try:
-                    exc = fut.exception()
-                except Exception as cancelled:  # a cancelled future has no exception to give
-                    exc = cancelled
+            except (Exception, asyncio.CancelledError) as exc:
                 name = fut.key.removeprefix("uavplan-run-")
                 bar.write(
                     f"{PROG}: lost: run {name}: {type(exc).__name__}: {exc} (left for a resume)",
                     file=stderr,
                 )
+            else:
+                if results.add(row):
+                    missing -= 1
+                    if row.get("status") == "error":
+                        bar.write(f"{PROG}: failed: {_run_name(row)}: {row['error']}", file=stderr)
             fut.release()
             bar.update(1)
             if results.pending >= batch or time.monotonic() - last >= FLUSH_AFTER_S:
@@ -405,6 +411,10 @@ def run_cli(args: argparse.Namespace, stdout: TextIO, stderr: TextIO) -> int:
         )
         return EXIT_FAILURE
     finally:
+        # Shutting down mid-task makes distributed log its broken connections (and asyncio
+        # its unretrieved errors): noise once our own line has said what happened.
+        for name in ("distributed", "asyncio", "tornado"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
         cluster = getattr(client, "cluster", None) if args.scheduler is None else None
         client.close()
         if cluster is not None:
