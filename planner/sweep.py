@@ -285,9 +285,9 @@ def run_sweep(
     try:
         for fut in as_completed(futures):
             try:
-                # result(), not status: a finished task's result can still be in flight (its
-                # future briefly not "finished"); result() waits for it, and raises only if
-                # the cluster gave up on the task.
+                # result(), not status: a task can finish and then lose its result (held by
+                # a worker the scheduler dropped), its future back to "lost" while Dask runs
+                # it again; result() waits for that, and raises only if Dask gives up.
                 row = fut.result()
             except (Exception, asyncio.CancelledError) as exc:
                 name = fut.key.removeprefix("uavplan-run-")
