@@ -72,7 +72,7 @@ def _fmt(ci: tuple[float, float, float], digits: int, star: bool = False) -> str
 
 
 def _digits(key: str) -> int:
-    return 0 if key.endswith("_s") else 3
+    return 1 if key.endswith("_s") else 3
 
 
 def read_rows(path: str) -> list[dict[str, Any]]:
