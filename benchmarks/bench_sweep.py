@@ -32,7 +32,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from planner.scenarios_gen import generate_mission
-from planner.sweep_task import RunSpec, run_mission
+from planner.sweep_task import RunSpec, estimated_cost, run_mission
 
 
 def _noop(x: int) -> int:
@@ -79,7 +79,10 @@ def measure(
             singles.append(time.perf_counter() - t0)
             cpu_single.append(time.process_time() - c0)
             t0 = time.perf_counter()
-            futures = [client.submit(run_mission, sp, pure=False) for sp in specs]
+            futures = [
+                client.submit(run_mission, sp, pure=False, priority=int(estimated_cost(sp)))
+                for sp in specs
+            ]  # as uavplan-sweep submits them: the longest first
             rows = client.gather(futures)
             clusters.append(time.perf_counter() - t0)
             assert all(r["status"] == "ok" for r in rows)

@@ -56,7 +56,7 @@ from planner.cli import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, BadInput, _Parser
 from planner.errors import PlannerError, ScenarioError
 from planner.scenario import parse_scenario
 from planner.scenarios_gen import FAMILIES, GenerationError, generate_mission
-from planner.sweep_task import RunSpec, run_mission
+from planner.sweep_task import RunSpec, estimated_cost, run_mission
 
 PROG = "uavplan-sweep"
 CONNECT_TIMEOUT_S = 10.0
@@ -268,7 +268,14 @@ def run_sweep(
         stderr.write(f"{PROG}: resuming: {kept} of {len(specs)} runs already in {results.path}\n")
     results.flush()
     futures = [
-        client.submit(run_mission, sp, key=f"uavplan-run-{sp.run_id}", pure=False) for sp in todo
+        client.submit(
+            run_mission,
+            sp,
+            key=f"uavplan-run-{sp.run_id}",
+            pure=False,
+            priority=int(estimated_cost(sp)),  # the longest first (sweep_task.estimated_cost)
+        )
+        for sp in todo
     ]
     missing = len(todo)
     last = time.monotonic()

@@ -77,6 +77,23 @@ class RunSpec:
         return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:24]
 
 
+def estimated_cost(spec: RunSpec) -> float:
+    """A run's relative cost (UAVs x targets x seconds), to start the longest runs first.
+
+    Planning work per step grows with the UAV-target pairs; with the longest
+    runs first, the last runs of a sweep are short ones and no worker idles
+    long at the end (longest-processing-time-first order).
+    """
+    from planner.scenario import parse_scenario
+
+    try:
+        s = parse_scenario(spec.scenario_text)
+    except Exception:
+        return 0.0
+    duration = spec.duration_s if spec.duration_s is not None else s.duration_s
+    return float(len(s.uavs) * max(1, len(s.targets)) * duration)
+
+
 def versions() -> dict[str, str]:
     """Versions of the code that computes a run (this process's)."""
     out = {"python": platform.python_version()}

@@ -15,7 +15,7 @@ from planner import sim, sweep, sweep_report
 from planner.cli import planner_config
 from planner.scenario import parse_scenario
 from planner.scenarios_gen import generate_mission
-from planner.sweep_task import RunSpec, flatten_summary, run_mission
+from planner.sweep_task import RunSpec, estimated_cost, flatten_summary, run_mission
 
 SMALL = """\
 name: small
@@ -70,6 +70,14 @@ def test_run_identity_is_the_parameters_and_the_text() -> None:
     ]
     assert len({a.run_id, *(o.run_id for o in others)}) == 6
     assert a.mission_id == others[0].mission_id != others[3].mission_id
+
+
+def test_estimated_cost_orders_bigger_and_longer_missions_first() -> None:
+    two = SMALL.replace("targets:\n", "targets:\n  - {id: 9, x: 900, y: 3000, radius_m: 200}\n")
+    assert estimated_cost(RunSpec(SMALL, "rate", duration_s=60.0)) == 1 * 2 * 60.0
+    assert estimated_cost(RunSpec(two, "rate", duration_s=60.0)) == 1 * 3 * 60.0
+    assert estimated_cost(RunSpec(SMALL, "rate", duration_s=600.0)) == 1 * 2 * 600.0
+    assert estimated_cost(RunSpec("not: [a scenario", "rate")) == 0.0
 
 
 def test_flatten_summary_rules() -> None:
