@@ -360,10 +360,13 @@ def test_vehicle_rejoins_the_plan_after_a_link_outage(mission_b: Mission) -> Non
 
 # ---- mission C: SIGKILL and restart ----------------------------------------------------
 
-RUN_ON_AFTER_RESTART_S = 400.0
+RUN_ON_AFTER_RESTART_S = 700.0
 """Mission-s after the kill at which the restarted GCS ends (its --duration). The restart
 itself costs mission time, the new GCS's start-up at 30x (up to 290 s seen at load average
-20; with 250 the resumed run once began after its own end), so this leaves it time to fly."""
+20; with 250 the resumed run once began after its own end), and while no GCS flies them
+the vehicles are in the autopilot's failsafe (RTL to a rally point, FS_LONG_TIMEOUT after
+the kill). With 400, UAV 2 had 236 s of guided flight after a 164 s restart, one visit of
+target 3 and none of target 4, under load: this leaves it time to fly both."""
 
 
 def _ready_to_kill(db: Path) -> bool:
