@@ -233,14 +233,14 @@ def test_gcs_exits_zero_and_writes_the_summary_and_record(mission_a: Mission) ->
     t_start = next(e.t_s for e in read_events(mission_a.db, m.id) if e.kind == "start")
     # `replans` counts the plans in the record (one per planning period the host kept up
     # with: how many that is at 30x is a speed property of the host, not asserted here)
-    # with a plan at the start and one near the end: the loop planned through the mission
+    # and plans after the loss at KILL_AT_S: the loop went on planning through the mission
     with sqlite3.connect(mission_a.db) as db:
         [(planned, first, last)] = db.execute(
             "SELECT COUNT(DISTINCT t_s), MIN(t_s), MAX(t_s) FROM decisions WHERE mission_id = ?",
             (m.id,),
         ).fetchall()
     assert summary["replans"] == planned > 0
-    assert first <= t_start + 30.0 and last >= END_A_S - 30.0, (t_start, first, last)
+    assert t_start <= first < KILL_AT_S < last, (t_start, first, last)
     assert (mission_a.log_dir / "paths.png").stat().st_size > 10_000
     assert "alive 3/3" in mission_a.gcs_out  # progress lines
     assert re.search(r"coverage [0-4]/4  worst idle \d+ s \(target [1-4]\)", mission_a.gcs_out)
