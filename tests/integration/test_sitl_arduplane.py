@@ -152,6 +152,10 @@ def _launch(
             {
                 "mission": str(sc_path),
                 "gcs": {"system_id": 255, "heartbeat_timeout_s": HEARTBEAT_TIMEOUT_S},
+                # FS_LONG_TIMEOUT counts the vehicle's clock: the default 5 s is 0.5 host-s
+                # at speedup 10, which a loaded host's stalls exceed (a false RTL across the
+                # zones); 30 s is 3 host-s. test_sitl_failsafe.py tests the failsafe itself.
+                "failsafe": {"long_timeout_s": 30.0},
                 "vehicles": vehicles,
             }
         ),
