@@ -40,6 +40,7 @@ from typing import Any
 
 import pytest
 from arduplane_sitl import SITL_ENV, SitlFleet, sitl_binary
+from processes import wait_listening
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from link.geo import GeoFrame
@@ -47,20 +48,6 @@ from link.geo import GeoFrame
 ROOT = Path(__file__).resolve().parents[2]
 MOCK_EXE = Path(sys.executable).with_name("uavplan-mock")
 READY = re.compile(r"(\d+) vehicle\(s\) on tcp:([^:]+):(\d+)")
-
-
-def wait_listening(host: str, ports: Sequence[int], timeout_s: float = 20.0) -> None:
-    """Block until every port accepts a TCP connection (or raise TimeoutError)."""
-    deadline = time.monotonic() + timeout_s
-    for port in ports:
-        while True:
-            try:
-                with socket.create_connection((host, port), timeout=1.0):
-                    break
-            except OSError:
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"nothing listening on {host}:{port}") from None
-                time.sleep(0.05)
 
 
 @dataclass
@@ -179,7 +166,7 @@ def mock(
             if time.monotonic() > deadline:
                 raise TimeoutError(f"uavplan-mock not ready: {mp.stderr()}")
             time.sleep(0.05)
-        wait_listening(host, [mp.port(i) for i in range(n)], ready_timeout_s)
+        wait_listening([mp.port(i) for i in range(n)], host, ready_timeout_s)
         return mp
 
     try:

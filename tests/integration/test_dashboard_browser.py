@@ -29,6 +29,7 @@ from typing import Any
 
 import pytest
 import yaml
+from processes import stop
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
 
@@ -133,16 +134,6 @@ class Live:
     started_at: float = math.nan
 
 
-def _stop(proc: subprocess.Popen[bytes]) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
-
-
 @pytest.fixture(scope="module")
 def live() -> Iterator[Live]:
     tmp = Path(tempfile.mkdtemp(prefix="uavplan-dash-"))
@@ -233,7 +224,7 @@ def live() -> Iterator[Live]:
         if driver is not None:
             driver.quit()
         for p in reversed(procs):
-            _stop(p)
+            stop(p, grace_s=20.0)
 
 
 def test_page_shows_every_vehicle_target_and_zone(live: Live) -> None:
@@ -329,4 +320,4 @@ def test_replay_shows_the_recorded_positions_at_three_times(live: Live) -> None:
     finally:
         if driver is not None:
             driver.quit()
-        _stop(proc)
+        stop(proc, grace_s=20.0)

@@ -19,6 +19,7 @@ from typing import Any
 
 import pytest
 import yaml
+from processes import stop
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from planner.geodesy import LocalFrame
@@ -75,16 +76,6 @@ def _trace_until(path: Path, t_s: float, timeout_s: float = 240.0) -> list[dict[
     raise TimeoutError(f"the mock never reached t={t_s}")
 
 
-def _stop(proc: subprocess.Popen[bytes]) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
-
-
 @pytest.fixture(scope="module")
 def killed_gcs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     """A mission flown until KILL_AFTER_S of guided flight, the GCS SIGKILLed, then watched."""
@@ -127,7 +118,7 @@ def killed_gcs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, A
         yield {"base": base, "scenario": scenario, "t_kill": t_kill, "rows": rows}
     finally:
         for proc in reversed(procs):
-            _stop(proc)
+            stop(proc, grace_s=10.0)
 
 
 def test_every_vehicle_leaves_guided_for_rtl_within_the_failsafe_timeout(

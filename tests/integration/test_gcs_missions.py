@@ -41,6 +41,7 @@ from typing import Any
 import pytest
 import yaml
 from ground_truth import assigned_targets, derived_scenario, ground_truth, judge, lost_events
+from processes import stop, wait_listening
 
 from link.missionlog import DB_NAME, read_events, read_missions, read_targets, read_visits
 from planner.metrics import summary_from_trace
@@ -64,19 +65,6 @@ SUMMARY_KEYS = {
 
 
 # ---- processes -------------------------------------------------------------------------
-
-
-def wait_listening(ports: Sequence[int], timeout_s: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    for port in ports:
-        while True:
-            try:
-                with socket.create_connection(("127.0.0.1", port), timeout=1.0):
-                    break
-            except OSError:
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"nothing listening on 127.0.0.1:{port}") from None
-                time.sleep(0.05)
 
 
 FAILSAFE_LONG_S = 60.0
@@ -129,16 +117,6 @@ class Mission:
         return self.log_dir / DB_NAME
 
 
-def _stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGTERM) -> None:
-    if proc.poll() is None:
-        proc.send_signal(sig)
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(15)
-
-
 class Fly:
     """Starts a mock and GCS runs; kills whatever is left at the end."""
 
@@ -183,7 +161,7 @@ class Fly:
 
     def close(self) -> None:
         for p in reversed(self.procs):
-            _stop(p)
+            stop(p)
 
 
 def fly(

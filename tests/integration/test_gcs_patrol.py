@@ -19,6 +19,7 @@ from typing import Any
 
 import pytest
 import yaml
+from processes import wait_listening
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -92,7 +93,7 @@ def flown(
         ],
     }))  # fmt: skip
     try:
-        _wait_listening([base, base + 10])
+        wait_listening([base, base + 10])
         gcs = subprocess.run(
             [str(BIN / "uavplan-gcs"), "--fleet", str(fleet), "--duration", str(END_S),
              "--log-dir", str(tmp / "gcs")],
@@ -107,22 +108,6 @@ def flown(
     targets = {int(t["id"]): (float(t["x"]), float(t["y"]), float(t["radius_m"]))
                for t in raw["targets"]}  # fmt: skip
     yield Flown(rows, targets, summary, gcs.returncode, gcs.stdout + gcs.stderr)
-
-
-def _wait_listening(ports: list[int], timeout_s: float = 30.0) -> None:
-    import socket
-    import time
-
-    deadline = time.monotonic() + timeout_s
-    for port in ports:
-        while True:
-            try:
-                with socket.create_connection(("127.0.0.1", port), timeout=1.0):
-                    break
-            except OSError:
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"nothing listening on 127.0.0.1:{port}") from None
-                time.sleep(0.05)
 
 
 def test_gcs_flies_patrol_to_the_end_and_names_it(flown: Flown) -> None:

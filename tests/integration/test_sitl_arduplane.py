@@ -38,6 +38,7 @@ import pytest
 import yaml
 from arduplane_sitl import Home, SitlFleet, SitlInstance, clock_offsets, fleet_entry, merge_truth
 from ground_truth import Truth, assigned_targets, derived_scenario, judge
+from processes import stop
 
 from link.geo import GeoFrame
 from link.missionlog import DB_NAME, read_events, read_missions
@@ -170,18 +171,8 @@ def _launch(
              "--min-vehicles", str(len(live))],
             stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
         )  # fmt: skip
-    stack.callback(_stop, mission.gcs)
+    stack.callback(stop, mission.gcs, grace_s=20.0)
     return mission
-
-
-def _stop(proc: subprocess.Popen[bytes]) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
 
 
 @pytest.fixture(scope="module")
@@ -211,7 +202,7 @@ def missions(
             time.sleep(0.2)
         for m in flown.values():
             assert m.gcs is not None
-            _stop(m.gcs)
+            stop(m.gcs, grace_s=20.0)
             m.raw = {vid: inst.truth.rows() for vid, inst in m.instances.items()}
         yield flown
 
