@@ -57,7 +57,7 @@ import json
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -75,7 +75,7 @@ from link.errors import LinkError
 from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSample
 from link.geo import GeoFrame
 from link.hub import LinkHub
-from link.missionlog import MissionLog, TlogWriter
+from link.missionlog import EventRecord, MissionLog, TlogWriter
 from link.observer import MissionObserver, PeriodView
 from link.safety import SafetyPlan
 from link.sysid import autopilot_heartbeat, describe_mismatch
@@ -267,6 +267,13 @@ class GcsService:
     # ---- lifecycle -----------------------------------------------------------------
 
     async def __aenter__(self) -> Self:
+        # The planner's imports and set-up take seconds on a loaded host: done before any
+        # link opens, as no autopilot counts our heartbeats yet (a stall later, with the
+        # failsafe armed, would be a GCS silence of FS_LONG_TIMEOUT).
+        if self._planner is None:
+            self._planner = default_planner(self.scenario)
+        if self._follower is None:
+            self._follower = default_follower(self.options.course_response_s)
         await self._stack.__aenter__()
         try:
             log_dir = self.options.log_dir
@@ -392,10 +399,9 @@ class GcsService:
             start_s=start_s,
             targets=record.targets() if resumed else None,
         )
-        planner = self._planner or default_planner(self.scenario)
+        planner = self._planner
+        assert planner is not None  # built in __aenter__
         self._objective = str(getattr(getattr(planner, "config", None), "objective", ""))
-        if self._follower is None:
-            self._follower = default_follower(self.options.course_response_s)
         self._readback_clocks(clock)
         now = clock.now_s
         record.add_event(
@@ -673,7 +679,7 @@ class GcsService:
                 replan_reason = replan_reason or f"pop-up target {tid}"
             samples = self._samples(now, alive)
             if now >= next_plan or replan_reason:
-                self._plan(now, planner, state, samples)
+                await self._plan(now, planner, state, samples)
                 next_plan = (math.floor(now / step + 1e-9) + 1) * step
                 replan_reason = ""
                 self._log_period(now, samples, state, clock)
@@ -726,19 +732,26 @@ class GcsService:
             out[vid] = sample.extrapolated(now) if sample.alive else sample
         return out
 
-    def _plan(
+    async def _plan(
         self,
         now: float,
         planner: PlannerLike,
         state: MissionState,
         samples: dict[int, VehicleSample],
     ) -> None:
+        """One planning period. The step runs in a worker thread: a slow one (a patrol
+        re-plan, a loaded host) must not stop the heartbeats the autopilots' failsafe
+        counts, nor telemetry. The loop waits for it, so nothing else touches `state`."""
         record = self.record
         assert record is not None
         world = state.world([samples[v] for v in sorted(samples)])
-        t0 = self._perf()
-        result = planner.step(world)
-        plan_ms = (self._perf() - t0) * 1000.0
+
+        def step() -> tuple[Any, float]:
+            t0 = self._perf()
+            result = planner.step(world)
+            return result, (self._perf() - t0) * 1000.0
+
+        result, plan_ms = await asyncio.to_thread(step)
         for d in result.decisions:
             f = self._follow.get(d.vehicle_id)
             if f is None:
@@ -859,13 +872,16 @@ class GcsService:
         record.add_event(now, "finish" if status == "finished" else "stop", detail=status)
         record.checkpoint(now)
         self._trace.flush()
-        summary = self._summary()
+        # Summary and figures in a worker thread: heartbeats go on meanwhile (the vehicles
+        # loiter with the GCS failsafe still set until the settings are restored).
+        # (The record is read here: its sqlite connection belongs to this thread.)
+        summary = await asyncio.to_thread(self._summary, record.plan_times_ms())
         record.finish(status, summary)
         out = self.options.log_dir / SUMMARY_NAME
         out.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         self.summary = summary
         if self.options.figures:
-            self._figures()
+            await asyncio.to_thread(self._figures, record.events())
         self._say(f"uavplan-gcs: mission {status} at t={now:.0f} s; summary in {out}")
         return summary
 
@@ -939,11 +955,11 @@ class GcsService:
 
         await _uncancellable(asyncio.gather(*(one(vid) for vid in vids)))
 
-    def _summary(self) -> dict[str, Any]:
-        assert self.record is not None
+    def _summary(self, plan_times_ms: Sequence[float]) -> dict[str, Any]:
+        """The summary (DESIGN §5) from the trace, with the record's planning times."""
         trace = self.options.log_dir / TRACE_NAME
         summary = summary_from_trace(trace, self.scenario, objective=self._objective)
-        times = np.asarray(self.record.plan_times_ms(), dtype=np.float64)
+        times = np.asarray(plan_times_ms, dtype=np.float64)
         if times.size:
             summary["plan_time_ms"] = {
                 "median": round(float(np.median(times)), 4),
@@ -953,15 +969,15 @@ class GcsService:
         summary["replans"] = int(times.size)
         return summary
 
-    def _figures(self) -> None:
+    def _figures(self, recorded: Sequence[EventRecord]) -> None:
+        """The mission's figures, labelled with the record's `recorded` events."""
         try:
             from link.gcs_figures import draw_figures
 
-            assert self.record is not None
             labels = {"lost": "lost UAV {v}", "rejoined": "UAV {v} back", "popup": "pop-up {t}"}
             events = [
                 (e.t_s, labels[e.kind].format(v=e.vehicle_id, t=e.target_id))
-                for e in self.record.events()
+                for e in recorded
                 if e.kind in labels
             ]
             draw_figures(

@@ -17,12 +17,14 @@ import contextlib
 import logging
 import os
 import signal
+import time
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 
@@ -44,6 +46,7 @@ SPEEDUP = 20.0
 TICK_S = 0.02
 """Host seconds between telemetry frames."""
 GUIDED, LOITER, RTL = 15, 12, 11
+GCS_SYSID = 255
 EVENT_AT_S = 8.0
 """Mission time at which a test's fault or signal happens."""
 DURATION_S = 30.0
@@ -70,6 +73,8 @@ class FakeAutopilot:
         self.version = _version(4, 7, 0)
         self.guided = asyncio.Event()
         """Set once a DO_SET_MODE to GUIDED arrived."""
+        self.gcs_heartbeats: list[float] = []
+        """Host time (time.monotonic) at which each GCS heartbeat was read."""
         self._t0 = 0.0
         self._server: asyncio.Server | None = None
         self._writers: set[asyncio.StreamWriter] = set()
@@ -137,6 +142,8 @@ class FakeAutopilot:
         while data := await reader.read(4096):
             for msg in mav.parse_buffer(data) or []:
                 mtype = msg.get_type()
+                if mtype == "HEARTBEAT" and msg.get_srcSystem() == GCS_SYSID:
+                    self.gcs_heartbeats.append(time.monotonic())
                 if mtype not in ("COMMAND_LONG", "COMMAND_INT"):
                     continue
                 if msg.target_system != self.sysid:
@@ -383,7 +390,7 @@ def _status(tmp: Path) -> str:
 
 
 def _signal_at(sig: int, t_s: float) -> Callable[[float], None]:
-    sent = []
+    sent: list[int] = []
 
     def hook(now: float) -> None:
         if now >= t_s and not sent:
@@ -403,6 +410,28 @@ async def test_normal_end_hands_over_every_vehicle_and_restores_settings(tmp_pat
         assert r.restored() == {1: 1, 2: 1}
     assert summary["replans"] > 0
     assert _status(tmp_path) == "finished"
+
+
+async def test_slow_planning_step_does_not_stop_the_gcs_heartbeats(tmp_path: Path) -> None:
+    # A step that holds its thread 2 host-s (40 vehicle-s here: past any FS_LONG_TIMEOUT
+    # in the fleets) on a loaded host: the autopilots must go on hearing the GCS meanwhile.
+    stall_s = 2.0
+    window: list[float] = []
+
+    def slow(t_s: float) -> None:
+        if t_s >= EVENT_AT_S and not window:
+            window.append(time.monotonic())
+            time.sleep(stall_s)
+            window.append(time.monotonic())
+
+    async with rig(tmp_path, 1) as r, r.service(tmp_path, FakePlanner(slow)) as gcs:
+        await gcs.run(asyncio.Event())
+        r.assert_handed_over()
+    assert len(window) == 2
+    start, end = window
+    heard = [t for t in r.autopilots[1].gcs_heartbeats if start <= t <= end]
+    gaps = np.diff([start, *heard, end])
+    assert heard and gaps.max() < stall_s / 2, (len(heard), gaps.max())
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
