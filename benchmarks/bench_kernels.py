@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_kernels.py [--uavs N --targets K --forbidden M]
         [--reps R] [--seed S] [--json PATH|-]
 
-A bench mission (planner.bench.random_world, as `uavplan-bench` draws it) is
+A bench mission (planner.sim.bench.random_world, as `uavplan-bench` draws it) is
 flown for a few cycles; the arguments of every kernel call of the next cycle
 are recorded, and each kernel is then re-run on them R times: `first_pass`
 (every pair's shortest Dubins word and its clearance) and `detour_group` (the
@@ -24,9 +24,9 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from planner import _compiled
-from planner.bench import Mission, environment, random_world
+from planner.geometry import _compiled
 from planner.planner import Planner
+from planner.sim.bench import Mission, environment, random_world
 
 
 def record(uavs: int, targets: int, forbidden: int, seed: int) -> dict[str, list[tuple[Any, ...]]]:

@@ -5,10 +5,10 @@
 
 Flies the scenario once (default: paper scenario 7, 3000 s, 30 001 physics steps),
 then replays its history through a fresh accumulator per repeat, exactly as
-`planner.sim` feeds it (the disk test skipped by a motion bound, zones left to the
+`planner.sim.simulator` feeds it (the disk test skipped by a motion bound, zones left to the
 end), and prints the thread CPU time of each replay (steadier than wall time on a
-shared machine). `--metrics` replays through another copy of planner/metrics.py
-instead (e.g. `git show REV:planner/metrics.py > /tmp/old.py`), to measure a change;
+shared machine). `--metrics` replays through another copy of planner/sim/metrics.py
+instead (e.g. `git show REV:planner/sim/metrics.py > /tmp/old.py`), to measure a change;
 the summary keys both produce are compared.
 """
 
@@ -43,12 +43,13 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO)
     p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--metrics", type=Path, help="another planner/metrics.py to replay through")
+    p.add_argument("--metrics", type=Path, help="another planner/sim/metrics.py to replay through")
     args = p.parse_args()
 
-    from planner import metrics, sim
-    from planner.cli import planner_config
     from planner.scenario import load_scenario
+    from planner.sim import metrics
+    from planner.sim import simulator as sim
+    from planner.sim.cli import planner_config
 
     sc = load_scenario(args.scenario)
     h = sim.run(sc, planner_config(sc, None)).history

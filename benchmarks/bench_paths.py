@@ -1,10 +1,10 @@
-"""Benchmark of planner.avoid.safe_path_lengths, the per-cycle hot path, printing JSON.
+"""Benchmark of planner.geometry.avoid.safe_path_lengths, the per-cycle hot path, printing JSON.
 
     .venv/bin/python benchmarks/bench_paths.py [--reps R] [--seed S] [--json PATH|-]
 
 Cases (N UAVs x K targets x M zones):
 
-- `realistic`: planner.bench.random_world (the mission generator of
+- `realistic`: planner.sim.bench.random_world (the mission generator of
   uavplan-bench: three airframe speeds so three R_min graphs, targets kept
   clear of the zones, region growing with K);
 - `dense`: uniform random zones (100-500 m) in a fixed region, targets and UAVs
@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from planner import bench
-from planner.avoid import AvoidanceMap
-from planner.geometry import point_clearance
+from planner.geometry.avoid import AvoidanceMap
+from planner.geometry.primitives import point_clearance
+from planner.sim import bench
 from planner.units import min_turn_radius_m
 
 Case = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]

@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_patrol.py [--uavs N --targets K --forbidden M]
         [--worlds W] [--json PATH|-]
 
-For W seeded missions (planner.bench.random_world, as `uavplan-bench` draws them)
+For W seeded missions (planner.sim.bench.random_world, as `uavplan-bench` draws them)
 a fresh `PatrolState.replan` is timed twice on the same planner oracle: cold (the
 first plan on that layout: the legs' goal poses enter the oracle's cache) and
 warm (the same layout again: what a pop-up's untouched legs, a loss or a rejoin
@@ -21,9 +21,9 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from planner.bench import environment, random_world
 from planner.patrol import PatrolState
 from planner.planner import Planner, PlannerConfig
+from planner.sim.bench import environment, random_world
 from planner.world import WorldArrays
 
 

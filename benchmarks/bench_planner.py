@@ -10,7 +10,7 @@
 tables of docs/performance.md; --compare puts two such reports (the numpy and
 the numba ETA backends) side by side.
 
-Without --profile this is exactly `uavplan-bench` (planner/bench.py). With
+Without --profile this is exactly `uavplan-bench` (planner/sim/bench.py). With
 --profile it runs R warm planning cycles of one case under cProfile and prints
 the T functions with the most own time, then by cumulative time (what
 docs/performance.md quotes).
@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from planner import bench
+from planner.sim import bench
 
 
 def profile(uavs: int, targets: int, forbidden: int, reps: int, top: int, seed: int = 0) -> str:

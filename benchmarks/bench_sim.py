@@ -41,7 +41,7 @@ DEFAULT_SCENARIO = ROOT / "configs" / "scenarios" / "scenario-7.yaml"
 
 def sim_command(scenario: Path, duration: float | None) -> list[str]:
     exe = shutil.which("uavplan-sim", path=str(Path(sys.executable).parent))
-    cmd = [exe] if exe else [sys.executable, "-m", "planner.cli"]
+    cmd = [exe] if exe else [sys.executable, "-m", "planner.sim.cli"]
     cmd += [str(scenario), "--json", "-"]
     if duration is not None:
         cmd += ["--duration", str(duration)]
@@ -64,9 +64,9 @@ def run_once(cmd: list[str]) -> tuple[float, float, dict[str, Any]]:
 def profile_in_process(
     scenario: Path, duration: float | None, top: int = 30, model: str = "ideal"
 ) -> str:
-    from planner import sim
-    from planner.cli import planner_config
     from planner.scenario import load_scenario
+    from planner.sim import simulator as sim
+    from planner.sim.cli import planner_config
 
     scen = load_scenario(scenario)
     config = planner_config(scen, None)
@@ -84,8 +84,8 @@ def profile_in_process(
 _BREAKDOWN_CHILD = """
 import json, sys, time
 t_start = time.perf_counter()
-from planner import sim
-from planner.cli import planner_config
+from planner.sim import simulator as sim
+from planner.sim.cli import planner_config
 from planner.scenario import load_scenario
 import planner.planner
 t_imported = time.perf_counter()

@@ -31,8 +31,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from planner.scenarios_gen import generate_mission
-from planner.sweep_task import RunSpec, estimated_cost, run_mission
+from planner.sim.scenarios_gen import generate_mission
+from planner.sim.sweep_task import RunSpec, estimated_cost, run_mission
 
 
 def _noop(x: int) -> int:

@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_turn_radius.py [SCENARIO.yaml ...] [--duration S]
 
-Flies each scenario offline (`planner.sim`) with the ArduPlane-like vehicle
+Flies each scenario offline (`planner.sim.simulator`) with the ArduPlane-like vehicle
 physics (the turn real ArduPlane flies), twice:
 
 - `ideal`: the planner plans with R_min = V^2 / (g tan(max_bank)) (eq 13);
@@ -23,9 +23,9 @@ from pathlib import Path
 from typing import Any
 
 from link.turning import predicted_turn_radius_m
-from planner import sim
 from planner.planner import Planner, PlannerConfig
 from planner.scenario import load_scenario
+from planner.sim import simulator as sim
 from planner.world import World
 
 ROOT = Path(__file__).resolve().parents[1]

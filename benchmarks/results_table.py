@@ -4,7 +4,7 @@
         [--objectives paper,gain,greedy] [--models ideal,arduplane] [--jobs N]
         [--json PATH] [--markdown PATH] [--fairness] [--plot PNG]
 
-Each run is `planner.sim.run` on one scenario file, exactly what `uavplan-sim`
+Each run is `planner.sim.simulator.run` on one scenario file, exactly what `uavplan-sim`
 does. Prints JSON lines (one per run) on stdout as runs finish and, at the
 end, the Markdown tables used in docs/results.md. `--fairness` prints one
 table per objective instead (mean information, coverage, worst idle in s and
@@ -29,9 +29,9 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def run_one(job: tuple[str, str, str, float | None]) -> dict[str, Any]:
-    from planner import sim
-    from planner.cli import planner_config
     from planner.scenario import load_scenario
+    from planner.sim import simulator as sim
+    from planner.sim.cli import planner_config
 
     path, objective, model, duration = job
     scenario = load_scenario(path)

@@ -44,7 +44,7 @@ from link.codec import signing_key_from_hex
 from link.errors import ConfigError, LinkError
 from link.transport import parse_connection
 from link.turning import predicted_turn_radius_m
-from planner.geodesy import Origin
+from planner.geometry.geodesy import Origin
 from planner.units import min_turn_radius_m
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)

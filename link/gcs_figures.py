@@ -1,10 +1,10 @@
-"""Figures of a flown mission: the GCS trace turned into a `planner.sim.SimHistory`.
+"""Figures of a flown mission: the GCS trace turned into a `planner.sim.simulator.SimHistory`.
 
-`planner.plot` draws from a simulator history; a live mission has a trace
+`planner.sim.plot` draws from a simulator history; a live mission has a trace
 (DESIGN §5 rows, one per planning period) instead. `history_from_trace` replays
-the trace through `planner.metrics.MissionMetrics` to get the same arrays
+the trace through `planner.sim.metrics.MissionMetrics` to get the same arrays
 (positions, assignments, targets, eq 7 information, clearance, visits), and
-`draw_figures` hands them to `planner.plot.write_figures`.
+`draw_figures` hands them to `planner.sim.plot.write_figures`.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from planner.metrics import MissionMetrics, TargetSample, UavSample, Visit, read_trace
 from planner.scenario import Scenario
-from planner.sim import SimHistory, SimResult
+from planner.sim.metrics import MissionMetrics, TargetSample, UavSample, Visit, read_trace
+from planner.sim.simulator import SimHistory, SimResult
 
 
 def history_from_trace(
@@ -95,8 +95,8 @@ def draw_figures(
     events: Sequence[tuple[float, str]] = (),
     summary: dict[str, Any] | None = None,
 ) -> list[Path]:
-    """Write planner.plot's figures for the mission in `trace_path` into `out_dir`."""
-    from planner.plot import write_figures
+    """Write planner.sim.plot's figures for the mission in `trace_path` into `out_dir`."""
+    from planner.sim.plot import write_figures
 
     rows = list(read_trace(trace_path))
     if len(rows) < 2:

@@ -2,7 +2,7 @@
 
 `MissionState` turns telemetry samples (local metres, mission time) into the
 `planner.world.World` the planner steps on: it moves the targets with the
-mission file's motion model (`planner.motion`), lets pop-up targets appear at
+mission file's motion model (`planner.sim.motion`), lets pop-up targets appear at
 `appears_s`, tracks each target's last-visit time from the vehicles' positions
 (DESIGN §3: visited while a UAV is inside its disk) and reports the visits that
 start, so the service can record them. It also writes the telemetry trace (DESIGN
@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from link.missionlog import ClockRecord, TargetRecord
-from planner.motion import advance_targets
 from planner.scenario import Scenario
+from planner.sim.motion import advance_targets
 from planner.units import theta_to_compass_deg
 from planner.world import Target, Vehicle, World
 

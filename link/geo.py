@@ -1,6 +1,6 @@
 """WGS84 <-> local metres for the ground station, around one mission origin.
 
-This is a thin scalar-friendly wrapper over `planner.geodesy.LocalFrame`, the one
+This is a thin scalar-friendly wrapper over `planner.geometry.geodesy.LocalFrame`, the one
 projection (azimuthal equidistant on WGS84, pyproj) that `sitl_mock` also uses,
 so the GCS's view of a vehicle and the mock's ground truth agree exactly. Do not
 add a second projection here.
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from planner.geodesy import LocalFrame, Origin
+from planner.geometry.geodesy import LocalFrame, Origin
 
 __all__ = ["GeoFrame", "Origin"]
 
@@ -31,7 +31,7 @@ class GeoFrame:
 
     @property
     def local_frame(self) -> LocalFrame:
-        """The underlying batched `planner.geodesy.LocalFrame`."""
+        """The underlying batched `planner.geometry.geodesy.LocalFrame`."""
         return self._frame
 
     def to_local(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:

@@ -18,7 +18,7 @@ import numpy as np
 
 from link.config import FailsafeConfig, FenceConfig, Fleet, VehicleConfig
 from link.geo import GeoFrame
-from planner.loiter import exit_loiter_circle, loiter_mode_is_clear
+from planner.geometry.loiter import exit_loiter_circle, loiter_mode_is_clear
 from planner.units import compass_deg_to_theta
 from planner.world import ForbiddenZone
 
@@ -111,7 +111,7 @@ def failsafe_rally_point(
     2 r_turn + `drift_m` when the RTL starts `drift_m` further on (the point is
     refreshed now and then, and the failsafe waits FS_LONG_TIMEOUT). Near a zone it
     is the centre of the zone-clear loiter circle tangent to the path
-    (`planner.loiter.exit_loiter_circle`). None when neither is clear, or the
+    (`planner.geometry.loiter.exit_loiter_circle`). None when neither is clear, or the
     straight line to the centre comes closer than the margin to a zone.
     """
     margin = RALLY_MARGIN_FRACTION * r_turn_m

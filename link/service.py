@@ -81,10 +81,10 @@ from link.safety import SafetyPlan
 from link.sysid import autopilot_heartbeat, describe_mismatch
 from link.tasks import TaskScope
 from link.vehicle import EventKind, Vehicle, VehicleEvent
+from planner.geometry.loiter import LoiterCircle, exit_loiter_circle, loiter_mode_is_clear
 from planner.kinematics import ArduPlaneLike
-from planner.loiter import LoiterCircle, exit_loiter_circle, loiter_mode_is_clear
-from planner.metrics import summary_from_trace
 from planner.scenario import Scenario
+from planner.sim.metrics import summary_from_trace
 from planner.units import compass_deg_to_theta, theta_to_compass_deg
 from planner.world import World
 

@@ -29,7 +29,7 @@ from typing import Protocol
 
 import numpy as np
 
-from planner.dubins import PieceTable
+from planner.geometry.dubins import PieceTable
 from planner.kinematics import ArduPlaneLike, IdealDubins
 from planner.units import TWO_PI
 
@@ -44,7 +44,7 @@ BACK_SEARCH_M = 5.0
 
 
 class Followable(Protocol):
-    """Anything with a PieceTable (planner.avoid.SafePath, planner.dubins.DubinsPath)."""
+    """Anything with a PieceTable (avoid.SafePath, dubins.DubinsPath of planner.geometry)."""
 
     @property
     def table(self) -> PieceTable: ...

@@ -7,7 +7,7 @@ is revisited once per tour.
 
 Costs are the planner's own: a *stop* is a target entered with one of
 `HEADINGS` entry headings (evenly spaced), and the leg from stop (i, a) to
-stop (j, b) costs the safe Dubins path length (planner.avoid, detours round
+stop (j, b) costs the safe Dubins path length (planner.geometry.avoid, detours round
 the forbidden zones included) from the pose (centre of i, heading a) to
 (centre of j, heading b), divided by the speed (`leg_costs`). A visit is
 reaching the target's disk, which the vehicle does on the way to its centre.

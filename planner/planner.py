@@ -5,14 +5,14 @@ Each step, for the alive vehicles and active targets of a `World`:
 1. world: infer visits from positions (a vehicle inside a target's disk is
    visiting it), vehicle losses and pop-ups (reported in `PlanResult.events`);
 2. etas: exit headings (planner.exits) and ETA_ij = safe path length / V
-   (planner.avoid, detours included; inf = no safe path);
+   (planner.geometry.avoid, detours included; inf = no safe path);
 3. reward: eq 8 / gain + eq 14 + eq 15 (planner.reward), rule-3 locks;
 4. assign: rectangular assignment (planner.assign);
 5. rules: rule 2 (longer horizon), rule 3 (ping-pong), backup rounds for
    N > K, rules 1 and 4 (holds, only where `rules.hold_is_safe`);
 6. headings: a `Decision` per vehicle with its safe path.
 
-Safety: a Decision's path always comes from planner.avoid (clear of the
+Safety: a Decision's path always comes from planner.geometry.avoid (clear of the
 zones); a vehicle with no safe path to any target loiters on a safe circle
 (`avoid.safe_loiter`), else keeps its previous safe path, else escapes; a
 hold is a bare course only where the straight run and a turning circle at its
@@ -102,7 +102,7 @@ class PlannerConfig:
     (one fixed-point step, straight-line motion folded at the region edges) instead of its
     current position."""
     margin_m: float | None = None
-    """Extra clearance passed to planner.avoid (None = its default, the R_min inflation)."""
+    """Extra clearance passed to planner.geometry.avoid (None = its default: R_min inflation)."""
     stale_after_tau: float = 1.5
     """'fresh': a visited target earns its staleness bonus once its idle time exceeds this
     many of its tau (planner.reward.staleness_bonus)."""
@@ -190,7 +190,7 @@ class Decision:
     target_id: int | None
     """The target it is assigned to (also while holding a heading), None when loitering."""
     path: Any
-    """A planner.avoid.SafePath to follow (clear of the zones), or None: hold course_rad."""
+    """A planner.geometry.avoid.SafePath to follow (clear of the zones), or None: hold course."""
     course_rad: float
     """Course to fly now, radians CCW from east (the path's, or the held heading)."""
     mode: str
@@ -866,7 +866,7 @@ class Planner:
 def predict_positions(xy: F64, vx: F64, vy: F64, lead_s: F64, region: Region) -> F64:
     """(K, 2) target centres lead_s seconds ahead: straight lines folded at the region edges.
 
-    Same motion model as planner.motion (without its optional zone bounces).
+    Same motion model as planner.sim.motion (without its optional zone bounces).
     """
 
     def fold(p: F64, lo: float, hi: float) -> F64:

@@ -208,13 +208,13 @@ def _hold_is_safe_exact(
     bx, by = x_m + length * cos, y_m + length * sin
     ux, uy = (bx - x_m)[:, None], (by - y_m)[:, None]
     # Distance from each zone centre to the straight run A -> B
-    # (planner.geometry.segment_point_distance, inlined: this runs every period).
+    # (planner.geometry.primitives.segment_point_distance, inlined: this runs every period).
     wx, wy = zx - x_m[:, None], zy - y_m[:, None]
     den = ux * ux + uy * uy
     u = np.minimum(np.maximum((wx * ux + wy * uy) / np.where(den > 0.0, den, 1.0), 0.0), 1.0)
     keep = zr + r_min_m[:, None]
     straight_ok = (np.hypot(wx - u * ux, wy - u * uy) - keep >= 0.0).all(axis=1)
-    # The two turning circles at B (planner.geometry.turning_centres, side +1 then -1).
+    # The two turning circles at B (planner.geometry.primitives.turning_centres, side +1 then -1).
     rs, rc = (r_min_m * sin)[:, None], (r_min_m * cos)[:, None]
     bx, by = bx[:, None], by[:, None]
     left_ok = (np.hypot(bx - rs - zx, by + rc - zy) >= keep).all(axis=1)

@@ -24,7 +24,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from planner.errors import ScenarioError
-from planner.geodesy import Origin
+from planner.geometry.geodesy import Origin
 from planner.reward import OBJECTIVES
 from planner.units import compass_deg_to_theta
 from planner.world import ForbiddenZone, Region, Target, Vehicle, World

@@ -1,11 +1,11 @@
-"""The paths the planner issues: the safe-path oracle over planner.avoid and the tracks.
+"""The paths the planner issues: the safe-path oracle over planner.geometry.avoid and the tracks.
 
-`AvoidOracle` is the planner's one door to planner.avoid (ETAs, safe paths, safe
+`AvoidOracle` is the planner's one door to planner.geometry.avoid (ETAs, safe paths, safe
 loiter circles), behind the `PathOracle` protocol so tests can substitute it.
 `_Track` is a path issued to a vehicle, sampled once, so the planner's later
 checks (is the vehicle still on it, which course does it give) are O(1)
 scalar maths; `_clear_track` accepts a new path only when it is clear of the
-zones (defence in depth behind planner.avoid).
+zones (defence in depth behind planner.geometry.avoid).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ F64 = NDArray[np.float64]
 
 
 class PathOracle(Protocol):
-    """The safe-path services of planner.avoid the planner needs (a seam for tests)."""
+    """The safe-path services of planner.geometry.avoid the planner needs (a seam for tests)."""
 
     def lengths(self, starts: F64, r_min: F64, goals_xy: F64, goal_th: F64, zones: F64) -> F64: ...
     def path(
@@ -37,10 +37,10 @@ class PathOracle(Protocol):
 
 
 class AvoidOracle:
-    """PathOracle backed by planner.avoid, with one cached AvoidanceMap per zone layout."""
+    """PathOracle backed by planner.geometry.avoid, with one cached AvoidanceMap per zone layout."""
 
     def __init__(self, margin_m: float | None = None) -> None:
-        self._avoid = importlib.import_module("planner.avoid")
+        self._avoid = importlib.import_module("planner.geometry.avoid")
         self._margin = margin_m
         self._map_key: bytes | None = None
         self._map: Any = None

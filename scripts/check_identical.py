@@ -97,7 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     objectives = [o for o in args.objectives.split(",") if o]
     rev = subprocess.run(
         ["git", "rev-parse", "--verify", f"{args.before}^{{commit}}"],
-        cwd=ROOT, capture_output=True, text=True,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
     )
     if rev.returncode != 0:
         print(f"check_identical: --before {args.before}: not a git revision", file=sys.stderr)

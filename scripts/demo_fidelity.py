@@ -3,7 +3,7 @@
 For each scenario: `uavplan-sim` offline (ideal Dubins vehicles, and the
 ArduPlane-like model the mock flies), then the live loop — `uavplan-mock` at
 `--speedup`, `uavplan-gcs` against it for the whole mission — and the mean
-information of the mock's ground-truth trace (planner.metrics, the same
+information of the mock's ground-truth trace (planner.sim.metrics, the same
 accounting as the simulator) and of the GCS's own telemetry summary.
 
     .venv/bin/python scripts/demo_fidelity.py [--speedup 20] [--out out/fidelity]
@@ -25,9 +25,9 @@ from typing import Any
 
 import yaml
 
-from planner.metrics import MissionMetrics, TargetSample, UavSample, read_trace
-from planner.motion import advance_targets
 from planner.scenario import Scenario, load_scenario
+from planner.sim.metrics import MissionMetrics, TargetSample, UavSample, read_trace
+from planner.sim.motion import advance_targets
 from sitl_mock.ports import free_base_port
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,7 +35,7 @@ BIN = Path(sys.executable).parent
 
 
 def truth_summary(trace: Path, sc: Scenario) -> dict[str, Any]:
-    """The mock's ground truth through planner.metrics, targets moved as the scenario says."""
+    """The mock's ground truth through planner.sim.metrics, targets moved as the scenario says."""
     metrics = MissionMetrics.for_scenario(sc)
     targets = sc.initial_world().targets
     t_prev = 0.0
@@ -53,7 +53,7 @@ def truth_summary(trace: Path, sc: Scenario) -> dict[str, Any]:
 def sim(scenario: Path, model: str, out: Path) -> dict[str, Any]:
     path = out / f"sim-{model}.json"
     subprocess.run(
-        [sys.executable, "-m", "planner.cli", str(scenario), "--vehicle-model", model,
+        [sys.executable, "-m", "planner.sim.cli", str(scenario), "--vehicle-model", model,
          "--json", str(path)],
         check=True, stdout=subprocess.DEVNULL, cwd=ROOT,
     )  # fmt: skip

@@ -21,9 +21,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from planner import sim
 from planner.planner import Planner, PlannerConfig
 from planner.scenario import parse_scenario
+from planner.sim import simulator as sim
 from planner.world import World
 
 MISSION = """

@@ -44,8 +44,8 @@ from guided_turns import hold_course, take_off_into_guided, turn_times
 
 from link.geo import GeoFrame, Origin
 from link.missionlog import DB_NAME, read_events, read_missions
-from planner.metrics import read_trace
 from planner.scenario import Scenario, load_scenario
+from planner.sim.metrics import read_trace
 from sitl_mock.ports import free_base_port
 
 ROOT = Path(__file__).resolve().parents[1]

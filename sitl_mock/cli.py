@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from planner.errors import ScenarioError
-from planner.geodesy import Origin
+from planner.geometry.geodesy import Origin
 from sitl_mock.errors import MockError
 from sitl_mock.faults import FaultPlan, FaultSpecError, Outage, parse_kill, parse_outage
 from sitl_mock.server import BindError, MockConfig, MockServer
@@ -42,7 +42,7 @@ component 1, and serves TCP at BASE_PORT + 10*i, like SITL's instances.
                       scenario's lose_uav events act as --kill.
 
 Positions are local metres (x east, y north) around the scenario's origin or --home,
-projected with planner.geodesy. Time is simulated: --speedup 10 runs ten times faster
+projected with planner.geometry.geodesy. Time is simulated: --speedup 10 runs ten times faster
 than real time; time_boot_ms follows the simulated clock (boot = mission t 0).
 """
 

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.geodesy import LocalFrame, Origin
+from planner.geometry.geodesy import LocalFrame, Origin
 from sitl_mock.clock import SimClock
 from sitl_mock.errors import MockError
 from sitl_mock.faults import FaultPlan, LossModel

@@ -55,7 +55,7 @@ from link.mission_protocol import MissionClient
 from link.safety import SettingChange, failsafe_rally_point
 from link.turning import TrackPoint, turn_radius_from_track
 from link.vehicle import VehicleState
-from planner.loiter import LoiterCircle
+from planner.geometry.loiter import LoiterCircle
 from planner.units import G_MPS2
 
 log = logging.getLogger(__name__)

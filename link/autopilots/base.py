@@ -52,7 +52,7 @@ from link.safety import SafetyPlan, SettingChange
 from link.tasks import TaskScope
 from link.turning import TurnMeasurement
 from link.vehicle import Vehicle
-from planner.loiter import LoiterCircle
+from planner.geometry.loiter import LoiterCircle
 
 log = logging.getLogger(__name__)
 
@@ -260,7 +260,7 @@ class AutopilotStrategy(ABC):
         """End of mission: hand the vehicle to its configured exit mode.
 
         `loiter`, when given, is a zone-clear circle tangent to the vehicle's path
-        (planner.loiter): a loiter exit holds that circle rather than circling
+        (planner.geometry.loiter): a loiter exit holds that circle rather than circling
         wherever the vehicle happens to be.
         """
 

@@ -58,7 +58,7 @@ FOUND_EVENTS = frozenset({"lost", "rejoined", "popup", "visit"})
 
 
 class PathLike(Protocol):
-    """What the model needs of a planned path (planner.avoid.SafePath)."""
+    """What the model needs of a planned path (planner.geometry.avoid.SafePath)."""
 
     @property
     def length_m(self) -> float: ...

@@ -5,7 +5,7 @@ Two sources:
 - a GCS log directory (or its `mission.sqlite`, docs/missionlog.md): the vehicles'
   recorded states (`vehicle_states`, one row per vehicle per planning period),
   the planner's decision modes (`decisions`) and the events; the targets move as
-  the mission's scenario says (`planner.motion`, as the GCS moved them);
+  the mission's scenario says (`planner.sim.motion`, as the GCS moved them);
 - a DESIGN §5 trace (`uavplan-sim --trace`, `uavplan-mock --trace`): its rows,
   with the targets from the rows (or from the scenario when a row has none).
 
@@ -39,8 +39,8 @@ from link.web.model import (
     VehicleView,
 )
 from link.web.server import WebError
-from planner.motion import advance_targets
 from planner.scenario import Scenario, load_scenario
+from planner.sim.motion import advance_targets
 from planner.world import Region, Target
 
 TICK_S = 0.1

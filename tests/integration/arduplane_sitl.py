@@ -29,7 +29,7 @@ fixtures in conftest.py skip, saying so. The API, all of it:
   uses system id `TRUTH_SYSID`, never the GCS's 255, so ArduPlane's GCS failsafe
   (which watches MAV_GCS_SYSID's heartbeats) is not fed by it.
 - `merge_truth` puts several instances' traces on the GCS's mission clock (the
-  offsets in its mission record, `clock_offsets`), so `planner.metrics` can judge
+  offsets in its mission record, `clock_offsets`), so `planner.sim.metrics` can judge
   the fleet as one trace (see `ground_truth.py`).
 - `Lockstep` (on by default, `lockstep_s=1.0`) keeps a fleet's instance clocks
   within a vehicle-second of each other by pausing the one ahead: free-running

@@ -1,4 +1,4 @@
-"""Judging a flown mission: ground truth through planner.metrics, and the GCS's record.
+"""Judging a flown mission: ground truth through planner.sim.metrics, and the GCS's record.
 
 Shared by the mock missions (test_gcs_missions.py, truth = the mock's --trace) and
 the real-SITL missions (test_sitl_arduplane.py, truth = each instance's SERIAL1,
@@ -16,9 +16,9 @@ from typing import Any, Protocol
 import yaml
 
 from link.missionlog import read_events, read_missions
-from planner.metrics import MissionMetrics, TargetSample, UavSample, Visit, read_trace
-from planner.motion import advance_targets
 from planner.scenario import Scenario
+from planner.sim.metrics import MissionMetrics, TargetSample, UavSample, Visit, read_trace
+from planner.sim.motion import advance_targets
 
 
 class Flown(Protocol):
@@ -41,7 +41,7 @@ class Truth:
 
 
 def judge(scenario: Scenario, rows: Iterable[Mapping[str, Any]]) -> Truth:
-    """DESIGN §5 truth rows replayed through planner.metrics, targets moved as the mission says."""
+    """DESIGN §5 truth rows replayed through planner.sim.metrics, targets moved per the mission."""
     metrics = MissionMetrics.for_scenario(scenario)
     targets = scenario.initial_world().targets
     visits: list[Visit] = []

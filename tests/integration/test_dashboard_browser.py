@@ -34,7 +34,7 @@ from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
 
 from link.missionlog import DB_NAME
-from planner.metrics import read_trace
+from planner.sim.metrics import read_trace
 from sitl_mock.ports import free_base_port
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]

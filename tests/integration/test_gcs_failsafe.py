@@ -22,7 +22,7 @@ import yaml
 from processes import stop
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from planner.geodesy import LocalFrame
+from planner.geometry.geodesy import LocalFrame
 from planner.scenario import load_scenario
 from sitl_mock.ports import free_base_port
 

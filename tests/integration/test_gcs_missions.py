@@ -1,7 +1,7 @@
 """uavplan-gcs flying uavplan-mock vehicles: real processes, MAVLink over 127.0.0.1, at speedup.
 
 Every check is made on the MOCK's ground-truth trace (recomputed with
-planner.metrics), or on the GCS's mission record where the behaviour is the
+planner.sim.metrics), or on the GCS's mission record where the behaviour is the
 GCS's own (events, resume). Missions are combined so the whole file stays
 within its wall-time budget:
 
@@ -44,8 +44,8 @@ from ground_truth import assigned_targets, derived_scenario, ground_truth, judge
 from processes import stop, wait_listening
 
 from link.missionlog import DB_NAME, read_events, read_missions, read_targets, read_visits
-from planner.metrics import summary_from_trace
 from planner.scenario import Scenario, load_scenario
+from planner.sim.metrics import summary_from_trace
 from sitl_mock.ports import free_base_port
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]

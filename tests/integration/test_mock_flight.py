@@ -8,7 +8,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from planner.geodesy import LocalFrame, Origin
+from planner.geometry.geodesy import LocalFrame, Origin
 
 pytestmark = pytest.mark.integration
 

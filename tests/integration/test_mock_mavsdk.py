@@ -22,7 +22,7 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.telemetry import FlightMode, LandedState
 
-from planner.geodesy import LocalFrame, Origin
+from planner.geometry.geodesy import LocalFrame, Origin
 
 pytestmark = pytest.mark.integration
 

@@ -13,7 +13,7 @@ import math
 import pytest
 from guided_turns import turn_times
 
-from planner.geodesy import LocalFrame, Origin
+from planner.geometry.geodesy import LocalFrame, Origin
 from planner.units import G_MPS2
 
 pytestmark = pytest.mark.integration

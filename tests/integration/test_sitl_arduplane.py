@@ -17,7 +17,7 @@ the file costs one mission's wall time (about 2 minutes at speedup 10 on an idle
 
 Truth is the truth recorder's GLOBAL_POSITION_INT trace of each instance, put on the
 GCS's mission clock with the offsets in its mission record (`merge_truth`), and
-judged by planner.metrics (`ground_truth.judge`). All pin the 'gain' objective. The
+judged by planner.sim.metrics (`ground_truth.judge`). All pin the 'gain' objective. The
 harness keeps each fleet's instances in lockstep (within 1 vehicle-s), as one clock
 would; free-running instances on a loaded host drift tens of seconds apart.
 """

@@ -216,7 +216,7 @@ def test_sweep_on_a_real_cluster_matches_uavplan_sim(
 
 
 def _mission_id(path: Path) -> str:
-    from planner.sweep_task import RunSpec
+    from planner.sim.sweep_task import RunSpec
 
     return RunSpec(path.read_text(), "rate").mission_id
 

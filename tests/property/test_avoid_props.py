@@ -16,9 +16,9 @@ import numpy as np
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from planner.avoid import AvoidanceMap, relaxed_margin, safe_loiter
-from planner.dubins import dubins_lengths
-from planner.geometry import point_clearance, turning_centres
+from planner.geometry.avoid import AvoidanceMap, relaxed_margin, safe_loiter
+from planner.geometry.dubins import dubins_lengths
+from planner.geometry.primitives import point_clearance, turning_centres
 
 R = 80.0
 coord = st.floats(0.0, 2500.0, allow_nan=False)

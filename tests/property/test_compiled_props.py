@@ -1,4 +1,4 @@
-"""The compiled ETA kernels (planner._compiled) give the numpy reference's lengths.
+"""The compiled ETA kernels (planner.geometry._compiled) give the numpy reference's lengths.
 
 On hypothesis-drawn worlds (zone fields with overlapping clusters, starts and
 goals near zone edges, mixed turn radii, one heading per target or per pair,
@@ -18,9 +18,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner import _compiled
-from planner.avoid import AvoidanceMap
-from planner.bench import random_world
+from planner.geometry import _compiled
+from planner.geometry.avoid import AvoidanceMap
+from planner.sim.bench import random_world
 
 coord = st.floats(0.0, 3000.0, allow_nan=False)
 angle = st.floats(-math.pi, math.pi, allow_nan=False)

@@ -2,7 +2,7 @@
 
 The independent reference is the classic closed form of Shkel & Lumelsky
 (normalised distance d and angles alpha, beta), written here from the paper's
-formulas rather than from planner.dubins' turning-circle construction.
+formulas rather than from planner.geometry.dubins' turning-circle construction.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from planner.dubins import (
+from planner.geometry.dubins import (
     WORDS,
     DubinsPath,
     dubins_word_lengths,

@@ -2,7 +2,7 @@
 
 Hypothesis builds random missions (a 2.4 km square, 1-3 zones, 2-3 UAVs, 2-5
 targets with tau 40-90 s, pop-ups, a UAV loss), flies them through the real
-planner, guidance and vehicle physics (`planner.sim`, ideal and ArduPlane-like
+planner, guidance and vehicle physics (`planner.sim.simulator`, ideal and ArduPlane-like
 models) under the default objective, and checks, on the flown positions:
 
 - every target that appears is visited;
@@ -11,7 +11,7 @@ models) under the default objective, and checks, on the flown positions:
   again within 3 tau + the longest survivor ETA to it;
 - no UAV-second inside a zone.
 
-ETAs are the planner's own safe path lengths (planner.avoid) from the UAVs' flown poses
+ETAs are the planner's own safe path lengths (planner.geometry.avoid) from the UAVs' flown poses
 at that moment, with the best of eight arrival headings. Targets are generated clear of
 the zones' safety circles, so every target is reachable. Missions are 420 s of mission
 time (a few seconds of wall time each), 5 examples per vehicle model.
@@ -27,9 +27,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from planner import avoid, sim
+from planner.geometry import avoid
 from planner.planner import Planner, PlannerConfig
 from planner.scenario import Scenario, parse_scenario
+from planner.sim import simulator as sim
 
 SIZE_M = 2400.0
 DURATION_S = 420.0

@@ -2,11 +2,11 @@
 
 Hypothesis builds random missions (several zones, overlapping zones, targets
 near zones, pop-ups, losses, any objective), runs them through the real planner, guidance and
-vehicle physics (`planner.sim`, ideal and ArduPlane-like models), and checks the
+vehicle physics (`planner.sim.simulator`, ideal and ArduPlane-like models), and checks the
 UAVs' clearance from every zone at every physics step.
 
 With the ArduPlane-like model the planner plans with the radius that model
-really turns at (planner.sim.effective_turn_radius_m); with the ideal R_min it
+really turns at (planner.sim.simulator.effective_turn_radius_m); with the ideal R_min it
 cannot follow its paths, and this property found UAVs entering zones
 (scripts/repro_zone_entry.py replays that mission).
 
@@ -26,10 +26,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from planner import sim
 from planner.planner import Planner, PlannerConfig
 from planner.reward import OBJECTIVES
 from planner.scenario import Scenario, parse_scenario
+from planner.sim import simulator as sim
 from planner.units import min_turn_radius_m
 
 SIZE_M = 2000.0

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from planner import sim
-from planner.cli import planner_config
 from planner.scenario import Event, Scenario, load_scenario
+from planner.sim import simulator as sim
+from planner.sim.cli import planner_config
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from planner.avoid import (
+from planner.geometry.avoid import (
     ORBIT_SLACK_M,
     AvoidanceMap,
     SafePath,
@@ -17,8 +17,8 @@ from planner.avoid import (
     safe_path,
     safe_path_lengths,
 )
-from planner.dubins import dubins_lengths, shortest_path
-from planner.geometry import point_clearance, turning_centres
+from planner.geometry.dubins import dubins_lengths, shortest_path
+from planner.geometry.primitives import point_clearance, turning_centres
 
 R = 100.0
 

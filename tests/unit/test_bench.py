@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import bench
+from planner.sim import bench
 from planner.world import World
 
 

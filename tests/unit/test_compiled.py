@@ -1,4 +1,4 @@
-"""Backend selection of the ETA kernels (planner._compiled) and its reporting."""
+"""Backend selection of the ETA kernels (planner.geometry._compiled) and its reporting."""
 
 from __future__ import annotations
 
@@ -7,13 +7,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-from planner import _compiled
-from planner.bench import Mission, environment, random_world
+from planner.geometry import _compiled
 from planner.planner import Planner
+from planner.sim.bench import Mission, environment, random_world
 
 PROBE = (
     "from planner import _compiled\n"
-    "from planner.avoid import AvoidanceMap\n"
+    "from planner.geometry.avoid import AvoidanceMap\n"
     "am = AvoidanceMap([[0.0, 0.0, 300.0], [900.0, 100.0, 200.0]])\n"
     "print(_compiled.BACKEND, float(am.lengths([[-2000.0, 0.0, 0.0]], [100.0],"
     " [[2000.0, 0.0]], [0.0])[0, 0]))\n"
@@ -51,7 +51,7 @@ def test_the_bench_reports_which_eta_backend_ran() -> None:
 
 
 def test_planning_after_warm_compiles_nothing_new() -> None:
-    # `python -m planner._compiled` (run at install) must compile every signature the
+    # `python -m planner.geometry._compiled` (run at install) must compile every signature the
     # planner uses; one it missed would compile for ~10 s in a live first planning cycle.
     if not _compiled.ENABLED:
         return  # UAVPLAN_NO_JIT=1: the numpy path, nothing to compile

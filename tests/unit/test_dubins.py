@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from planner.dubins import (
+from planner.geometry.dubins import (
     WORDS,
     DubinsPath,
     dubins_lengths,

@@ -1,4 +1,4 @@
-"""planner.metrics fairness keys (DESIGN §5): coverage, idle times, shares, Jain's index.
+"""planner.sim.metrics fairness keys (DESIGN §5): coverage, idle times, shares, Jain's index.
 
 Hand-built sample streams with known answers, the per-target figures against an
 independent derivation (idle gaps from the visited stretches; a lone target's share
@@ -15,9 +15,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.metrics import MissionMetrics, TargetSample, UavSample, summary_from_trace
-from planner.motion import advance_targets
 from planner.scenario import parse_scenario
+from planner.sim.metrics import MissionMetrics, TargetSample, UavSample, summary_from_trace
+from planner.sim.motion import advance_targets
 
 FAIRNESS_KEYS = {"coverage", "worst_idle_s", "worst_idle_tau", "jain", "min_share", "per_target"}
 FAR = UavSample(99, -1e6, -1e6)

@@ -15,7 +15,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from planner import guidance
-from planner.dubins import Piece, PieceTable
+from planner.geometry.dubins import Piece, PieceTable
 
 curv = st.sampled_from([0.0, 1e-16, 1 / 80.0, -1 / 80.0, 1 / 300.0, -1 / 1500.0])
 pieces_spec = st.lists(

@@ -7,7 +7,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pyproj import Geod
 
-from planner.geodesy import LocalFrame, Origin
+from planner.geometry.geodesy import LocalFrame, Origin
 
 FRAME = LocalFrame(Origin(39.9, 32.8, 900.0))
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from planner.geometry import (
+from planner.geometry.primitives import (
     TWO_PI,
     arc_point_distance,
     bitangent,

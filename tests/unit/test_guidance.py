@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from planner.avoid import AvoidanceMap, SafePath
-from planner.dubins import Piece, shortest_path
+from planner.geometry.avoid import AvoidanceMap, SafePath
+from planner.geometry.dubins import Piece, shortest_path
 from planner.guidance import (
     course_command,
     lookahead_point,

@@ -132,7 +132,7 @@ async def test_shutdown_sends_the_configured_exit_mode() -> None:
 
 
 async def test_loiter_exit_holds_the_given_zone_clear_circle_not_loiter_mode() -> None:
-    from planner.loiter import LoiterCircle
+    from planner.geometry.loiter import LoiterCircle
 
     conn, ap = setup({}, on_exit="loiter")
     await ap.shutdown(LoiterCircle(1000.0, 2180.0, 180.0, ccw=True))
@@ -145,7 +145,7 @@ async def test_loiter_exit_holds_the_given_zone_clear_circle_not_loiter_mode() -
 
 
 async def test_loiter_exit_falls_back_to_loiter_mode_when_the_reposition_is_refused() -> None:
-    from planner.loiter import LoiterCircle
+    from planner.geometry.loiter import LoiterCircle
 
     conn, ap = setup({MavCmd.DO_REPOSITION: MavResult.DENIED}, on_exit="loiter")
     await ap.shutdown(LoiterCircle(1000.0, 2180.0, 180.0, ccw=False))

@@ -8,7 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from link.geo import GeoFrame, Origin
-from planner.geodesy import LocalFrame
+from planner.geometry.geodesy import LocalFrame
 
 ORIGIN = Origin(39.9, 32.8, 900.0)
 

@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from planner.loiter import exit_loiter_circle
+from planner.geometry.loiter import exit_loiter_circle
 
 
 def test_circle_is_tangent_to_the_pose_and_turns_away_from_a_zone_ahead_left() -> None:
@@ -45,7 +45,7 @@ def test_returned_circle_keeps_the_margin_or_at_least_clears_every_zone(
 
 
 def test_loiter_mode_is_clear_only_two_turn_radii_plus_margin_from_every_zone() -> None:
-    from planner.loiter import loiter_mode_is_clear
+    from planner.geometry.loiter import loiter_mode_is_clear
 
     zones = np.array([[1000.0, 0.0, 200.0]])  # edge 800 m east of the origin
     assert loiter_mode_is_clear(0.0, 0.0, 350.0, zones, 50.0)  # needs 750 m

@@ -1,4 +1,4 @@
-"""planner.metrics: eq 7 information, visits, zone clearance, and recomputation from a trace."""
+"""planner.sim.metrics: eq 7 information, visits, zone clearance, and recomputation from a trace."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from planner.metrics import MissionMetrics, TargetSample, UavSample, summary_from_trace
 from planner.scenario import parse_scenario
+from planner.sim.metrics import MissionMetrics, TargetSample, UavSample, summary_from_trace
 from planner.world import ForbiddenZone
 
 T1 = TargetSample(1, 0.0, 0.0, 10.0)

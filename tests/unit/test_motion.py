@@ -1,4 +1,4 @@
-"""planner.motion: moving targets fly straight and bounce off the region's edges."""
+"""planner.sim.motion: moving targets fly straight and bounce off the region's edges."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 from hypothesis import given
 from hypothesis import strategies as st
 
-from planner.motion import advance_target, advance_targets
+from planner.sim.motion import advance_target, advance_targets
 from planner.world import Region, Target
 
 REGION = Region(0.0, 0.0, 1000.0, 500.0)

@@ -1,4 +1,4 @@
-"""`objective: patrol` inside the planner, flown in closed loop (planner.sim, real planner.avoid).
+"""`objective: patrol` in the planner, flown in closed loop (planner.sim, the real geometry.avoid).
 
 Re-plans on a loss, a pop-up, a rejoin and a drifting moving target; the tours
 are the ones the vehicles actually fly; the command line takes the objective.
@@ -12,10 +12,11 @@ import math
 import numpy as np
 import pytest
 
-from planner import cli, sim
 from planner.patrol import DRIFT_SHARE, PatrolState
 from planner.planner import Planner, PlannerConfig
 from planner.scenario import parse_scenario
+from planner.sim import cli
+from planner.sim import simulator as sim
 from planner.world import Region, Target, Vehicle, World
 
 TWO_CLUSTERS = """
@@ -175,7 +176,7 @@ def test_scenario_file_selects_patrol() -> None:
 
 
 def test_bench_times_the_objective_it_is_given(capsys: pytest.CaptureFixture[str]) -> None:
-    from planner import bench
+    from planner.sim import bench
 
     argv = ["--uavs", "2", "--targets", "5", "--forbidden", "1", "--reps", "3", "--no-memory"]
     assert bench.main([*argv, "--objective", "patrol"]) == 0

@@ -2,8 +2,8 @@
 
 The logic tests use a small fake at the geometry seam (`DubinsOracle`: plain
 Dubins paths, infeasible when they come within R_min of a zone) so that they
-pin the planner's decisions independently of planner.avoid; the safety test at
-the end uses the real planner.avoid.
+pin the planner's decisions independently of planner.geometry.avoid; the safety test at
+the end uses the real planner.geometry.avoid.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from planner.dubins import DubinsPath, dubins_lengths, shortest_path
 from planner.errors import PlannerError
+from planner.geometry.dubins import DubinsPath, dubins_lengths, shortest_path
 from planner.planner import STAGES, Planner, PlannerConfig, predict_positions
 from planner.rules import RuleSet
 from planner.world import ForbiddenZone, Region, Target, Vehicle, World
@@ -41,7 +41,7 @@ def fake_path(start: Any, goal: Any, r: float) -> FakePath:
 
 
 class DubinsOracle:
-    """Fake planner.avoid: Dubins paths, infeasible if any sample is within R_min of a zone."""
+    """Fake planner.geometry.avoid: Dubins paths, infeasible if a sample is in R_min of a zone."""
 
     def __init__(self, blocked: set[tuple[int, int]] | None = None) -> None:
         self.blocked = blocked or set()
@@ -397,7 +397,7 @@ def test_unchanged_assignment_reuses_the_previous_path_object() -> None:
     assert c.path is not a.path and c.path.start[:2] == (1050.0, 1200.0)
 
 
-# --- safety with the real planner.avoid ------------------------------------------------
+# --- safety with the real planner.geometry.avoid ------------------------------------------------
 
 
 def _advance(d: Any, v: Vehicle, dt: float) -> Vehicle:

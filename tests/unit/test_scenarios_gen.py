@@ -10,14 +10,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner import scenarios_cli
 from planner.scenario import Scenario, parse_scenario
-from planner.scenarios_gen import FAMILIES, generate_mission, turn_radius_m
+from planner.sim import scenarios_cli
+from planner.sim.scenarios_gen import FAMILIES, generate_mission, turn_radius_m
 from planner.units import compass_deg_to_theta
 
 
 def _turning_circles(x: float, y: float, theta: float, r: float) -> list[tuple[float, float]]:
-    """Centres of the left and right turning circles of a pose (independent of planner.avoid)."""
+    """Centres of the left and right turning circles of a pose (independent of geometry.avoid)."""
     return [(x - d * r * math.sin(theta), y + d * r * math.cos(theta)) for d in (1.0, -1.0)]
 
 

@@ -1,4 +1,4 @@
-"""planner.sim closed loop (events, replans, trace) and the uavplan-sim command line."""
+"""planner.sim.simulator closed loop (events, replans, trace) and the uavplan-sim command line."""
 
 from __future__ import annotations
 
@@ -10,10 +10,11 @@ from typing import Any
 
 import pytest
 
-from planner import cli, sim
-from planner.metrics import summary_from_trace
 from planner.reward import OBJECTIVES
 from planner.scenario import parse_scenario
+from planner.sim import cli
+from planner.sim import simulator as sim
+from planner.sim.metrics import summary_from_trace
 from planner.world import World
 
 
@@ -184,7 +185,7 @@ def test_cli_bad_option_exits_2_with_one_line(capsys: pytest.CaptureFixture[str]
 
 
 def test_figures_are_written_as_pngs(tmp_path: Path) -> None:
-    from planner import plot
+    from planner.sim import plot
 
     result, _ = run_standin()
     written = plot.write_figures(parse_scenario(SCEN), result, tmp_path / "figs")

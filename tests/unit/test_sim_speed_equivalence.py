@@ -3,7 +3,7 @@
 - `kinematics.step_arrays` (one sine/cosine per angle, the clip ufunc, the straight
   branch only when needed, plain floats for small batches) against the textbook
   formulas of eqs 9-13 written out with plain numpy, for both vehicle models;
-- `MissionMetrics.update_arrays` (what `planner.sim` feeds every physics step)
+- `MissionMetrics.update_arrays` (what `planner.sim.simulator` feeds every physics step)
   against `MissionMetrics.update` with the equivalent samples;
 - `guidance.project` / `course_command` (per-table constants cached, min/max
   spelled out) against the plain min/max code they replace, and on fresh and
@@ -23,11 +23,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from planner import guidance, sim
-from planner.dubins import Piece, PieceTable
+from planner import guidance
+from planner.geometry.dubins import Piece, PieceTable
 from planner.kinematics import ArduPlaneLike, Batch, IdealDubins, make_model
-from planner.metrics import MissionMetrics, TargetSample, UavSample
 from planner.scenario import parse_scenario
+from planner.sim import simulator as sim
+from planner.sim.metrics import MissionMetrics, TargetSample, UavSample
 from planner.units import G_MPS2, wrap_pi
 from planner.world import ForbiddenZone, World
 

@@ -14,7 +14,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.avoid import AvoidanceMap
+from planner.geometry.avoid import AvoidanceMap
 from planner.tracks import _clear_track, _samples_clear, _Track
 
 

@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner.exits import distance_order, exit_headings, next_headings, next_targets
-from planner.geometry import segment_point_distance, turning_centres
+from planner.geometry.primitives import segment_point_distance, turning_centres
 from planner.rules import (
     RuleSet,
     hold_due_s,
@@ -32,7 +32,7 @@ seeds = st.integers(0, 2**32 - 1)
 
 
 def full_hold_test(x, y, course, speed, hold, r_min, z):
-    """hold_is_safe written with the planner.geometry helpers (its definition)."""
+    """hold_is_safe written with the planner.geometry.primitives helpers (its definition)."""
     length = speed * hold
     bx, by = x + length * np.cos(course), y + length * np.sin(course)
     seg = segment_point_distance(

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import planner.planner as planner_module
-from planner.bench import Mission, random_world
 from planner.planner import Planner
+from planner.sim.bench import Mission, random_world
 from planner.units import min_turn_radius_m
 from planner.world import Target, World, WorldArrays
 

@@ -11,11 +11,12 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from planner import sim, sweep, sweep_report
-from planner.cli import planner_config
 from planner.scenario import parse_scenario
-from planner.scenarios_gen import generate_mission
-from planner.sweep_task import RunSpec, estimated_cost, flatten_summary, run_mission
+from planner.sim import simulator as sim
+from planner.sim import sweep, sweep_report
+from planner.sim.cli import planner_config
+from planner.sim.scenarios_gen import generate_mission
+from planner.sim.sweep_task import RunSpec, estimated_cost, flatten_summary, run_mission
 
 SMALL = """\
 name: small

@@ -110,7 +110,7 @@ def test_coverage_and_worst_idle_so_far() -> None:
 
 
 class _Line:
-    """A straight planned path (what the model needs of planner.avoid.SafePath)."""
+    """A straight planned path (what the model needs of planner.geometry.avoid.SafePath)."""
 
     def __init__(self, x: float, y: float, length: float) -> None:
         self.x, self.y, self.length_m = x, y, length

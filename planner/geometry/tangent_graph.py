@@ -1,8 +1,8 @@
-"""The tangent graph behind planner.avoid: orbits, tangent lines, start and goal legs.
+"""The tangent graph behind planner.geometry.avoid: orbits, tangent lines, start and goal legs.
 
 A route is: an arc of a start-pose turning circle, a tangent line, any number
 of (orbit arc, tangent line) pairs, and an arc of a goal-pose turning circle
-(see planner.avoid for the rules it obeys). This module holds the static part
+(see planner.geometry.avoid for the rules it obeys). This module holds the static part
 (`OrbitGraph`, built once per (r_min, margin)), the batched per-query parts
 (`start_side`, `goal_legs`, `detour_costs`) and `rebuild_pieces`, which turns
 the best route of one pair back into path pieces.
@@ -18,8 +18,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from planner.dubins import Piece
-from planner.geometry import (
+from planner.geometry.dubins import Piece
+from planner.geometry.primitives import (
     F64,
     TWO_PI,
     arc_circle_clearance,
@@ -185,7 +185,7 @@ class OrbitGraph:
 
 @dataclass(frozen=True)
 class OrbitChain:
-    """The zone-zone graph as points on the orbits, for planner._kernels' detours.
+    """The zone-zone graph as points on the orbits, for planner.geometry._kernels' detours.
 
     The same routes as the line graph of `OrbitGraph`, with far fewer links:
     every tangent edge f gives two points, its departure on orbit e_src[f] and

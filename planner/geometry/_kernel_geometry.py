@@ -1,8 +1,9 @@
-"""Scalar geometry of the ETA kernels (planner._kernels): Dubins words and clearances.
+"""Scalar geometry of the ETA kernels (planner.geometry._kernels): Dubins words and clearances.
 
 Written by hand for numba (no library computes these per pair in compiled code); each
-function mirrors, scalar by scalar, the numpy function of planner.geometry,
-planner.dubins, planner.avoid or planner.tangent_graph named in its docstring, except
+function mirrors, scalar by scalar, the numpy function of planner.geometry.primitives,
+planner.geometry.dubins, planner.geometry.avoid or planner.geometry.tangent_graph named
+in its docstring, except
 the pre-checks of `_word_is_safe`, which only skip work the exact check would clear.
 """
 

@@ -118,7 +118,7 @@ def _human_summary(s: dict[str, Any]) -> str:
 
 
 def run_cli(args: argparse.Namespace, stdout: TextIO, stderr: TextIO) -> int:
-    from planner import sim
+    from planner.sim import simulator as sim
 
     scenario = load_scenario(args.scenario)
     config = planner_config(scenario, args.objective)
@@ -160,7 +160,7 @@ def run_cli(args: argparse.Namespace, stdout: TextIO, stderr: TextIO) -> int:
     if args.json != "-":
         stdout.write(_human_summary(result.summary) + "\n")
     if args.plot:
-        plot = importlib.import_module("planner.plot")
+        plot = importlib.import_module("planner.sim.plot")
         try:
             written = plot.write_figures(scenario, result, Path(args.plot))
         except OSError as exc:

@@ -7,7 +7,7 @@
 The sweep file (YAML) names the missions and the grid over them::
 
     name: demo                       # optional
-    families: [surveillance, dynamic]    # generated missions (planner.scenarios_gen) ...
+    families: [surveillance, dynamic]    # generated missions (planner.sim.scenarios_gen) ...
     seeds: 10                        # ... seeds 0-9 of each family (or a list: [3, 7])
     scenarios: [missions/*.yaml]     # and/or scenario files (globs, relative to this file)
     objectives: [paper, rate]        # every run is mission x objective x vehicle model
@@ -15,7 +15,7 @@ The sweep file (YAML) names the missions and the grid over them::
     duration_s: 600                  # default: each file's duration_s
     physics_dt_s: 0.1                # default 0.1
 
-Each run is one task (`planner.sweep_task.run_mission`, a pure function of
+Each run is one task (`planner.sim.sweep_task.run_mission`, a pure function of
 the scenario text and the run's parameters). Without `--scheduler` the tasks
 run on a `distributed.LocalCluster` of one single-threaded worker process per
 core (the planner's numba kernels hold the GIL, so threads would not help);
@@ -27,7 +27,7 @@ and never run again. A mission that raises is a row with its error; a task
 the cluster itself lost (workers dying repeatedly) prints its reason and is
 left for the next resume.
 
-This module is the offline harness's edge, like planner.cli: the planner core
+This module is the offline harness's edge, like planner.sim.cli: the planner core
 never imports it.
 
 Exit status: 0 every run has a row, 2 bad input (one line naming what to fix),
@@ -52,11 +52,11 @@ from typing import Annotated, Any, Literal, TextIO
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from planner.cli import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, BadInput, _Parser
 from planner.errors import PlannerError, ScenarioError
 from planner.scenario import parse_scenario
-from planner.scenarios_gen import FAMILIES, GenerationError, generate_mission
-from planner.sweep_task import RunSpec, estimated_cost, run_mission
+from planner.sim.cli import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, BadInput, _Parser
+from planner.sim.scenarios_gen import FAMILIES, GenerationError, generate_mission
+from planner.sim.sweep_task import RunSpec, estimated_cost, run_mission
 
 PROG = "uavplan-sweep"
 CONNECT_TIMEOUT_S = 10.0
@@ -442,7 +442,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     stdout, stderr = sys.stdout, sys.stderr
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["report"]:
-        from planner import sweep_report
+        from planner.sim import sweep_report
 
         return sweep_report.main(argv[1:])
     previous = signal.signal(signal.SIGTERM, _interrupt)

@@ -1,8 +1,8 @@
-"""The numba kernels behind planner._compiled (imported only when numba is available).
+"""The numba kernels behind planner.geometry._compiled (imported only when numba is available).
 
 Written by hand because no library computes Dubins paths round circular zones
 through a tangent graph. The scalar geometry (Dubins words, clearances) is in
-planner._kernel_geometry; here are the batch kernels: the first pass over every
+planner.geometry._kernel_geometry; here are the batch kernels: the first pass over every
 pair, the detours of the unsafe ones, and the fused call. Two parts compute the same
 results another way, for speed: the zone-to-zone graph is searched in its
 OrbitChain form (points on the orbits) instead of as the line graph of
@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from planner._kernel_geometry import (
+from planner.geometry._kernel_geometry import (
     HALF_PI,
     INF,
     SWEEP_TOL_RAD,

@@ -1,8 +1,8 @@
-"""Compiled (numba) kernels for `planner.avoid.AvoidanceMap.lengths`, the ETA hot path.
+"""Compiled (numba) kernels for `planner.geometry.avoid.AvoidanceMap.lengths`, the ETA hot path.
 
 numpy alone cannot reach the planner's speed goals (issue 4, docs/performance.md):
 a small cycle makes thousands of numpy calls of a few pairs each. The numpy
-implementation in planner.avoid / planner.tangent_graph stays the reference and
+implementation in planner.geometry.avoid / planner.geometry.tangent_graph stays the reference and
 the fallback; these kernels compute the same lengths (the same formulas, one
 pair at a time) in one call per (r_min, margin) group plus one:
 
@@ -36,7 +36,7 @@ from one.
 
 Compiled code is cached on disk (numba cache=True), so only the first process
 after an install compiles (30 s on the 2-core machine); `python -m
-planner._compiled` does that ahead of time (the Makefile's venv target and the
+planner.geometry._compiled` does that ahead of time (the Makefile's venv target and the
 Dockerfile run it), and a later process loads the cache in about 0.4 s.
 
 Importing this module configures numba before numba is imported (it reads its
@@ -73,7 +73,7 @@ def _load() -> tuple[Any, Any]:
             config: Any = numba.config  # THREADING_LAYER is read at the first launch
             config.THREADING_LAYER = "workqueue"
 
-        from planner import _kernels
+        from planner.geometry import _kernels
     except (ImportError, RuntimeError, OSError):
         # No numba, or no usable cache location (numba raises RuntimeError): numpy.
         return None, None
@@ -116,21 +116,21 @@ def parallel_for(pairs: int, minimum: int | None = None) -> bool:
 
 
 def first_pass(*args: Any) -> Any:
-    """planner._kernels.first_pass (only called when ENABLED); args[0] are the starts."""
+    """planner.geometry._kernels.first_pass (only called when ENABLED); args[0] are the starts."""
     if parallel_for(args[0].shape[0] * args[3].shape[0]):
         return _kernels.first_pass_parallel(*args, _THREADS)
     return _kernels.first_pass(*args)
 
 
 def detour_group(*args: Any) -> Any:
-    """planner._kernels.detour_group (only called when ENABLED); args[5] indexes the pairs."""
+    """`_kernels.detour_group` (only called when ENABLED); args[5] indexes the pairs."""
     if parallel_for(args[5].size, DETOUR_PARALLEL_MIN_PAIRS):
         return _kernels.detour_group_parallel(*args, _THREADS)
     return _kernels.detour_group(*args)
 
 
 def lengths_fused(*args: Any) -> Any:
-    """planner._kernels.lengths_fused[_parallel] (only called when ENABLED) by batch size."""
+    """`_kernels.lengths_fused[_parallel]` (only called when ENABLED) by batch size."""
     if parallel_for(args[0].shape[0] * args[3].shape[0]):
         return _kernels.lengths_fused_parallel(*args, _THREADS)
     return _kernels.lengths_fused(*args)
@@ -149,7 +149,7 @@ def warm() -> str:
         return BACKEND
     import numpy as np
 
-    from planner.avoid import AvoidanceMap
+    from planner.geometry.avoid import AvoidanceMap
 
     amap = AvoidanceMap([[0.0, 400.0 * i, 190.0] for i in range(-12, 13)])
     for n, k in ((3, 4), (60, DETOUR_PARALLEL_MIN_PAIRS // 20 + PARALLEL_MIN_PAIRS // 60)):

@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.motion import advance_targets
+from planner.sim.motion import advance_targets
 from planner.world import ForbiddenZone
 
 if TYPE_CHECKING:
@@ -626,7 +626,7 @@ def summary_from_trace(
 
     Rows whose `targets` list is empty (the mock's ground truth) take the
     scenario's targets, active from their appearance time and moved between rows
-    by the scenario's motion model (`planner.motion`, as the GCS moves them).
+    by the scenario's motion model (`planner.sim.motion`, as the GCS moves them).
     """
     metrics = MissionMetrics.for_scenario(scenario)
     fallback = scenario.initial_world().targets

@@ -29,7 +29,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from planner.cli import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, BadInput, _Parser
+from planner.sim.cli import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, BadInput, _Parser
 
 PROG = "uavplan-sweep report"
 METRICS: tuple[tuple[str, str], ...] = (

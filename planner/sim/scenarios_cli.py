@@ -4,7 +4,7 @@
     uavplan-scenarios check FILE...
 
 `generate` writes missions S, S+1, ..., S+N-1 of the family as
-DIR/FAMILY-SEED.yaml (`planner.scenarios_gen`); the same arguments always
+DIR/FAMILY-SEED.yaml (`planner.sim.scenarios_gen`); the same arguments always
 write the same bytes. `check` loads each file as `uavplan-sim` does and tests
 the generator's feasibility rules (UAVs start with room to turn, every target
 has a loiter circle clear of the zones): one line per file, "ok FILE" on
@@ -23,10 +23,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TextIO
 
-from planner.cli import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, BadInput, _Parser
 from planner.errors import PlannerError, ScenarioError
 from planner.scenario import load_scenario
-from planner.scenarios_gen import (
+from planner.sim.cli import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, BadInput, _Parser
+from planner.sim.scenarios_gen import (
     DEFAULT_DURATION_S,
     FAMILIES,
     GenerationError,

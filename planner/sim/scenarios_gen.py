@@ -10,7 +10,7 @@ from both, so the same pair gives the same file, byte for byte, on every run
 - ``cluttered``: 8-16 zones in overlapping clusters, most targets placed just
   outside a zone.
 
-Feasible means, with the planner's own geometry (planner.avoid):
+Feasible means, with the planner's own geometry (planner.geometry.avoid):
 
 - every UAV starts inside the region and outside every zone with room to turn:
   one of its two turning circles keeps the planner's margin (its turn radius)
@@ -36,8 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.avoid import _loiter_rows, safe_loiter
 from planner.errors import PlannerError
+from planner.geometry.avoid import _loiter_rows, safe_loiter
 from planner.scenario import Scenario, parse_scenario
 from planner.units import compass_deg_to_theta
 from planner.world import Vehicle
@@ -77,7 +77,7 @@ def turn_radius_m(speed_mps: float, max_bank_deg: float) -> float:
 
     Cached: a pure function of its two numbers, and a simulated turn to compute.
     """
-    from planner.sim import effective_turn_radius_m
+    from planner.sim.simulator import effective_turn_radius_m
 
     v = Vehicle(
         id=1, x_m=0.0, y_m=0.0, theta_rad=0.0, speed_mps=speed_mps, max_bank_deg=max_bank_deg
@@ -109,7 +109,7 @@ def _target_problem(x: float, y: float, r: float, zones: np.ndarray) -> str:
         return "centre inside a forbidden zone"
     if gap.min() > 2.0 * r:
         return ""  # every circle through the centre is clear
-    # The planner's own acceptance test of a goal pose (planner.avoid's loiter invariant),
+    # The planner's own acceptance test of a goal pose (planner.geometry.avoid's loiter invariant),
     # at every checked heading at once.
     theta = 2.0 * np.pi * np.arange(CHECK_HEADINGS) / CHECK_HEADINGS
     ok = _loiter_rows(

@@ -21,7 +21,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from planner.scenario import Scenario
-    from planner.sim import SimHistory, SimResult
+    from planner.sim.simulator import SimHistory, SimResult
 
 UAV_COLOURS = ("tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
                "tab:cyan", "tab:gray", "black", "gold")  # fmt: skip

@@ -8,7 +8,7 @@ samples. `DubinsPath` is one chosen path, which can be evaluated and sampled.
 
 The words are built from the turning circles (centres offset r to the left or
 right of each pose): CSC words use the common tangent of the two directed
-circles (planner.geometry.bitangent); CCC words use a third circle of radius r
+circles (planner.geometry.primitives.bitangent); CCC words use a third circle of radius r
 tangent to both, which exists when the centres are at most 4r apart. Of the two
 possible middle circles, the shorter path is kept.
 
@@ -23,7 +23,15 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner.geometry import ANGLE_EPS, F64, TWO_PI, bitangent, f64, mod2pi, turning_centres
+from planner.geometry.primitives import (
+    ANGLE_EPS,
+    F64,
+    TWO_PI,
+    bitangent,
+    f64,
+    mod2pi,
+    turning_centres,
+)
 from planner.units import wrap_pi
 
 WORDS = ("LSL", "LSR", "RSL", "RSR", "RLR", "LRL")

@@ -413,7 +413,7 @@ def environment() -> dict[str, Any]:
     """Python / numpy / scipy versions, the ETA backend (numba or numpy) and the machine."""
     import scipy
 
-    from planner import _compiled
+    from planner.geometry import _compiled
 
     cpu = platform.processor() or platform.machine()
     try:

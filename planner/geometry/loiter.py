@@ -5,7 +5,7 @@ vehicle flies out from that point to the loiter radius and around, sweeping a
 disk of about twice its turn radius. Far from the zones that is fine
 (`loiter_mode_is_clear`). Next to a zone the ground station instead hands the
 vehicle a circle tangent to its current path, chosen by
-`planner.avoid.safe_loiter`, that keeps a margin from every zone.
+`planner.geometry.avoid.safe_loiter`, that keeps a margin from every zone.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from planner.avoid import safe_loiter
-from planner.dubins import Piece
+from planner.geometry.avoid import safe_loiter
+from planner.geometry.dubins import Piece
 
 
 @dataclass(frozen=True)

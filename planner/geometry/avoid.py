@@ -22,7 +22,7 @@ The direct Dubins words (CCC included) are candidates too. `AvoidanceMap`
 builds the zone-to-zone part once per (r_min, margin) and reuses it; each
 planning call only adds the start and goal ends, and only for pairs whose
 shortest Dubins word is unsafe (a cheap ellipse test clears most pairs). The
-graph machinery lives in planner.tangent_graph; this module is the API.
+graph machinery lives in planner.geometry.tangent_graph; this module is the API.
 
 Required clearance (metres beyond a TRUE zone's radius). Everywhere: the
 margin (default r_min, the paper's R_i + R_min). Near the ends (documented
@@ -63,8 +63,8 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planner import _compiled
-from planner.dubins import (
+from planner.geometry import _compiled
+from planner.geometry.dubins import (
     WORDS,
     DubinsPath,
     Piece,
@@ -73,7 +73,7 @@ from planner.dubins import (
     dubins_shortest,
     dubins_word_segments,
 )
-from planner.geometry import (
+from planner.geometry.primitives import (
     F64,
     TWO_PI,
     arc_circle_clearance,
@@ -83,7 +83,7 @@ from planner.geometry import (
     segment_point_distance,
     turning_centres,
 )
-from planner.tangent_graph import (
+from planner.geometry.tangent_graph import (
     ORBIT_SLACK_M,
     TOL_M,
     GoalLegs,
@@ -402,7 +402,7 @@ class AvoidanceMap:
         return out, found
 
     def _solve_compiled(self, s: F64, r: F64, m: F64, g: F64, gth: F64) -> F64:
-        """`lengths` by the numba kernels of planner._compiled (same results as numpy)."""
+        """`lengths` by the numba kernels of planner.geometry._compiled (same results as numpy)."""
         z = self.zones
         # One exit heading per target (every row alike) is the usual case: goal pose = target.
         shared = gth.shape[0] == 1 or bool((gth == gth[0]).all())

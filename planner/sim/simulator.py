@@ -34,9 +34,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.kinematics import Batch, VehicleModel, make_model
-from planner.metrics import MissionMetrics, Visit
-from planner.motion import advance_targets
 from planner.scenario import Scenario
+from planner.sim.metrics import MissionMetrics, Visit
+from planner.sim.motion import advance_targets
 from planner.units import min_turn_radius_m, theta_to_compass_deg, wrap_pi
 from planner.world import Target, Vehicle, World
 

@@ -5,7 +5,7 @@ seed) -> the `uavplan-sim` summary of that mission, its wall time and the
 versions that computed it. `run_mission` never raises: a mission that fails
 becomes a row with `status = "error"` and the one-line reason in `error`.
 
-Row layout (one Parquet row per run, `planner.sweep` writes them):
+Row layout (one Parquet row per run, `planner.sim.sweep` writes them):
 
 - the run's parameters: `run_id`, `mission_id`, `family`, `mission_seed`,
   `scenario_file`, `scenario`, `objective`, `vehicle_model`, `duration_s`,
@@ -146,9 +146,9 @@ def base_row(spec: RunSpec) -> dict[str, Any]:
 
 def run_mission(spec: RunSpec) -> dict[str, Any]:
     """Fly one mission as `uavplan-sim` would and return its row; never raises."""
-    from planner import sim
-    from planner.cli import planner_config
     from planner.scenario import parse_scenario
+    from planner.sim import simulator as sim
+    from planner.sim.cli import planner_config
 
     row = base_row(spec)
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
