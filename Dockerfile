@@ -26,7 +26,7 @@ RUN useradd --create-home --uid 10001 uav \
 COPY --from=build /opt/venv /opt/venv
 # Compile the planner's ETA kernels once, into a cache the service user can read and extend.
 RUN mkdir -p /opt/numba-cache \
- && python -m planner.geometry._compiled \
+ && python -m planner.geometry.warmup \
  && chown -R uav:uav /opt/numba-cache
 WORKDIR /app
 COPY configs ./configs

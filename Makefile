@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
-	$(BIN)/python -m planner.geometry._compiled
+	$(BIN)/python -m planner.geometry.warmup
 	touch $(STAMP)
 
 lint: $(STAMP)

@@ -50,7 +50,13 @@ def build_parser() -> argparse.ArgumentParser:
         "loiter, or RTL). Exit status: 0 mission ended or stopped by a signal, 2 bad "
         "input, 1 fewer than --min-vehicles ever came up, or another error.",
     )
-    p.add_argument("--fleet", type=Path, required=True, metavar="FLEET.yaml", help="DESIGN §6")
+    p.add_argument(
+        "--fleet",
+        type=Path,
+        required=True,
+        metavar="FLEET.yaml",
+        help="the fleet file (docs/fleet-format.md)",
+    )
     p.add_argument(
         "--duration",
         type=float,

@@ -73,7 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--scenario", type=Path, metavar="FILE", help="scenario YAML (DESIGN §4)")
+    src.add_argument(
+        "--scenario", type=Path, metavar="FILE", help="scenario YAML (docs/scenario-format.md)"
+    )
     src.add_argument("--vehicles", type=int, metavar="N", help="number of vehicles at home")
     p.add_argument("--base-port", type=int, default=5760, help="TCP port of vehicle 0 (5760)")
     p.add_argument("--bind", default="127.0.0.1", help="address to listen on (127.0.0.1)")

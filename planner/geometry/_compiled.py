@@ -36,7 +36,7 @@ from one.
 
 Compiled code is cached on disk (numba cache=True), so only the first process
 after an install compiles (30 s on the 2-core machine); `python -m
-planner.geometry._compiled` does that ahead of time (the Makefile's venv target and the
+planner.geometry.warmup` does that ahead of time (the Makefile's venv target and the
 Dockerfile run it), and a later process loads the cache in about 0.4 s.
 
 Importing this module configures numba before numba is imported (it reads its
@@ -134,35 +134,3 @@ def lengths_fused(*args: Any) -> Any:
     if parallel_for(args[0].shape[0] * args[3].shape[0]):
         return _kernels.lengths_fused_parallel(*args, _THREADS)
     return _kernels.lengths_fused(*args)
-
-
-def warm() -> str:
-    """Compile (or load from the cache) every kernel, serial and parallel; returns BACKEND.
-
-    Runs `AvoidanceMap.lengths` on batches shaped like the planner's: goal headings
-    shared by every row (the fused kernel, one version per count of airframe radii,
-    1 to 3 here) and per pair (the grouped kernels), small (serial) and large enough
-    for the parallel kernels (a wall of zones between starts and goals makes every
-    pair a detour).
-    """
-    if not ENABLED:
-        return BACKEND
-    import numpy as np
-
-    from planner.geometry.avoid import AvoidanceMap
-
-    amap = AvoidanceMap([[0.0, 400.0 * i, 190.0] for i in range(-12, 13)])
-    for n, k in ((3, 4), (60, DETOUR_PARALLEL_MIN_PAIRS // 20 + PARALLEL_MIN_PAIRS // 60)):
-        starts = np.array([[-3000.0, 80.0 * (i - n / 2), 0.0] for i in range(n)])
-        goals = np.array([[3000.0, 80.0 * (j - k / 2)] for j in range(k)])
-        for radii in ([100.0] * 3, [100.0, 120.0, 100.0], [100.0, 120.0, 140.0]):
-            r = np.resize(np.array(radii), n)
-            amap.lengths(starts, r, goals, np.zeros((n, k)))
-        # Headings per pair (two poses per goal, rows alternating): the grouped kernels.
-        per_pair = np.add.outer(np.arange(n) % 2 * 0.01, np.zeros(k))
-        amap.lengths(starts, np.full(n, 100.0), goals, per_pair)
-    return BACKEND
-
-
-if __name__ == "__main__":
-    print(f"uavplan ETA kernels ready: {warm()}")

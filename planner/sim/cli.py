@@ -51,7 +51,7 @@ def _positive(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="uavplan-sim", description="Run a uavplan scenario offline in closed loop.")
-    p.add_argument("scenario", help="scenario YAML file (DESIGN §4)")
+    p.add_argument("scenario", help="scenario YAML file (docs/scenario-format.md)")
     p.add_argument("--duration", type=_positive, help="mission seconds (default: the file's)")
     p.add_argument(
         "--objective",

@@ -62,7 +62,9 @@ def _family(text: str) -> str:
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog=PROG,
-        description="Generate seeded, feasible scenario files (DESIGN §4), or check files.",
+        description=(
+            "Generate seeded, feasible scenario files (docs/scenario-format.md), or check files."
+        ),
         epilog=f"Families: {', '.join(FAMILIES)}. Example: {PROG} generate --family dynamic "
         "--count 20 --seed 0 --out missions/ && uavplan-sim missions/dynamic-000003.yaml",
     )

@@ -7,12 +7,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-from planner.geometry import _compiled
+from planner.geometry import _compiled, warmup
 from planner.planner import Planner
 from planner.sim.bench import Mission, environment, random_world
 
 PROBE = (
-    "from planner import _compiled\n"
+    "from planner.geometry import _compiled\n"
     "from planner.geometry.avoid import AvoidanceMap\n"
     "am = AvoidanceMap([[0.0, 0.0, 300.0], [900.0, 100.0, 200.0]])\n"
     "print(_compiled.BACKEND, float(am.lengths([[-2000.0, 0.0, 0.0]], [100.0],"
@@ -51,11 +51,11 @@ def test_the_bench_reports_which_eta_backend_ran() -> None:
 
 
 def test_planning_after_warm_compiles_nothing_new() -> None:
-    # `python -m planner.geometry._compiled` (run at install) must compile every signature the
+    # `python -m planner.geometry.warmup` (run at install) must compile every signature the
     # planner uses; one it missed would compile for ~10 s in a live first planning cycle.
     if not _compiled.ENABLED:
         return  # UAVPLAN_NO_JIT=1: the numpy path, nothing to compile
-    _compiled.warm()
+    warmup.warm()
     kernels = _compiled._kernels
     names = ("first_pass", "first_pass_parallel", "detour_group", "detour_group_parallel",
              "lengths_fused")  # fmt: skip
