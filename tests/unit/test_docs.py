@@ -332,3 +332,14 @@ def test_a_broken_fleet_fragment_fails(tmp_path: Path) -> None:
 
     with pytest.raises(ConfigError, match="long_action"):
         load_yaml_block(_block("yaml", "failsafe: {long_action: continue}\n"), tmp_path)
+
+
+def test_the_summary_example_has_every_key_of_a_real_summary() -> None:
+    (example,) = [json.loads(b.body) for b in JSON if '"mean_information"' in b.body]
+    golden = json.loads(
+        (ROOT / "tests/scenarios/golden/scenario-1__paper.json").read_text(encoding="utf-8")
+    )
+    assert set(example) == set(golden) | {"plan_time_ms"}
+    assert set(example["per_target"]["1"]) == set(golden["per_target"]["1"])
+    # The example is that run's summary (all but the host timings).
+    assert {k: v for k, v in example.items() if k != "plan_time_ms"} == golden
