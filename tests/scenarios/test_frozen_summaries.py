@@ -33,17 +33,13 @@ SCENARIOS = sorted(
     (ROOT / "configs" / "scenarios").glob("scenario-*.yaml"),
     key=lambda p: (int(p.stem.split("-")[1]), p.stem),
 )
-CASES = [(s, o) for s in SCENARIOS for o in FROZEN if (GOLDEN / f"{s.stem}__{o}.json").is_file()]
-"""The (scenario, objective) pairs that have a golden file."""
+CASES = [(s, o) for s in SCENARIOS for o in FROZEN]
 
 
-def test_golden_files_name_real_scenarios_and_frozen_objectives() -> None:
-    known = {f"{s.stem}__{o}.json" for s in SCENARIOS for o in FROZEN}
-    names = {p.name for p in GOLDEN.glob("*.json")}
-    assert names <= known, sorted(names - known)
+def test_every_scenario_and_frozen_objective_has_a_golden_file() -> None:
+    expected = {f"{s.stem}__{o}.json" for s, o in CASES}
     assert len(SCENARIOS) == 11
-    # Every frozen objective is held on the paper's first scenarios at least.
-    assert {o for s, o in CASES} == set(FROZEN)
+    assert {p.name for p in GOLDEN.glob("*.json")} == expected
 
 
 @pytest.mark.slow
