@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from planner.errors import ScenarioError
-from planner.geodesy import Origin
+from planner.geometry.geodesy import Origin
 from sitl_mock.errors import MockError
 from sitl_mock.faults import FaultPlan, FaultSpecError, Outage, parse_kill, parse_outage
 from sitl_mock.server import BindError, MockConfig, MockServer
@@ -42,7 +42,7 @@ component 1, and serves TCP at BASE_PORT + 10*i, like SITL's instances.
                       scenario's lose_uav events act as --kill.
 
 Positions are local metres (x east, y north) around the scenario's origin or --home,
-projected with planner.geodesy. Time is simulated: --speedup 10 runs ten times faster
+projected with planner.geometry.geodesy. Time is simulated: --speedup 10 runs ten times faster
 than real time; time_boot_ms follows the simulated clock (boot = mission t 0).
 """
 
@@ -73,7 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--scenario", type=Path, metavar="FILE", help="scenario YAML (DESIGN §4)")
+    src.add_argument(
+        "--scenario", type=Path, metavar="FILE", help="scenario YAML (docs/scenario-format.md)"
+    )
     src.add_argument("--vehicles", type=int, metavar="N", help="number of vehicles at home")
     p.add_argument("--base-port", type=int, default=5760, help="TCP port of vehicle 0 (5760)")
     p.add_argument("--bind", default="127.0.0.1", help="address to listen on (127.0.0.1)")
