@@ -1,4 +1,4 @@
-"""`uavplan-mock`: mock ArduPlane vehicles over MAVLink, many in one process.
+"""`uavplan-mock`: mock ArduPlane or PX4 fixed-wing vehicles over MAVLink, many in one process.
 
 Exit status: 0 success, 2 bad input (one line on stderr saying what to fix), 1 otherwise.
 """
@@ -41,6 +41,18 @@ component 1, and serves TCP at BASE_PORT + 10*i, like SITL's instances.
                       on the spawn heading until a GCS takes over with GUIDED). The
                       scenario's lose_uav events act as --kill.
 
+--autopilot px4 makes PX4-like vehicles instead (HEARTBEAT autopilot 12, PX4 custom
+modes, PX4 parameter names), laid out as PX4 SITL's instances: vehicle i is system
+i+1, its GCS link listens on UDP BASE_PORT + i (default 18570 + i) and sends to
+--udp-out (default 127.0.0.1:14550) until the first peer talks to it, then answers
+that peer only. --api-port P adds PX4's onboard/API link: it sends to UDP P + i and
+listens on P + 40 + i (PX4: 14540 + i and 14580 + i). On the ground they start
+disarmed in MANUAL: NAV_TAKEOFF (22) or DO_SET_MODE main 4 sub 2, then arm; they climb
+to MIS_TAKEOFF_ALT and switch to Hold (main 4 sub 3). Steer them with DO_REPOSITION
+(COMMAND_INT, MAV_FRAME_GLOBAL_INT, altitude AMSL, param2 = 1) or OFFBOARD (stream
+SET_POSITION_TARGET_GLOBAL_INT, then DO_SET_MODE main 6). MAV_CMD_GUIDED_CHANGE_HEADING
+is answered UNSUPPORTED, as PX4 does. Airborne spawns start in Hold.
+
 Positions are local metres (x east, y north) around the scenario's origin or --home,
 projected with planner.geodesy. Time is simulated: --speedup 10 runs ten times faster
 than real time; time_boot_ms follows the simulated clock (boot = mission t 0).
@@ -52,6 +64,7 @@ examples:
   uavplan-mock --scenario configs/scenarios/scenario-1.yaml --speedup 10 --trace truth.jsonl
   uavplan-mock --vehicles 2 --airborne --kill 2@60 --outage 1@20-30 --loss 0.1 --latency 50
   uavplan-mock --vehicles 1 --signing-key $(python -c 'print("ab"*32)')
+  uavplan-mock --autopilot px4 --vehicles 2 --speedup 8 --udp-out 127.0.0.1:14550
 """
 
 
@@ -75,7 +88,23 @@ def build_parser() -> argparse.ArgumentParser:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--scenario", type=Path, metavar="FILE", help="scenario YAML (DESIGN §4)")
     src.add_argument("--vehicles", type=int, metavar="N", help="number of vehicles at home")
-    p.add_argument("--base-port", type=int, default=5760, help="TCP port of vehicle 0 (5760)")
+    p.add_argument(
+        "--autopilot",
+        choices=("ardupilot", "px4"),
+        default="ardupilot",
+        help="the autopilot the vehicles behave as (ardupilot)",
+    )
+    p.add_argument(
+        "--base-port",
+        type=int,
+        help="port of vehicle 0: TCP 5760 (ardupilot, step 10), UDP 18570 (px4, step 1)",
+    )
+    p.add_argument(
+        "--api-port",
+        type=int,
+        metavar="P",
+        help="px4: onboard/API link of vehicle i sends to UDP P+i, listens on P+40+i",
+    )
     p.add_argument("--bind", default="127.0.0.1", help="address to listen on (127.0.0.1)")
     p.add_argument("--speedup", type=float, default=1.0, help="simulated/real time ratio (1)")
     p.add_argument(
@@ -100,7 +129,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --vehicles: spawn airborne (CRUISE, heading north, 200 m apart east)",
     )
     p.add_argument("--speed", type=float, default=22.0, help="--vehicles cruise speed, m/s")
-    p.add_argument("--max-bank", type=float, default=45.0, help="--vehicles ROLL_LIMIT_DEG")
+    p.add_argument(
+        "--max-bank",
+        type=float,
+        help="--vehicles bank limit: ROLL_LIMIT_DEG 45 (ardupilot), FW_R_LIM 50 (px4)",
+    )
     p.add_argument(
         "--altitude", type=float, default=100.0, help="airborne spawn altitude above home, m"
     )
@@ -132,7 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--udp-out",
         metavar="HOST:PORT",
-        help="also send every vehicle's stream to this UDP address (as SITL's --out)",
+        help="ardupilot: also send every vehicle's stream here (as SITL's --out); "
+        "px4: where the GCS links send until a peer talks (127.0.0.1:14550)",
     )
     p.add_argument("--stats", type=Path, metavar="PATH", help="write run statistics JSON on exit")
     p.add_argument("-v", "--verbose", action="count", default=0)
@@ -178,6 +212,13 @@ def config_from_args(args: argparse.Namespace) -> MockConfig:
         raise BadInput("--loss must be in [0, 1)")
     if args.latency < 0:
         raise BadInput("--latency must be >= 0 ms")
+    px4 = args.autopilot == "px4"
+    if args.api_port is not None and not px4:
+        raise BadInput("--api-port needs --autopilot px4")
+    if args.base_port is None:
+        args.base_port = 18570 if px4 else 5760
+    if args.max_bank is None:
+        args.max_bank = 50.0 if px4 else 45.0
     origin: Origin | None = _parse_home(args.home) if args.home else None
     kills: dict[int, float] = {}
     if args.scenario is not None:
@@ -226,9 +267,13 @@ def config_from_args(args: argparse.Namespace) -> MockConfig:
         raise BadInput(f"--trace {args.trace}: directory {args.trace.parent} does not exist")
     if args.stats is not None and not args.stats.parent.is_dir():
         raise BadInput(f"--stats {args.stats}: directory {args.stats.parent} does not exist")
-    last_port = args.base_port + 10 * (len(spawns) - 1)
+    last_port = args.base_port + (1 if px4 else 10) * (len(spawns) - 1)
     if not (args.base_port >= 1 and last_port <= 65535):
         raise BadInput(f"--base-port {args.base_port}: ports up to {last_port} do not fit")
+    if args.api_port is not None:
+        last_api = args.api_port + 40 + len(spawns) - 1
+        if not (args.api_port >= 1 and last_api <= 65535):
+            raise BadInput(f"--api-port {args.api_port}: ports up to {last_api} do not fit")
     ids = {s.uav_id for s in spawns}
     outages: list[Outage] = []
     try:
@@ -258,6 +303,8 @@ def config_from_args(args: argparse.Namespace) -> MockConfig:
         signing_key=_parse_key(args.signing_key) if args.signing_key else None,
         udp_out=_parse_hostport(args.udp_out) if args.udp_out else None,
         seed=args.seed,
+        autopilot=args.autopilot,
+        api_port=args.api_port,
     )
 
 
@@ -268,13 +315,29 @@ async def run(config: MockConfig) -> dict[str, object]:
         for sig in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(NotImplementedError, RuntimeError):
                 loop.add_signal_handler(sig, server.stop)
-        last = config.base_port + 10 * (len(config.spawns) - 1)
-        print(
-            f"{PROG}: {len(config.spawns)} vehicle(s) on tcp:{config.bind_host}:"
-            f"{config.base_port}..{last} (step 10), speedup {config.speedup:g}",
-            file=sys.stderr,
-            flush=True,
-        )
+        n = len(config.spawns)
+        if config.autopilot == "px4":
+            host, port = config.udp_out or ("127.0.0.1", 14550)
+            api = (
+                f", API links to udp:127.0.0.1:{config.api_port}..{config.api_port + n - 1}"
+                if config.api_port is not None
+                else ""
+            )
+            print(
+                f"{PROG}: {n} PX4 vehicle(s) on udp:{config.bind_host}:{config.base_port}.."
+                f"{config.base_port + n - 1} (step 1), sending to udp:{host}:{port}{api}, "
+                f"speedup {config.speedup:g}",
+                file=sys.stderr,
+                flush=True,
+            )
+        else:
+            last = config.base_port + 10 * (n - 1)
+            print(
+                f"{PROG}: {n} vehicle(s) on tcp:{config.bind_host}:"
+                f"{config.base_port}..{last} (step 10), speedup {config.speedup:g}",
+                file=sys.stderr,
+                flush=True,
+            )
         await server.run()
     return server.stats()
 

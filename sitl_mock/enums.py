@@ -63,12 +63,14 @@ class MavType(IntEnum):
 
 class MavAutopilot(IntEnum):
     ARDUPILOTMEGA = 3
+    PX4 = 12
 
 
 class MavState(IntEnum):
     BOOT = 1
     STANDBY = 3
     ACTIVE = 4
+    CRITICAL = 5
 
 
 class MavResult(IntEnum):
@@ -78,6 +80,8 @@ class MavResult(IntEnum):
     UNSUPPORTED = 3
     FAILED = 4
     IN_PROGRESS = 5
+    COMMAND_INT_ONLY = 8
+    UNSUPPORTED_MAV_FRAME = 9
 
 
 class MavCmd(IntEnum):
@@ -229,6 +233,7 @@ class Capability(IntFlag):
     MISSION_INT = 4
     COMMAND_INT = 8
     SET_POSITION_TARGET_GLOBAL_INT = 256
+    PARAM_ENCODE_BYTEWISE = 4096
     MAVLINK2 = 8192
     MISSION_FENCE = 16384
     MISSION_RALLY = 32768

@@ -82,10 +82,14 @@ def _coerce(ptype: ParamType, value: float) -> float:
 
 
 class ParamTable:
-    """The parameter values of one vehicle, in a fixed order."""
+    """The parameter values of one vehicle, in a fixed order (ArduPlane's unless `defs`)."""
 
-    def __init__(self, overrides: dict[str, float] | None = None) -> None:
-        self._defs = _TABLE
+    def __init__(
+        self,
+        overrides: dict[str, float] | None = None,
+        defs: tuple[ParamDef, ...] | None = None,
+    ) -> None:
+        self._defs = _TABLE if defs is None else defs
         self._index = {d.name: i for i, d in enumerate(self._defs)}
         self._values = [_coerce(d.type, d.default) for d in self._defs]
         for name, value in (overrides or {}).items():

@@ -41,6 +41,7 @@ from sitl_mock.enums import (
 from sitl_mock.failsafe import Safety
 from sitl_mock.faults import FaultPlan
 from sitl_mock.fence import FenceStore
+from sitl_mock.params import ParamTable
 from sitl_mock.telemetry import BUILDERS, DEFAULT_INTERVALS_S, STREAM_GROUPS, GeoState
 from sitl_mock.vehicle import MockVehicle
 
@@ -148,6 +149,8 @@ class VehicleLink:
         self._next_any_due_s = 0.0
         self.counters: Counter[str] = Counter()
         self._warned: set[str] = set()
+        self.builders = BUILDERS
+        """Message builders by id: the autopilot personality's HEARTBEAT and AUTOPILOT_VERSION."""
         self.fence = FenceStore(clock)
         """The fence list (MAV_MISSION_TYPE_FENCE) and its transfers."""
         self.rally = FenceStore(clock, MissionType.RALLY)
@@ -178,6 +181,11 @@ class VehicleLink:
     @property
     def sysid(self) -> int:
         return self.vehicle.sysid
+
+    @property
+    def params(self) -> ParamTable:
+        """The parameter table the PARAM_* protocol serves (the vehicle's own here)."""
+        return self.vehicle.params
 
     def _to_local(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
         x, y = self.frame.to_local(lat_deg, lon_deg)
@@ -212,7 +220,7 @@ class VehicleLink:
             channel.send(msg)
 
     def _build(self, msg_id: int) -> mav.MAVLink_message:
-        return BUILDERS[msg_id](self.vehicle, self.geo, self._now_s())
+        return self.builders[msg_id](self.vehicle, self.geo, self._now_s())
 
     # -- telemetry --------------------------------------------------------------------
     def due(self, t_s: float) -> bool:
@@ -511,17 +519,17 @@ class VehicleLink:
         self._ack(channel, msg, mav.MAVLINK_MSG_ID_SET_MODE, result)
 
     def _param_value(self, index: int) -> mav.MAVLink_message:
-        name, value, ptype = self.vehicle.params.entry(index)
+        name, value, ptype = self.params.entry(index)
         return mav.MAVLink_param_value_message(
-            name.encode("ascii"), value, int(ptype), len(self.vehicle.params), index
+            name.encode("ascii"), value, int(ptype), len(self.params), index
         )
 
     def _on_param_request_list(self, msg: Any, channel: Channel) -> None:
-        for i in range(len(self.vehicle.params)):
+        for i in range(len(self.params)):
             self._reply(channel, self._param_value(i))
 
     def _on_param_request_read(self, msg: Any, channel: Channel) -> None:
-        params = self.vehicle.params
+        params = self.params
         if msg.param_index >= 0:
             if msg.param_index < len(params):
                 self._reply(channel, self._param_value(int(msg.param_index)))
@@ -531,7 +539,7 @@ class VehicleLink:
             self._reply(channel, self._param_value(params.index_of(name)))
 
     def _on_param_set(self, msg: Any, channel: Channel) -> None:
-        params = self.vehicle.params
+        params = self.params
         name = _param_name(msg.param_id)
         if name not in params or not math.isfinite(msg.param_value):
             return  # ArduPilot ignores unknown names silently

@@ -29,6 +29,7 @@ from sitl_mock.errors import MockError
 from sitl_mock.faults import FaultPlan, LossModel
 from sitl_mock.params import ParamTable
 from sitl_mock.protocol import Channel, VehicleLink, make_parser
+from sitl_mock.px4 import API_LOCAL_OFFSET, GCS_PORT, Px4Link, px4_params
 from sitl_mock.telemetry import GeoState
 from sitl_mock.trace import TraceWriter
 from sitl_mock.vehicle import Fleet, MockVehicle, Spawn
@@ -65,7 +66,12 @@ class MockConfig:
     faults: FaultPlan = field(default_factory=FaultPlan)
     signing_key: bytes | None = None
     udp_out: tuple[str, int] | None = None
+    """ArduPilot: also stream to this address. PX4: where each GCS link sends until latched."""
     seed: int = 0
+    autopilot: str = "ardupilot"
+    """"ardupilot" (TCP, `VehicleLink`) or "px4" (UDP with PX4's ports, `Px4Link`)."""
+    api_port: int | None = None
+    """PX4 only: vehicle i's onboard link sends to api_port + i, listens on api_port + 40 + i."""
 
 
 class _Sink:
@@ -170,30 +176,44 @@ class MockServer:
         return table
 
     def _make_link(self, v: MockVehicle) -> VehicleLink:
-        geo = GeoState(
-            0.0, 0.0, 0.0, 0.0, self.config.origin.alt_m, unix_epoch_s=self._epoch_unix_s
-        )
-        link = VehicleLink(v, self.frame, geo, self.config.faults, lambda: self.fleet.t_s)
-        link.channels.append(Channel(v.sysid, 0, self.config.signing_key))
-        if self.config.udp_out is not None:
-            link.channels.append(Channel(v.sysid, 1, self.config.signing_key))
+        cfg = self.config
+        geo = GeoState(0.0, 0.0, 0.0, 0.0, cfg.origin.alt_m, unix_epoch_s=self._epoch_unix_s)
+        link: VehicleLink
+        if cfg.autopilot == "px4":
+            table = px4_params(v.sysid, v.params["AIRSPEED_CRUISE"], v.params["ROLL_LIMIT_DEG"])
+            link = Px4Link(v, self.frame, geo, cfg.faults, lambda: self.fleet.t_s, table)
+            link.channels.append(Channel(v.sysid, 0, cfg.signing_key))
+            if cfg.api_port is not None:
+                link.channels.append(Channel(v.sysid, 1, cfg.signing_key))
+            return link
+        link = VehicleLink(v, self.frame, geo, cfg.faults, lambda: self.fleet.t_s)
+        link.channels.append(Channel(v.sysid, 0, cfg.signing_key))
+        if cfg.udp_out is not None:
+            link.channels.append(Channel(v.sysid, 1, cfg.signing_key))
         return link
 
     def tcp_port(self, index: int) -> int:
         return self.config.base_port + 10 * index
 
+    def px4_port(self, index: int) -> int:
+        """UDP port of PX4 vehicle `index`'s GCS link (PX4 SITL: 18570 + instance)."""
+        return self.config.base_port + index
+
     # -- lifecycle ----------------------------------------------------------------------
     async def __aenter__(self) -> MockServer:
         try:
-            for i, link in enumerate(self.links):
-                server = await asyncio.start_server(
-                    functools.partial(self._serve_tcp, link),
-                    self.config.bind_host,
-                    self.tcp_port(i),
-                    reuse_address=True,
-                )
-                self._servers.append(server)
-            if self.config.udp_out is not None:
+            if self.config.autopilot == "px4":
+                await self._open_px4_links()
+            else:
+                for i, link in enumerate(self.links):
+                    server = await asyncio.start_server(
+                        functools.partial(self._serve_tcp, link),
+                        self.config.bind_host,
+                        self.tcp_port(i),
+                        reuse_address=True,
+                    )
+                    self._servers.append(server)
+            if self.config.udp_out is not None and self.config.autopilot != "px4":
                 for link in self.links:
                     await self._open_udp(link)
         except OSError as exc:
@@ -212,7 +232,7 @@ class MockServer:
                         sink.drain_delayed(), name=f"sitl_mock.udp.tx.{link.sysid}"
                     )
                 )
-            proto.inbound = self._inbound_queue(self._tg, link, link.channels[1], self._aux_tasks)
+            proto.inbound = self._inbound_queue(self._tg, link, proto.channel, self._aux_tasks)
         return self
 
     async def __aexit__(
@@ -428,6 +448,7 @@ class MockServer:
             def __init__(self) -> None:
                 self.parser = make_parser(link.sysid, server.config.signing_key)
                 self.inbound: asyncio.Queue[tuple[float, list[Any]]] | None = None
+                self.channel = channel
 
             def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
                 self.parser = server._feed(link, channel, self.parser, data, self.inbound)
@@ -444,6 +465,69 @@ class MockServer:
         self._udp.append(transport)
         sink = _Sink(
             lambda data: transport.sendto(data, gcs),
+            lambda: 0,
+            self._loss_model(),
+            self.config.faults.latency_s,
+            link.counters,
+            datagrams=True,
+        )
+        channel.sinks.append(sink)
+        self._udp_peers.append((link, proto, sink))
+
+    async def _open_px4_links(self) -> None:
+        """PX4 SITL's UDP layout: each link sends to a fixed address until a peer talks to it.
+
+        Vehicle i's GCS link listens on base_port + i and sends to the --udp-out
+        address (127.0.0.1:14550 by default); with --api-port P its onboard link
+        listens on P + 40 + i and sends to P + i. A link answers only the first
+        address:port that sends to it, for the life of the process, as PX4's
+        mavlink module does; datagrams from others are still handled.
+        """
+        cfg = self.config
+        gcs = cfg.udp_out or ("127.0.0.1", GCS_PORT)
+        for i, link in enumerate(self.links):
+            await self._open_latched_udp(link, link.channels[0], self.px4_port(i), gcs)
+            if cfg.api_port is not None:
+                await self._open_latched_udp(
+                    link,
+                    link.channels[1],
+                    cfg.api_port + API_LOCAL_OFFSET + i,
+                    ("127.0.0.1", cfg.api_port + i),
+                )
+
+    async def _open_latched_udp(
+        self, link: VehicleLink, channel: Channel, local_port: int, remote: tuple[str, int]
+    ) -> None:
+        loop = asyncio.get_running_loop()
+        server = self
+        peer: list[tuple[str, int]] = [remote]
+        latched: list[bool] = [False]
+
+        class _Proto(asyncio.DatagramProtocol):
+            def __init__(self) -> None:
+                self.parsers: dict[tuple[str, int], Any] = {}
+                self.inbound: asyncio.Queue[tuple[float, list[Any]]] | None = None
+                self.channel = channel
+
+            def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+                if not latched[0]:
+                    latched[0] = True
+                    peer[0] = (addr[0], addr[1])
+                    link.counters["udp_latched"] += 1
+                parser = self.parsers.get(addr) or make_parser(
+                    link.sysid, server.config.signing_key
+                )
+                self.parsers[addr] = server._feed(link, channel, parser, data, self.inbound)
+
+            def error_received(self, exc: Exception) -> None:
+                link.counters["udp_errors"] += 1
+
+        transport, proto = await loop.create_datagram_endpoint(
+            _Proto, local_addr=(self.config.bind_host, local_port)
+        )
+        self._udp.append(transport)
+        sink = _Sink(
+            lambda data: transport.sendto(data, peer[0]),
             lambda: 0,
             self._loss_model(),
             self.config.faults.latency_s,
