@@ -466,7 +466,6 @@ def test_px4_mock_data_link_loss_takes_nav_dll_act_after_com_dl_loss_t(px4_mock)
     text = g.wait("STATUSTEXT", lambda s: "ground station lost" in s.text)
     assert 4.9 <= g.now() - t_last <= 8.0  # never early; late by this process's lag only
     g.wait_mode(RTL)
-    g.until(1, g.now() + 1.0, heartbeat)
     g.wait("STATUSTEXT", lambda s: "regained" in s.text, each=heartbeat)
     assert g.mode() == RTL  # regaining the link does not undo the action
     assert text.severity == mav.MAV_SEVERITY_CRITICAL
