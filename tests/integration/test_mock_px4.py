@@ -507,3 +507,57 @@ def test_px4_mock_geofence_from_the_mission_protocol_takes_gf_action(px4_mock) -
     pos = g.wait("GLOBAL_POSITION_INT")
     assert math.dist(_local(pos), centre) < 35.0  # reported at the breach
     g.wait_mode(RTL)
+
+
+async def test_px4_mock_mavsdk_on_the_api_link_observes_what_the_gcs_link_commands(
+    px4_mock,
+) -> None:
+    """MAVSDK (PX4's own SDK) on the onboard/API link, the GCS on the GCS link."""
+    import asyncio
+
+    from mavsdk.asyncio import Autopilot, ComponentType, Configuration, Mavsdk, Vehicle
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+    from mavsdk.plugins.telemetry import FlightMode
+
+    api = _free_udp_base(41)
+    m = px4_mock(["--speedup", "4", "--api-port", str(api)])
+    g = m.gcs
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    await sdk.add_any_connection(f"udpin://127.0.0.1:{api}")
+    system = await sdk.first_autopilot(timeout_s=30.0)
+    assert system is not None, "MAVSDK found no autopilot on the API link"
+
+    async def next_of(gen: Any, pred: Callable[[Any], bool], timeout_s: float = 60.0) -> Any:
+        async def first() -> Any:
+            async for item in gen:
+                if pred(item):
+                    return item
+            raise AssertionError("subscription ended")
+
+        try:
+            return await asyncio.wait_for(first(), timeout_s)
+        finally:
+            await gen.aclose()
+
+    async with sdk:
+        assert await system.autopilot_type() == Autopilot.PX4
+        assert await system.vehicle_type() == Vehicle.FIXED_WING
+        assert await system.get_system_id() == 1
+        tel = TelemetryAsync(system)
+        assert await next_of(tel.subscribe_flight_mode(), lambda _: True) == FlightMode.MANUAL
+        assert await next_of(tel.subscribe_armed(), lambda _: True) is False
+
+        def take_off() -> float:
+            g.wait("HEARTBEAT")
+            assert g.command_long(1, 22, *([NAN] * 7)) == mav.MAV_RESULT_ACCEPTED
+            assert g.command_long(1, 400, 1) == mav.MAV_RESULT_ACCEPTED
+            g.wait_mode(HOLD)
+            g.until(1, g.now() + 10.0)
+            return float(g.wait("GLOBAL_POSITION_INT").relative_alt / 1000)
+
+        gcs_alt_m = await asyncio.to_thread(take_off)
+        assert await next_of(tel.subscribe_armed(), lambda a: a) is True
+        await next_of(tel.subscribe_flight_mode(), lambda fm: fm == FlightMode.HOLD)
+        pos = await next_of(tel.subscribe_position(), lambda _: True)
+        assert pos.relative_altitude_m == pytest.approx(25.0, abs=3.0)  # MIS_TAKEOFF_ALT
+        assert pos.relative_altitude_m == pytest.approx(gcs_alt_m, abs=1.0)
