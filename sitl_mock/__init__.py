@@ -10,6 +10,9 @@ flags. Modules:
               model per physics step of simulated time;
 - `protocol`  MAVLink handlers with ArduPlane's results, parameter protocol, streams;
 - `telemetry` message builders and default rates; `params` the parameter table;
+- `px4`       the PX4 personality (`--autopilot px4`): PX4 heartbeat, custom modes,
+              Commander's answers, OFFBOARD, PX4 parameters, PX4 SITL's UDP ports
+              (docs/mock-px4.md);
 - `faults`    kill / outage / loss / latency; `clock` the simulated clock;
 - `server`    `MockServer` (async context manager): endpoints, loop, trace;
 - `cli`       `uavplan-mock`.
