@@ -267,6 +267,8 @@ class Px4Link(VehicleLink):
         self.failsafe = False
         """A failsafe acted and no mode was chosen since (system_status CRITICAL)."""
         self._ready_sent = False
+        self._circles_key: tuple[int, int] = (-1, -1)
+        self._circles_m: list[tuple[float, float, float]] = []
         self._takeoff_alt_m: float | None = None
         """NAV_TAKEOFF's altitude above home for the next AUTO_TAKEOFF (None: MIS_TAKEOFF_ALT)."""
         self.events: list[tuple[float, str]] = []
@@ -422,10 +424,7 @@ class Px4Link(VehicleLink):
 
     def _check_fence(self, flying: bool) -> None:
         v = self.vehicle
-        inside = flying and any(
-            math.hypot(v.x_m - x, v.y_m - y) < r
-            for x, y, r in self.fence.exclusion_circles(self._to_local)
-        )
+        inside = flying and any(math.hypot(v.x_m - x, v.y_m - y) < r for x, y, r in self._circles())
         if not inside:
             self.breached = False
             return
@@ -438,6 +437,14 @@ class Px4Link(VehicleLink):
         self._say("Geofence violation", mav.MAV_SEVERITY_CRITICAL)
         if action >= 2:
             self._failsafe_action(RTL if action == 3 else HOLD, "geofence")
+
+    def _circles(self) -> list[tuple[float, float, float]]:
+        """The fence's exclusion circles in local metres, projected once per upload."""
+        key = (self.fence.uploads, len(self.fence.items))
+        if key != self._circles_key:
+            self._circles_key = key
+            self._circles_m = self.fence.exclusion_circles(self._to_local)
+        return self._circles_m
 
     def _failsafe_action(self, action: Px4Mode | None, cause: str) -> None:
         """Act on a failsafe: a mode, or None to disarm."""

@@ -9,6 +9,7 @@ so a loaded machine only makes the tests slower, not different.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import socket
@@ -32,6 +33,14 @@ ROOT = Path(__file__).resolve().parents[2]
 MOCK_EXE = Path(sys.executable).with_name("uavplan-mock")
 READY = re.compile(r"(\d+) PX4 vehicle\(s\) on udp:")
 HOME = Origin(47.397742, 8.545594, 489.0)
+
+
+@functools.cache
+def _frame() -> LocalFrame:
+    """The mock's local frame around HOME (built once: a projection is costly)."""
+    return LocalFrame(HOME)
+
+
 NAN = float("nan")
 
 MANUAL = 1 << 16
@@ -178,8 +187,7 @@ def px4_mock(tmp_path: Path) -> Iterator[Callable[..., Px4Mock]]:
             str(MOCK_EXE),
             "--autopilot",
             "px4",
-            "--vehicles",
-            str(vehicles),
+            *([] if "--scenario" in args else ["--vehicles", str(vehicles)]),
             "--base-port",
             str(base),
             "--udp-out",
@@ -208,12 +216,12 @@ def px4_mock(tmp_path: Path) -> Iterator[Callable[..., Px4Mock]]:
 
 
 def _local(pos: Any) -> tuple[float, float]:
-    x, y = LocalFrame(HOME).to_local(pos.lat / 1e7, pos.lon / 1e7)
+    x, y = _frame().to_local(pos.lat / 1e7, pos.lon / 1e7)
     return float(x), float(y)
 
 
 def _geo(x_m: float, y_m: float) -> tuple[int, int]:
-    lat, lon = LocalFrame(HOME).to_geodetic(x_m, y_m)
+    lat, lon = _frame().to_geodetic(x_m, y_m)
     return round(float(lat) * 1e7), round(float(lon) * 1e7)
 
 
@@ -231,6 +239,22 @@ def test_px4_mock_streams_px4_heartbeats_to_the_gcs_port_before_anyone_talks(px4
         assert g.sources[sysid] == ("127.0.0.1", g.base + sysid - 1)
     text = g.wait("STATUSTEXT", lambda s: "Ready for takeoff" in s.text)
     assert text.get_srcSystem() == 1
+
+
+def test_px4_mock_scenario_uavs_fly_armed_in_hold_at_their_spawn_points(px4_mock) -> None:
+    scenario = ROOT / "configs" / "scenarios" / "scenario-1.yaml"
+    m = px4_mock(["--scenario", str(scenario), "--speedup", "4"], vehicles=2)
+    g = m.gcs
+    # --home overrides the scenario's origin, so positions are local to HOME.
+    for sysid, spawn in ((1, (4000.0, 300.0)), (2, (6000.0, 300.0))):
+        hb = g.wait_mode(HOLD, sysid=sysid)
+        assert hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
+        pos = g.wait("GLOBAL_POSITION_INT", sysid=sysid)
+        assert math.dist(_local(pos), spawn) < 250.0  # loitering over the spawn point
+        assert pos.relative_alt / 1000 == pytest.approx(100.0, abs=1.0)
+    # The scenario's max_bank_deg (30) is FW_R_LIM.
+    g.send(1, mav.MAVLink_param_request_read_message(1, 1, b"FW_R_LIM", -1))
+    assert g.wait("PARAM_VALUE", lambda p: p.param_id == "FW_R_LIM").param_value == 30.0
 
 
 def test_px4_mock_link_latches_on_the_first_peer_for_good(px4_mock) -> None:
@@ -322,7 +346,7 @@ def test_px4_mock_takes_off_to_mis_takeoff_alt_holds_and_flies_to_a_reposition_p
     amsl = HOME.alt_m + 120.0
     ok = g.command_int(1, 192, mav.MAV_FRAME_GLOBAL_INT, (-1, 1, 0, NAN), x, y, amsl)
     assert ok == mav.MAV_RESULT_ACCEPTED
-    g.until(1, g.now() + 90.0)
+    g.until(1, g.now() + 70.0)
     samples: list[Any] = []
     t_end = g.now() + 40.0
     while not samples or samples[-1].time_boot_ms / 1000 < t_end:

@@ -7,6 +7,7 @@ pinned to the physics step.
 
 from __future__ import annotations
 
+import functools
 import struct
 from typing import Any
 
@@ -32,6 +33,14 @@ from sitl_mock.telemetry import GeoState
 from sitl_mock.vehicle import MockVehicle, Spawn
 
 HOME = Origin(47.397742, 8.545594, 489.0)
+
+
+@functools.cache
+def _frame() -> LocalFrame:
+    """The mock's local frame around HOME (built once: a projection is costly)."""
+    return LocalFrame(HOME)
+
+
 STEP_S = 0.05
 
 
@@ -68,7 +77,7 @@ class _Rig:
         self.vehicle = MockVehicle(0, spawn, ParamTable())
         geo = GeoState(HOME.lat_deg, HOME.lon_deg, HOME.lat_deg, HOME.lon_deg, HOME.alt_m, 0.0)
         self.link = Px4Link(
-            self.vehicle, LocalFrame(HOME), geo, FaultPlan(), self.clock, px4_params(1, 22.0, 50.0)
+            self.vehicle, _frame(), geo, FaultPlan(), self.clock, px4_params(1, 22.0, 50.0)
         )
         self.channel = Channel(1, 0, None)
         self.rec = _Recorder()
@@ -87,7 +96,7 @@ class _Rig:
         return int(self.rec.of("COMMAND_ACK")[-1].result)
 
     def setpoint(self) -> None:
-        lat, lon = LocalFrame(HOME).to_geodetic(1000.0, 0.0)
+        lat, lon = _frame().to_geodetic(1000.0, 0.0)
         self.send(
             mav.MAVLink_set_position_target_global_int_message(
                 0,
