@@ -47,10 +47,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner import rules as R
-from planner.assign import assign, assign_rounds
+from planner.assign import assign, assign_pruned, assign_rounds
 from planner.errors import PlannerError
 from planner.exits import distance_order, exit_headings, next_headings
-from planner.patrol import PatrolState
+from planner.patrol import DP_MAX_TARGETS, PatrolState
 from planner.reward import (
     OBJECTIVES,
     RewardModel,
@@ -109,6 +109,11 @@ class PlannerConfig:
     stale_weight: float = 2.0
     """'fresh': the staleness bonus per tau of idle time beyond stale_after_tau, eq-14 units
     (a row spans 2 + switch_penalty, so weight w forces a target within (2.1 / w) tau)."""
+    patrol_guard: float = 0.8
+    """'fresh', up to planner.patrol.DP_MAX_TARGETS targets: the fleet flies the patrol tours
+    (planner.patrol, as 'patrol' does) from the step at which a target, even reached by its
+    nearest vehicle at once, would go unvisited longer than this many times the tours'
+    steady worst idle, until the next change of the fleet or the targets; 0 = never."""
     rules: R.RuleSet = field(default_factory=R.RuleSet)
     """Rules 1-4 switches and parameters."""
 
@@ -117,7 +122,8 @@ class PlannerConfig:
             raise PlannerError(
                 f"planner objective {self.objective!r}: use one of {', '.join(OBJECTIVES)}"
             )
-        for name in ("switch_penalty", "eta_floor_s", "stale_after_tau", "stale_weight"):
+        for name in ("switch_penalty", "eta_floor_s", "stale_after_tau", "stale_weight",
+                     "patrol_guard"):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise PlannerError(f"planner {name}: must be a number")
@@ -282,6 +288,8 @@ class Planner:
         self._pingpong = R.EMPTY_PINGPONG
         self._locks: list[R.Lock] = []
         self._patrol = PatrolState()
+        self._guard: tuple[tuple[int, ...], tuple[int, ...]] | None = None
+        """'fresh': the (fleet, targets) for which the patrol guard fired (None: not fired)."""
 
     @property
     def oracle(self) -> PathOracle:
@@ -309,6 +317,8 @@ class Planner:
 
         n, k = eta.shape
         cfg = self.config
+        if cfg.objective == "fresh" and self._guarded(snap, world.region, t, eta, events):
+            return self._patrol_step(snap, world.region, t, events, marks[:1])
         if self._locks:
             self._locks = [lk for lk in self._locks if lk.until_s > t]
         greedy = cfg.objective == "greedy"
@@ -352,7 +362,7 @@ class Planner:
         elif greedy:
             choice = greedy_choice(rew)
         else:
-            choice = assign(rew, validate=False)
+            choice = assign_pruned(rew) if cfg.objective == "fresh" else assign(rew, validate=False)
         marks.append(clock())
 
         if model is not None:
@@ -369,6 +379,54 @@ class Planner:
         timings = {name: (marks[i + 1] - marks[i]) * 1000.0 for i, name in enumerate(STAGES[:-1])}
         timings["total"] = (marks[-1] - marks[0]) * 1000.0
         return PlanResult(t_s=t, decisions=decisions, timings_ms=timings, events=tuple(events))
+
+    def _guarded(
+        self, snap: Snapshot, region: Region, t: float, eta: F64, events: list[str]
+    ) -> bool:
+        """'fresh''s patrol guard (`PlannerConfig.patrol_guard`): whether to fly the tours now.
+
+        The tours are kept planned (re-planned on the same events as 'patrol''s) while
+        the assignment flies; the guard fires when some target's idle time now plus its
+        smallest ETA exceeds `patrol_guard` x the tours' steady worst idle, and holds
+        until the fleet or the targets change. Firing re-plans the tours from where the
+        vehicles are, with every target's age (the placement serves the stalest first).
+        """
+        cfg = self.config
+        n, k = eta.shape
+        if not (cfg.patrol_guard > 0.0 and n and k and k <= DP_MAX_TARGETS):
+            self._guard = None
+            return False
+        key = (snap.vids, snap.tids)
+        if self._guard is not None:
+            if self._guard == key:
+                return True
+            self._guard = None
+            self._patrol.plan = None  # the fleet or the targets changed: fresh again
+        state = self._patrol
+        moving = (snap.tvx != 0.0) | (snap.tvy != 0.0)
+        if state.due(snap.vids, snap.tids, snap.txy, moving, snap.trad,
+                     float(np.median(snap.v))):  # fmt: skip
+            self._replan_tours(snap, t)
+        plan = state.plan
+        if plan is None or not math.isfinite(plan.steady_idle_s):
+            return False
+        idle = t - np.where(np.isnan(snap.t_last), snap.appears, snap.t_last)
+        late = idle + eta.min(axis=0) > cfg.patrol_guard * plan.steady_idle_s
+        if not late.any():
+            return False
+        self._guard = key
+        state.plan = None  # re-planned from here by _patrol_step
+        events.append(f"guard {snap.tids[int(np.argmax(late))]}")
+        return True
+
+    def _replan_tours(self, snap: Snapshot, t: float) -> None:
+        """planner.patrol's tours for the alive vehicles from where they are, with ages."""
+        col = self._col_map(snap)
+        recent = np.array([col.get(self._mem[v].recent, -1) for v in snap.vids])
+        age = t - np.where(np.isnan(snap.t_last), snap.appears, snap.t_last)
+        self._patrol.replan(self.oracle, snap.vids, snap.tids, snap.starts, snap.rmin,
+                            snap.v, snap.txy, snap.zones, recent,
+                            np.maximum(age, 0.0))  # fmt: skip
 
     def _patrol_step(
         self, snap: Snapshot, region: Region, t: float, events: list[str], marks: list[float]

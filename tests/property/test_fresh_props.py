@@ -13,8 +13,10 @@ models) under the default objective, and checks, on the flown positions:
 
 ETAs are the planner's own safe path lengths (planner.avoid) from the UAVs' flown poses
 at that moment, with the best of eight arrival headings. Targets are generated clear of
-the zones' safety circles, so every target is reachable. Missions are 420 s of mission
-time (a few seconds of wall time each), 5 examples per vehicle model.
+the zones' safety circles, so every target is reachable. Missions last until every
+bound has passed (a loss at 40-150 s, tau <= 90 s, an ETA well under 200 s across the
+square: 640 s of mission time, so no claim is left out for the mission's end; it is
+asserted), 5 examples per vehicle model.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from planner.planner import Planner, PlannerConfig
 from planner.scenario import Scenario, parse_scenario
 
 SIZE_M = 2400.0
-DURATION_S = 420.0
+DURATION_S = 640.0
 HEADINGS = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
 
 
@@ -146,8 +148,7 @@ def _check(sc: Scenario, model: str) -> None:
             tg = sc.targets[col[tid]]
             again = visited[tid] & ~before
             bound = ev.t_s + 3.0 * tg.tau_s + float(etas[:, col[tid]].max())
-            if bound >= t[-1]:
-                continue  # the mission ends first: no claim
+            assert bound < t[-1], f"mission too short for target {tid}'s bound {bound:.0f} s"
             assert again.any(), f"target {tid} of lost UAV {ev.lose_uav} never visited again"
             when = float(t[np.argmax(again)])
             assert when <= bound, f"target {tid}: visited again at {when:.0f} s > {bound:.0f} s"
