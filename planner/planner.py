@@ -390,6 +390,7 @@ class Planner:
         smallest ETA exceeds `patrol_guard` x the tours' steady worst idle, and holds
         until the fleet or the targets change. Firing re-plans the tours from where the
         vehicles are, with every target's age (the placement serves the stalest first).
+        A step handed to the tours reports the ETAs judged here in its 'world' stage.
         """
         cfg = self.config
         n, k = eta.shape

@@ -360,8 +360,11 @@ def test_predicted_positions_move_straight_and_fold_at_the_region_edges() -> Non
 def test_intercept_aims_at_where_the_moving_target_will_be() -> None:
     mover = tgt(1, 5000, 5000, speed_mps=10.0, theta_rad=math.pi / 2)
     vs = [uav(1, 1000, 5000)]
-    now = Planner(PlannerConfig(), oracle=DubinsOracle()).step(world(vs, [mover])).decisions[0]
-    ahead = Planner(PlannerConfig(intercept=True), oracle=DubinsOracle()).step(world(vs, [mover]))
+    # 'rate': the intercept flag of the assignment (the default 'fresh' may hand a lone
+    # target to the patrol tours at once, whose legs always aim ahead).
+    cfg = PlannerConfig(objective="rate")
+    now = Planner(cfg, oracle=DubinsOracle()).step(world(vs, [mover])).decisions[0]
+    ahead = Planner(replace(cfg, intercept=True), oracle=DubinsOracle()).step(world(vs, [mover]))
     d = ahead.decisions[0]
     assert now.path.end_pose[:2] == pytest.approx((5000.0, 5000.0))
     ex, ey, _ = d.path.end_pose
@@ -375,13 +378,27 @@ def test_intercept_aims_at_where_the_moving_target_will_be() -> None:
 
 def test_timings_come_from_the_injected_clock_for_every_stage() -> None:
     ticks = iter(np.arange(0.0, 1.0, 0.001))
-    p = Planner(PlannerConfig(), oracle=DubinsOracle(), clock=lambda: float(next(ticks)))
+    # The patrol guard off: one tick per stage of the assignment step.
+    cfg = PlannerConfig(patrol_guard=0.0)
+    p = Planner(cfg, oracle=DubinsOracle(), clock=lambda: float(next(ticks)))
     assert p.config.objective == "fresh"
     res = p.step(world([uav(1, 1000, 1000)], [tgt(1, 3000, 3000)]))
     assert set(res.timings_ms) == set(STAGES)
     for stage in STAGES[:-1]:
         assert res.timings_ms[stage] == pytest.approx(1.0)
     assert res.timings_ms["total"] == pytest.approx(6.0)
+
+
+def test_timings_of_a_step_the_patrol_guard_hands_to_the_tours() -> None:
+    # A lone target 2.8 km off: its ETA exceeds 0.8 x a one-target tour (one loiter
+    # circle), so the guard fires at once; 'world' also holds the ETAs it was judged on.
+    ticks = iter(np.arange(0.0, 1.0, 0.001))
+    p = Planner(PlannerConfig(), oracle=DubinsOracle(), clock=lambda: float(next(ticks)))
+    res = p.step(world([uav(1, 1000, 1000)], [tgt(1, 3000, 3000)]))
+    assert any(e.startswith("guard ") for e in res.events)
+    assert set(res.timings_ms) == set(STAGES)
+    assert res.timings_ms["world"] == pytest.approx(3.0)
+    assert res.timings_ms["total"] == pytest.approx(sum(res.timings_ms[s] for s in STAGES[:-1]))
 
 
 def test_unchanged_assignment_reuses_the_previous_path_object() -> None:
