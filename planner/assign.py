@@ -75,11 +75,6 @@ def assign(r: F64, *, validate: bool = True) -> I64:
     return out
 
 
-PRUNE_MIN_ROWS = 32
-"""`assign_pruned` prunes from this many rows (below, the partition costs more than it saves:
-0.07 ms against 0.013 ms at 8 x 20, process time on the shared machine)."""
-
-
 def assign_pruned(r: F64) -> I64:
     """`assign(r, validate=False)` on the columns some row ranks among its N best (N rows).
 
@@ -90,7 +85,7 @@ def assign_pruned(r: F64) -> I64:
     same columns first (`fresh`'s column bonus), where scipy's augmenting paths grow long.
     """
     n, k = r.shape
-    if n < PRUNE_MIN_ROWS or k <= 2 * n:
+    if n == 0 or k <= 2 * n:
         return assign(r, validate=False)
     top = np.argpartition(r, k - n, axis=1)[:, k - n :]
     cols = np.flatnonzero(np.bincount(top.ravel(), minlength=k))

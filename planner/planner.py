@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner import rules as R
-from planner.assign import assign, assign_pruned, assign_rounds
+from planner.assign import assign, assign_rounds
 from planner.errors import PlannerError
 from planner.exits import distance_order, exit_headings, next_headings
 from planner.patrol import DP_MAX_TARGETS, PatrolState
@@ -362,7 +362,7 @@ class Planner:
         elif greedy:
             choice = greedy_choice(rew)
         else:
-            choice = assign_pruned(rew) if cfg.objective == "fresh" else assign(rew, validate=False)
+            choice = assign(rew, validate=False)
         marks.append(clock())
 
         if model is not None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.assign import PRUNE_MIN_ROWS, assign, assign_pruned, assign_rounds
+from planner.assign import assign, assign_pruned, assign_rounds
 from planner.errors import MatrixError
 from planner.reward import NEVER
 
@@ -89,8 +89,8 @@ def test_pruned_assignment_reaches_the_full_optimum_on_wide_matrices() -> None:
     # gets a distinct feasible column, and columns are really dropped.
     rng = np.random.default_rng(3)
     dropped = 0
-    for trial in range(12):
-        n, k = int(rng.integers(PRUNE_MIN_ROWS, 40)), int(rng.integers(90, 160))
+    for trial in range(40):
+        n, k = int(rng.integers(1, 12)), int(rng.integers(30, 80))
         r = rng.uniform(-1.0, 1.0, (n, k)) + np.where(rng.random(k) < 0.1, 3.0, 0.0)[None, :]
         r[rng.random((n, k)) < 0.05] = -np.inf
         full = assign(r)
