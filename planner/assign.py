@@ -75,26 +75,6 @@ def assign(r: F64, *, validate: bool = True) -> I64:
     return out
 
 
-def assign_pruned(r: F64) -> I64:
-    """`assign(r, validate=False)` on the columns some row ranks among its N best (N rows).
-
-    Exact: in an optimum, a row whose column is outside its own N best can move to one of
-    those (the other N - 1 rows hold at most N - 1 of them) and lose nothing, so some
-    optimum uses only such columns; the total is the same as `assign`'s, the choice among
-    equal totals may differ. Worth it when K is several times N and many rows rank the
-    same columns first (`fresh`'s column bonus), where scipy's augmenting paths grow long.
-    """
-    n, k = r.shape
-    if n == 0 or k <= 2 * n:
-        return assign(r, validate=False)
-    top = np.argpartition(r, k - n, axis=1)[:, k - n :]
-    cols = np.flatnonzero(np.bincount(top.ravel(), minlength=k))
-    if cols.size == k:
-        return assign(r, validate=False)
-    sub = assign(np.ascontiguousarray(r[:, cols]), validate=False)
-    return np.asarray(np.where(sub >= 0, cols[np.maximum(sub, 0)], -1), dtype=np.int64)
-
-
 BackupReward = Callable[[I64, I64], F64]
 """(rows still free, current assignment (N,)) -> reward matrix (len(rows), K) for them."""
 

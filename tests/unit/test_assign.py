@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.assign import assign, assign_pruned, assign_rounds
+from planner.assign import assign, assign_rounds
 from planner.errors import MatrixError
 from planner.reward import NEVER
 
@@ -76,29 +76,3 @@ def test_backup_rounds_stop_when_nothing_is_feasible() -> None:
         return np.full((rows.size, 1), NEVER)
 
     assert assign_rounds(r, backup).tolist() == [0, -1]
-
-
-def _total(r: np.ndarray, cols: np.ndarray) -> float:
-    rows = np.flatnonzero(cols >= 0)
-    return float(r[rows, cols[rows]].sum())
-
-
-def test_pruned_assignment_reaches_the_full_optimum_on_wide_matrices() -> None:
-    # Column bonuses (a few columns every row wants, as 'fresh' makes them) and some
-    # infeasible pairs: the pruned problem's total equals the full one's, each row
-    # gets a distinct feasible column, and columns are really dropped.
-    rng = np.random.default_rng(3)
-    dropped = 0
-    for trial in range(40):
-        n, k = int(rng.integers(1, 12)), int(rng.integers(30, 80))
-        r = rng.uniform(-1.0, 1.0, (n, k)) + np.where(rng.random(k) < 0.1, 3.0, 0.0)[None, :]
-        r[rng.random((n, k)) < 0.05] = -np.inf
-        full = assign(r)
-        pruned = assign_pruned(r)
-        assert (pruned >= 0).sum() == (full >= 0).sum(), trial
-        ok = pruned[pruned >= 0]
-        assert len(set(ok.tolist())) == ok.size
-        assert np.isfinite(r[np.flatnonzero(pruned >= 0), ok]).all()
-        assert _total(r, pruned) == pytest.approx(_total(r, full), abs=1e-9)
-        dropped += k - np.unique(np.argsort(-r, axis=1)[:, :n]).size
-    assert dropped > 0
