@@ -58,9 +58,10 @@ def build_parser() -> argparse.ArgumentParser:
         choices=OBJECTIVES,
         help=(
             "reward objective (default: the file's planner.objective, else 'fresh': information"
-            " per second of flight, and no target left unvisited; 'rate' is the same without"
-            " the staleness term, 'gain' and 'paper' the paper's eq 8 readings, 'greedy'"
-            " uncoordinated)"
+            " per second of flight, no target left unvisited, and patrol tours once a target"
+            " would wait too long; 'rate' is the same without the staleness term and the"
+            " tours, 'patrol' the tours alone, 'gain' and 'paper' the paper's eq 8 readings,"
+            " 'greedy' uncoordinated)"
         ),
     )
     p.add_argument("--json", metavar="PATH|-", help="write the summary JSON here ('-' = stdout)")

@@ -24,7 +24,10 @@ deterministic; timings use the injected clock (STYLE 5).
 
 The default objective is 'fresh' (planner.reward): 'rate''s information per
 second of flight plus a staleness bonus that grows without bound with a
-target's idle time, so no target is left behind. 'rate' alone scores the most
+target's idle time, so no target is left behind, and, up to 12 targets, the
+patrol guard (`PlannerConfig.patrol_guard`): once a target would go unvisited
+longer than 0.8 x planner.patrol's tours' idle, the fleet flies those tours
+until the fleet or the targets change. 'rate' alone scores the most
 information on the paper's scenarios by camping UAVs on the nearest targets
 and never visiting others; 'gain' is the one that reproduces the paper's
 rotations (scenario 1: one UAV serves {1, 2}, the other {3, 4}). The measured
@@ -83,8 +86,9 @@ class PlannerConfig:
     objective: str = "fresh"
     """Reward: 'paper' (eq 8 as printed), 'gain' (information added on arrival), 'rate'
     (information added per second of flight), 'fresh' ('rate' plus a staleness bonus that
-    leaves no target behind, planner.reward) or 'greedy' (uncoordinated baseline).
-    Default 'fresh': every target visited, close to 'rate''s information (docs/results.md)."""
+    leaves no target behind, planner.reward, and the patrol guard), 'patrol' (planner.patrol's
+    closed tours) or 'greedy' (uncoordinated baseline). Default 'fresh': every target
+    visited, worst idle within 1.09 x 'patrol''s on the paper's scenarios (docs/results.md)."""
     switch_penalty: float = 0.1
     """Eq 15 penalty for changing a vehicle's assignment, eq-14 units (range 2)."""
     revisit_penalty: str = "auto"
