@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from link.config import load_fleet
-from link.errors import ConfigError, ConnectionStringError, LinkError
+from link.errors import AutopilotMismatch, ConfigError, ConnectionStringError, LinkError
 from link.web.options import add_web_args, checked_bind
 from link.web.server import WebError
 from planner.errors import PlannerError, ScenarioError
@@ -159,7 +159,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except Exception as exc:  # translated at the boundary: one line, never a traceback
         err = _leaf(exc)
-        if isinstance(err, (ConfigError, ConnectionStringError, ScenarioError, WebError)):
+        if isinstance(
+            err, (ConfigError, ConnectionStringError, ScenarioError, WebError, AutopilotMismatch)
+        ):
             return _bad(str(err))
         if isinstance(err, PlannerError):
             return _bad(f"{args.fleet}: planner settings: {err}")

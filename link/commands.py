@@ -301,7 +301,9 @@ class CommandSender:
             MavCmd.COMPONENT_ARM_DISARM, (0.0, float(_FORCE_ARM_MAGIC) if force else 0.0)
         )
 
-    async def set_message_interval(self, message_id: int, rate_hz: float) -> None:
+    async def set_message_interval(
+        self, message_id: int, rate_hz: float, *, retries: int | None = None
+    ) -> None:
         """Ask for `message_id` at `rate_hz` (vehicle clock); 0 = stop, negative = default."""
         if rate_hz > 0:
             interval_us = 1e6 / rate_hz
@@ -309,7 +311,9 @@ class CommandSender:
             interval_us = -1.0
         else:
             interval_us = 0.0
-        await self.command_long(MavCmd.SET_MESSAGE_INTERVAL, (float(message_id), interval_us))
+        await self.command_long(
+            MavCmd.SET_MESSAGE_INTERVAL, (float(message_id), interval_us), retries=retries
+        )
 
     async def request_message(self, message_id: int) -> None:
         """MAV_CMD_REQUEST_MESSAGE: ask for one `message_id` now."""

@@ -14,10 +14,10 @@ Extensions (all optional, defaults shown in the models): per-vehicle
 (`heading` = MAV_CMD_GUIDED_CHANGE_HEADING, `reposition` = DO_REPOSITION to a
 look-ahead point), `lookahead_s`, `on_exit` (`loiter` | `rtl`),
 `yield_on_mode_change`, `turn_radius_m`, `effective_bank_deg`,
-`calibrate_turn`; gcs `component_id`, `allow_unsigned`, `command_timeout_s`,
-`command_retries`; fleet-level `fence:` and `failsafe:` (what the autopilot is
-told at start-up so that it knows the zones and acts when the GCS falls silent;
-both on by default, see `FenceConfig` and `FailsafeConfig`), each of which a
+`calibrate_turn`, `parameters` (set at start-up); gcs `component_id`,
+`allow_unsigned`, `command_timeout_s`, `command_retries`; fleet-level `fence:`
+and `failsafe:` (what the autopilot is told at start-up so that it knows the
+zones and acts when the GCS falls silent; both on by default, see `FenceConfig` and `FailsafeConfig`), each of which a
 vehicle may replace with its own `fence:` / `failsafe:` section.
 
 `load_fleet(path)` raises `ConfigError` (a `LinkError`) whose message is one
@@ -205,6 +205,9 @@ class FailsafeConfig(BaseModel):
     """FS_LONG_ACTN after `long_timeout_s` of GCS silence."""
     long_timeout_s: float = Field(default=5.0, ge=1, le=300)
     """FS_LONG_TIMEOUT, vehicle-clock seconds of GCS heartbeat silence before the long action."""
+    px4_hold: bool = True
+    """px4-plane only: NAV_DLL_ACT = Hold (circle where the link was lost) instead of the
+    PX4 twin of `long_action`; COM_DL_LOSS_T is `long_timeout_s` rounded (see docs/px4.md)."""
 
     @field_validator("long_action", mode="before")
     @classmethod
@@ -292,6 +295,17 @@ class VehicleConfig(BaseModel):
     """This vehicle's `fence:` section; replaces the fleet's whole when set."""
     failsafe: FailsafeConfig | None = None
     """This vehicle's `failsafe:` section; replaces the fleet's whole when set."""
+    parameters: dict[str, float] = Field(default_factory=dict)
+    """Autopilot parameters set at start-up, before take-off (px4-plane: e.g. the
+    airspeeds of docs/px4.md); left as set at the end (they are the airframe's tuning)."""
+
+    @field_validator("parameters")
+    @classmethod
+    def _param_names(cls, value: dict[str, float]) -> dict[str, float]:
+        for name in value:
+            if not 0 < len(name) <= 16 or not name.isascii():
+                raise ValueError(f"parameter name {name!r}: 1 to 16 ASCII characters")
+        return value
 
     @field_validator("signing_key_hex")
     @classmethod
@@ -334,7 +348,7 @@ class VehicleConfig(BaseModel):
         return float(min_turn_radius_m(self.speed_mps, self.max_bank_deg))
 
 
-KNOWN_AUTOPILOTS = ("ardupilot-plane",)
+KNOWN_AUTOPILOTS = ("ardupilot-plane", "px4-plane")
 """Strategy names accepted in `vehicles[].autopilot`."""
 
 

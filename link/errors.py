@@ -138,3 +138,24 @@ class MissionTimeout(MissionError):
 
 class MissionMismatch(MissionError):
     """What the vehicle holds after an upload differs from what was sent."""
+
+
+class AutopilotMismatch(LinkError):
+    """A vehicle's heartbeat names another autopilot family than its fleet entry.
+
+    Fatal (exit 2): the strategy would speak the wrong dialect of commands and modes.
+    """
+
+    def __init__(self, system_id: int, field: str, expected: str, seen: int) -> None:
+        self.system_id = system_id
+        self.field = field
+        """The fleet-file field, e.g. `vehicles[0].autopilot`."""
+        self.expected = expected
+        self.seen = seen
+        """HEARTBEAT.autopilot (MAV_AUTOPILOT) as received."""
+        names = {3: "ArduPilot", 12: "PX4"}
+        what = names.get(seen, "another autopilot")
+        super().__init__(
+            f"vehicle {system_id}: {field}: {expected}, but its heartbeat says autopilot "
+            f"{seen} ({what})"
+        )

@@ -11,11 +11,13 @@ leaving cancels and awaits all of them and closes the files, in reverse order.
    (`link.autopilots`), each on its own: a vehicle whose start-up fails (no
    link, no heartbeat, a heartbeat under another system id, a step that fails)
    is logged with the reason and retried with backoff (1 s doubling to 30 s) for
-   as long as the mission runs. The mission starts once `min_vehicles` are in
-   guided flight and flies with those; a vehicle that comes up later joins it as
-   a rejoin (the planner replans with it). Fewer than `min_vehicles` before the
-   mission's duration passes (on the vehicles' clocks) or before `stop` is set
-   ends `run` with `QuorumNotReached`;
+   as long as the mission runs; a heartbeat from another autopilot family than
+   `vehicles[].autopilot` (`AutopilotMismatch`) ends the run instead (exit 2).
+   The mission starts once `min_vehicles` are in guided flight and flies with
+   those; a vehicle that comes up later joins it as a rejoin (the planner
+   replans with it). Fewer than `min_vehicles` before the mission's duration
+   passes (on the vehicles' clocks) or before `stop` is set ends `run` with
+   `QuorumNotReached`;
 2. the mission clock is the vehicles' own clock (`gcs_mission.MissionClock`), so a
    simulator at any speedup is planned correctly with no flag; a vehicle is lost
    when its clock has not advanced for `heartbeat_timeout_s` of mission time
@@ -71,7 +73,7 @@ from link.codec import dialect
 from link.commands import MavCmd
 from link.config import Fleet, VehicleConfig
 from link.connection import MavConnection
-from link.errors import LinkError
+from link.errors import AutopilotMismatch, LinkError
 from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSample
 from link.geo import GeoFrame
 from link.hub import LinkHub
@@ -472,6 +474,11 @@ class GcsService:
                 if reason is None:
                     report = await strategy.start()
                     break
+            except AutopilotMismatch as exc:  # the wrong strategy: retrying cannot help
+                index = next(i for i, c in enumerate(self.fleet.vehicles) if c.id == vid)
+                raise AutopilotMismatch(
+                    exc.system_id, f"vehicles[{index}].autopilot", exc.expected, exc.seen
+                ) from None
             except LinkError as exc:  # a StartupError names the step that failed
                 reason = str(exc)
             self._last_failure[vid] = reason

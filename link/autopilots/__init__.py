@@ -1,4 +1,4 @@
-"""One strategy per autopilot family (ArduPlane first).
+"""One strategy per autopilot family: ArduPlane (`ardupilot-plane`) and PX4 (`px4-plane`).
 
 `make_strategy(config, vehicle)` picks the strategy named by
 `vehicles[].autopilot`; add a family by adding a subclass of
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from link.autopilots.ardupilot_plane import ArduPlaneStrategy
 from link.autopilots.base import AutopilotStrategy, Guidance, StartupReport, StartupStep
+from link.autopilots.px4_plane import Px4PlaneStrategy
 from link.config import VehicleConfig
 from link.errors import LinkError
 from link.vehicle import Vehicle
@@ -16,13 +17,17 @@ from link.vehicle import Vehicle
 Strategy = AutopilotStrategy
 """Alias of `AutopilotStrategy`."""
 
-STRATEGIES: dict[str, type[AutopilotStrategy]] = {ArduPlaneStrategy.name: ArduPlaneStrategy}
+STRATEGIES: dict[str, type[AutopilotStrategy]] = {
+    ArduPlaneStrategy.name: ArduPlaneStrategy,
+    Px4PlaneStrategy.name: Px4PlaneStrategy,
+}
 
 __all__ = [
     "STRATEGIES",
     "ArduPlaneStrategy",
     "AutopilotStrategy",
     "Guidance",
+    "Px4PlaneStrategy",
     "StartupReport",
     "StartupStep",
     "Strategy",

@@ -50,7 +50,7 @@ from link.autopilots.base import AutopilotStrategy, StartupReport, StartupStep
 from link.codec import dialect
 from link.commands import MavCmd
 from link.config import OnExit
-from link.errors import CommandUnsupported, LinkError, ParamError, StartupError
+from link.errors import AutopilotMismatch, CommandUnsupported, LinkError, ParamError, StartupError
 from link.mission_protocol import MissionClient
 from link.safety import SettingChange, failsafe_rally_point
 from link.turning import TrackPoint, turn_radius_from_track
@@ -138,6 +138,8 @@ class ArduPlaneStrategy(AutopilotStrategy):
         self._t0 = time.monotonic()
         self.reentries = 0
         """How many times supervision put the vehicle back into GUIDED."""
+        self.autopilot_seen: int | None = None
+        """HEARTBEAT.autopilot of the vehicle's autopilot, once heard."""
         self.heading_supported = True
         """False once the vehicle answered UNSUPPORTED to 43002 (then DO_REPOSITION)."""
         self.vehicle.add_listener("HEARTBEAT", self._on_heartbeat)
@@ -252,6 +254,11 @@ class ArduPlaneStrategy(AutopilotStrategy):
     def _on_heartbeat(self, msg: object) -> None:
         mode = int(getattr(msg, "custom_mode", -1))
         if (
+            getattr(msg, "get_srcComponent", lambda: 1)() == self.vehicle.component_id
+            and getattr(msg, "type", None) != dialect.MAV_TYPE_GCS
+        ):
+            self.autopilot_seen = int(getattr(msg, "autopilot", dialect.MAV_AUTOPILOT_INVALID))
+        if (
             self._want_guided
             and getattr(msg, "get_srcComponent", lambda: 1)() == self.vehicle.component_id
             and mode != PlaneMode.GUIDED
@@ -353,6 +360,8 @@ class ArduPlaneStrategy(AutopilotStrategy):
             await v.wait_heartbeat(self.heartbeat_wait_s)
         except TimeoutError as exc:
             raise StartupError(v.system_id, "heartbeat", "no heartbeat") from exc
+        if self.autopilot_seen == dialect.MAV_AUTOPILOT_PX4:
+            raise AutopilotMismatch(v.system_id, "autopilot", self.name, dialect.MAV_AUTOPILOT_PX4)
         self._record("heartbeat")
         for msg_id, hz in TELEMETRY_RATES_HZ.items():
             try:

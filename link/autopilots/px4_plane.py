@@ -1,0 +1,575 @@
+"""PX4 fixed-wing in Hold (AUTO_LOITER): start-up from the ground, look-ahead steering, exit.
+
+Facts measured on the PX4 SITL binary (PX4_SITL, SIH fixed-wing, see docs/px4.md)
+and read in PX4's source (src/modules/navigator/navigator_main.cpp,
+src/modules/commander, src/modules/mavlink):
+
+- HEARTBEAT.autopilot is 12 (MAV_AUTOPILOT_PX4); custom_mode packs the main mode
+  in bits 16-23 and the sub mode in bits 24-31 (`px4_mode`). DO_SET_MODE (176)
+  takes param1 = 1 (custom), param2 = main, param3 = sub.
+- PX4 has no handler for MAV_CMD_GUIDED_CHANGE_HEADING (43002 answers UNSUPPORTED):
+  courses are flown as MAV_CMD_DO_REPOSITION points. DO_REPOSITION must be
+  COMMAND_INT in MAV_FRAME_GLOBAL_INT with the altitude AMSL; the navigator takes
+  it only while armed and either in Hold or with param2 bit 0 (switch to Hold).
+  The aircraft flies straight to the point and circles it at NAV_LOITER_RAD; a
+  point inside the geofence is dropped. So a course becomes a point
+  `course_point_m` ahead (well beyond the loiter radius, re-sent as the planner
+  steers), moved nearer if it would fall inside a zone.
+- MAV_CMD_DO_ORBIT (34) in fixed-wing: param1 = radius (negative counter-clockwise),
+  x, y, z = centre and altitude AMSL: the zone-clear exit circle.
+- Right after boot TECS starts its altitude reference at 0 m AMSL and Hold sinks
+  to the ground; the work-around tested on the binary is MANUAL for about 2 s of
+  the vehicle's clock after "Ready for takeoff", then MAV_CMD_NAV_TAKEOFF (all NaN)
+  and arm. Take-off climbs to MIS_TAKEOFF_ALT and ends in Hold.
+- INT32 parameters travel bytewise (`link.autopilots.px4_safety.Px4Params`).
+
+Start-up (`start()`), each step in the `StartupReport` transcript: heartbeat (its
+autopilot must be PX4, else `AutopilotMismatch`) -> message intervals -> the fleet
+file's `parameters` -> fence and data-link-loss failsafe (`px4_safety`) -> position
+-> on the ground: ready, MANUAL 2 s, NAV_TAKEOFF, arm, climb to Hold -> Hold at
+`altitude_m` and `speed_mps` (DO_CHANGE_SPEED, DO_REPOSITION) -> the calibration
+turn that measures the effective radius (`link.turning`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from typing import Any
+
+from link.autopilots.base import AutopilotStrategy, StartupReport, StartupStep
+from link.autopilots.px4_safety import Px4Params, Px4Safety
+from link.codec import dialect
+from link.commands import MavCmd
+from link.config import OnExit
+from link.errors import AutopilotMismatch, LinkError, ParamError, StartupError
+from link.mission_protocol import MissionClient
+from link.safety import SettingChange
+from link.turning import TrackPoint, turn_radius_from_track
+from link.vehicle import VehicleState
+from planner.loiter import LoiterCircle
+
+log = logging.getLogger(__name__)
+
+
+def px4_mode(main: int, sub: int = 0) -> int:
+    """HEARTBEAT.custom_mode of PX4 main mode `main`, sub mode `sub`."""
+    return (main << 16) | (sub << 24)
+
+
+MANUAL = px4_mode(1)
+HOLD = px4_mode(4, 3)
+"""AUTO_LOITER: the mode uavplan steers in."""
+TAKEOFF = px4_mode(4, 2)
+RTL = px4_mode(4, 5)
+OFFBOARD = px4_mode(6)
+MODE_NAMES = {
+    MANUAL: "MANUAL",
+    px4_mode(2): "ALTCTL",
+    px4_mode(3): "POSCTL",
+    px4_mode(4, 1): "READY",
+    TAKEOFF: "TAKEOFF",
+    HOLD: "HOLD",
+    px4_mode(4, 4): "MISSION",
+    RTL: "RTL",
+    px4_mode(4, 6): "LAND",
+    px4_mode(5): "ACRO",
+    OFFBOARD: "OFFBOARD",
+    px4_mode(7): "STAB",
+}
+
+
+def mode_name(mode: int | None) -> str:
+    if mode is None:
+        return "?"
+    return MODE_NAMES.get(mode, f"PX4:{(mode >> 16) & 0xFF}/{(mode >> 24) & 0xFF}")
+
+
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_DO_ORBIT = 34
+_FRAME_GLOBAL_INT = 5
+_LANDED_ON_GROUND = 1
+TELEMETRY_RATES_HZ: dict[int, float] = {
+    dialect.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    dialect.MAVLINK_MSG_ID_ATTITUDE: 4.0,
+    dialect.MAVLINK_MSG_ID_VFR_HUD: 2.0,
+    dialect.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+}
+"""Message intervals requested at start-up, Hz on the vehicle clock."""
+QUIET_STREAMS = (
+    dialect.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+    dialect.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    dialect.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+    dialect.MAVLINK_MSG_ID_ATTITUDE_TARGET,
+    dialect.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,
+    dialect.MAVLINK_MSG_ID_RC_CHANNELS,
+    dialect.MAVLINK_MSG_ID_OPTICAL_FLOW_RAD,
+    dialect.MAVLINK_MSG_ID_ALTITUDE,
+    dialect.MAVLINK_MSG_ID_DISTANCE_SENSOR,
+    dialect.MAVLINK_MSG_ID_OPEN_DRONE_ID_LOCATION,
+    dialect.MAVLINK_MSG_ID_OPEN_DRONE_ID_SYSTEM,
+    dialect.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT,
+)
+"""Streams PX4's GCS link sends that uavplan does not read: turned off at start-up (the
+SITL start-up script sends several at 50 Hz, thousands of frames a second at a speed-up)."""
+
+
+class Px4PlaneStrategy(AutopilotStrategy):
+    """PX4 fixed-wing (SIH SITL or a real airframe) in Hold, steered by DO_REPOSITION."""
+
+    name = "px4-plane"
+
+    heartbeat_wait_s = 30.0
+    ready_wait_s = 40.0
+    """Until this vehicle time after boot, wait for "Ready for takeoff" (later it was said)."""
+    manual_s = 2.0
+    """Vehicle seconds in MANUAL before take-off (the TECS work-around)."""
+    arm_budget_s = 60.0
+    climb_budget_s = 180.0
+    mode_budget_s = 10.0
+    alt_tolerance_m = 8.0
+    """Hold keeps altitude within a few metres (103.5-111.4 m measured at 110 m)."""
+    course_point_m = 500.0
+    """How far ahead a course becomes a point (the binary's loiter radius is 100 m)."""
+    min_point_m = 300.0
+    """A look-ahead point nearer than this is pushed out along its bearing."""
+    calibration_turn_deg = 90.0
+    calibration_budget_s = 90.0
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._steps: list[StartupStep] = []
+        self._t0 = time.monotonic()
+        self._want_hold = False
+        self._left_hold = asyncio.Event()
+        self._ready_text = asyncio.Event()
+        self.reentries = 0
+        self.autopilot_seen: int | None = None
+        self.home_amsl_m = math.nan
+        """Home altitude AMSL (GLOBAL_POSITION_INT.alt - relative_alt), metres."""
+        self.params = Px4Params(self.vehicle)
+        cmds = self.vehicle.commands
+        self.missions = MissionClient(self.vehicle, timeout_s=cmds.timeout_s, retries=cmds.retries)
+        self._safety: Px4Safety | None = None
+        self.vehicle.add_listener("HEARTBEAT", self._on_heartbeat)
+        self.vehicle.add_listener("GLOBAL_POSITION_INT", self._on_position)
+        self.vehicle.add_listener("STATUSTEXT", self._on_text)
+
+    # ---- listeners ------------------------------------------------------------------
+
+    def _on_heartbeat(self, msg: Any) -> None:
+        if msg.get_srcComponent() != self.vehicle.component_id:
+            return
+        if msg.autopilot in (dialect.MAV_AUTOPILOT_INVALID,) or msg.type == dialect.MAV_TYPE_GCS:
+            return
+        self.autopilot_seen = int(msg.autopilot)
+        if self._want_hold and int(msg.custom_mode) != HOLD:
+            self._left_hold.set()
+
+    def _on_position(self, msg: Any) -> None:
+        self.home_amsl_m = (msg.alt - msg.relative_alt) / 1000.0
+
+    def _on_text(self, msg: Any) -> None:
+        text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode(errors="replace")
+        if "ready for takeoff" in text.lower():
+            self._ready_text.set()
+
+    # ---- settings -------------------------------------------------------------------
+
+    @property
+    def settings_changes(self) -> tuple[SettingChange, ...]:
+        return () if self._safety is None else tuple(self._safety.changes)
+
+    async def restore_settings(self) -> None:
+        """The fence and failsafe parameters get their previous values; never raises."""
+        if self._safety is None or not self._safety.changes:
+            return
+        failed = await self._safety.restore()
+        sid = self.vehicle.system_id
+        if failed:
+            log.warning("vehicle %d: parameters not restored: %s", sid, ", ".join(failed))
+        else:
+            log.info("vehicle %d: geofence and failsafe parameters restored", sid)
+
+    async def _apply_parameters(self) -> None:
+        for name, value in self.config.parameters.items():
+            try:
+                stored = await self.params.write(name, value)
+            except ParamError as exc:
+                raise StartupError(self.vehicle.system_id, "parameters", str(exc)) from exc
+            log.info("vehicle %d: %s = %g", self.vehicle.system_id, name, stored)
+        if self.config.parameters:
+            self._record(
+                "parameters", ", ".join(f"{k}={v:g}" for k, v in self.config.parameters.items())
+            )
+
+    async def _apply_safety(self) -> None:
+        plan = self.safety_plan
+        if plan is None or not (plan.fence.enabled or plan.failsafe.enabled):
+            return
+        if self._safety is None or self._safety.plan != plan:
+            previous = [] if self._safety is None else self._safety.changes
+            self._safety = Px4Safety(self.vehicle, plan, self.missions, self.params)
+            self._safety.changes = list(previous)
+        await self._safety.apply()
+        fs = plan.failsafe
+        self._record(
+            "safety",
+            (f"geofence {len(plan.circles)} circle(s)" if plan.fence.enabled else "fence untouched")
+            + "; "
+            + (
+                f"data-link loss after {max(1, round(fs.long_timeout_s))} s: "
+                + ("Hold" if fs.px4_hold else fs.long_action.value)
+                if fs.enabled
+                else "failsafe untouched"
+            ),
+        )
+
+    # ---- helpers --------------------------------------------------------------------
+
+    def _record(self, step: str, detail: str = "") -> None:
+        s = self.vehicle.state
+        entry = StartupStep(
+            step=step,
+            vehicle_time_s=self.vehicle.vehicle_time_s(),
+            host_elapsed_s=time.monotonic() - self._t0,
+            mode=s.mode,
+            mode_name=mode_name(s.mode),
+            armed=s.armed,
+            alt_m=s.alt_m,
+            airspeed_mps=s.airspeed_mps,
+            detail=detail,
+        )
+        self._steps.append(entry)
+        log.info(
+            "vehicle %d startup: %s (t=%.1f s, mode %s, armed %s, alt %.1f m) %s",
+            self.vehicle.system_id,
+            step,
+            entry.vehicle_time_s,
+            entry.mode_name,
+            entry.armed,
+            entry.alt_m,
+            detail,
+        )
+
+    async def _wait(self, step: str, pred: Any, vehicle_budget_s: float) -> VehicleState:
+        """Wait for `pred(state)`, at most `vehicle_budget_s` on the vehicle clock."""
+        v = self.vehicle
+        start_vt = v.vehicle_time_s()
+
+        def check(s: VehicleState) -> bool:
+            if pred(s):
+                return True
+            vt = v.vehicle_time_s()
+            if not math.isnan(start_vt) and vt - start_vt > vehicle_budget_s:
+                raise StartupError(v.system_id, step, f"not reached within {vehicle_budget_s:g} s")
+            return False
+
+        host_budget = vehicle_budget_s / max(min(v.clock_rate, 1000.0), 1e-3) * 2.0 + 10.0
+        try:
+            return await v.wait_until(check, host_budget)
+        except TimeoutError as exc:
+            raise StartupError(v.system_id, step, "timed out (vehicle silent?)") from exc
+
+    async def _sleep_vehicle(self, seconds: float) -> None:
+        v = self.vehicle
+        end = v.vehicle_time_s() + seconds
+        await self._wait("wait", lambda _s: v.vehicle_time_s() >= end, seconds + 5.0)
+
+    async def set_mode(self, mode: int) -> None:
+        """DO_SET_MODE with PX4's main and sub mode."""
+        await self.vehicle.commands.command_long(
+            MavCmd.DO_SET_MODE,
+            (
+                float(dialect.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                float((mode >> 16) & 0xFF),
+                float((mode >> 24) & 0xFF),
+            ),
+        )
+
+    async def _enter(self, mode: int, step: str) -> None:
+        try:
+            await self.set_mode(mode)
+        except LinkError as exc:
+            raise StartupError(self.vehicle.system_id, step, str(exc)) from exc
+        await self._wait(step, lambda s: s.mode == mode, self.mode_budget_s)
+
+    def _check_autopilot(self) -> None:
+        seen = self.autopilot_seen
+        if seen is not None and seen != dialect.MAV_AUTOPILOT_PX4:
+            raise AutopilotMismatch(self.vehicle.system_id, "autopilot", self.name, seen)
+
+    def _amsl(self) -> float:
+        return self.home_amsl_m + self.config.altitude_m
+
+    @staticmethod
+    def _speed(s: VehicleState) -> float:
+        return s.groundspeed_mps if math.isnan(s.airspeed_mps) else s.airspeed_mps
+
+    def _on_ground(self, s: VehicleState) -> bool:
+        if s.landed_state is not None:
+            return s.landed_state == _LANDED_ON_GROUND
+        return not s.armed and (math.isnan(s.alt_m) or s.alt_m < 5.0)
+
+    # ---- the interface ----------------------------------------------------------------
+
+    async def start(self) -> StartupReport:
+        v, c = self.vehicle, self.config
+        self._t0 = time.monotonic()
+        self._steps = []
+        try:
+            await v.wait_heartbeat(self.heartbeat_wait_s)
+        except TimeoutError as exc:
+            raise StartupError(v.system_id, "heartbeat", "no heartbeat") from exc
+        self._check_autopilot()
+        self._record("heartbeat", "autopilot PX4")
+        for msg_id in QUIET_STREAMS:
+            try:
+                await v.commands.set_message_interval(msg_id, 0.0, retries=1)
+            except LinkError as exc:
+                log.info("vehicle %d: stream %d not turned off: %s", v.system_id, msg_id, exc)
+        for msg_id, hz in TELEMETRY_RATES_HZ.items():
+            try:
+                await v.commands.set_message_interval(msg_id, hz)
+            except LinkError as exc:
+                log.warning("vehicle %d: message interval %d: %s", v.system_id, msg_id, exc)
+        self._record("intervals")
+        await self._wait("position", lambda s: s.has_position, 60.0)
+        self._record("position", f"x={v.state.x_m:.0f} y={v.state.y_m:.0f}")
+        await self._apply_parameters()
+        await self._apply_safety()
+        if self._on_ground(v.state):
+            await self._takeoff()
+        else:
+            self._record("airborne", f"found in {mode_name(v.state.mode)}")
+        self.guided_by_us = True
+        if v.state.mode != HOLD:
+            await self._enter(HOLD, "hold")
+        self._want_hold = True
+        self._left_hold.clear()
+        await self._apply_targets()
+        self._record("targets-sent", f"speed {c.speed_mps:g} m/s, alt {c.altitude_m:g} m")
+        await self._wait(
+            "settle",
+            lambda s: abs(s.alt_m - c.altitude_m) <= self.alt_tolerance_m,
+            self.climb_budget_s,
+        )
+        self._record("at-altitude")
+        if c.calibrate_turn:
+            await self._calibrate()
+        return StartupReport(
+            system_id=v.system_id,
+            steps=tuple(self._steps),
+            turn=self.measured_turn,
+            planner_turn_radius_m=self.planner_turn_radius_m,
+            ideal_turn_radius_m=c.ideal_turn_radius_m(),
+        )
+
+    async def _takeoff(self) -> None:
+        v = self.vehicle
+        self._record("on-ground")
+        # PX4 says it once, some 10 s after boot: a GCS that came later has missed it.
+        left_s = self.ready_wait_s - v.vehicle_time_s()
+        try:
+            async with asyncio.timeout(max(left_s, 0.0) / max(v.clock_rate, 1e-3) + 0.1):
+                await self._ready_text.wait()
+            self._record("ready")
+        except TimeoutError:
+            self._record("ready", "no 'Ready for takeoff' heard; arming until accepted")
+        # The work-around for the sinking Hold after boot (docs/px4.md): MANUAL first.
+        await self._enter(MANUAL, "manual")
+        await self._sleep_vehicle(self.manual_s)
+        self._record("manual", f"{self.manual_s:g} s")
+        nan = math.nan
+        try:
+            await v.commands.command_long(MAV_CMD_NAV_TAKEOFF, (nan,) * 7)
+        except LinkError as exc:
+            raise StartupError(v.system_id, "takeoff", str(exc)) from exc
+        self.guided_by_us = True
+        deadline = v.vehicle_time_s() + self.arm_budget_s
+        while True:  # arming is refused until the pre-flight checks pass
+            try:
+                await v.commands.arm()
+                break
+            except LinkError as exc:
+                if v.vehicle_time_s() > deadline:
+                    raise StartupError(v.system_id, "arm", str(exc)) from exc
+                await self._sleep_vehicle(1.0)
+        await self._wait("arm", lambda s: s.armed, self.mode_budget_s)
+        self._record("armed")
+        try:
+            takeoff_alt = await self.params.read("MIS_TAKEOFF_ALT")
+        except ParamError:
+            takeoff_alt = self.config.altitude_m
+        goal = 0.8 * min(takeoff_alt, self.config.altitude_m)
+        await self._wait(
+            "takeoff-climb", lambda s: s.alt_m >= goal and s.mode == HOLD, self.climb_budget_s
+        )
+        self._record("takeoff-climb", f"MIS_TAKEOFF_ALT {takeoff_alt:g} m")
+
+    async def _apply_targets(self) -> None:
+        """Airspeed (DO_CHANGE_SPEED) and the altitude (a reposition where it is)."""
+        v, c = self.vehicle, self.config
+        try:
+            await v.commands.command_long(MavCmd.DO_CHANGE_SPEED, (0.0, c.speed_mps, -1.0))
+        except LinkError as exc:
+            log.warning("vehicle %d: DO_CHANGE_SPEED: %s", v.system_id, exc)
+        s = v.state
+        if math.isfinite(s.course_deg):
+            await self.command_course(s.course_deg)
+        else:
+            await self._reposition(s.x_m, s.y_m)
+
+    async def _calibrate(self) -> None:
+        """Fly a 90 degree right turn and measure its effective radius from telemetry."""
+        v = self.vehicle
+        # Straighten out first: Hold circles, and the turn must start from a steady course.
+        await self.command_course(v.state.course_deg)
+        await self._sleep_vehicle(8.0)
+        s0 = v.state
+        start_course = s0.course_deg
+        target = (start_course + self.calibration_turn_deg) % 360.0
+        track = [TrackPoint(v.vehicle_time_s(), s0.x_m, s0.y_m, start_course)]
+        try:
+            await self.command_course(target)
+        except LinkError as exc:
+            log.warning("vehicle %d: calibration turn not started: %s", v.system_id, exc)
+            return
+        last_tb = s0.time_boot_ms
+
+        def sample(s: VehicleState) -> bool:
+            nonlocal last_tb
+            if s.time_boot_ms is not None and s.time_boot_ms != last_tb:
+                last_tb = s.time_boot_ms
+                track.append(TrackPoint(s.time_boot_ms / 1000.0, s.x_m, s.y_m, s.course_deg))
+            return turn_radius_from_track(track, start_course, target) is not None
+
+        try:
+            await self._wait("calibration-turn", sample, self.calibration_budget_s)
+        except StartupError as exc:
+            log.warning("vehicle %d: calibration turn incomplete: %s", v.system_id, exc)
+            return
+        self.measured_turn = turn_radius_from_track(track, start_course, target)
+        m = self.measured_turn
+        assert m is not None
+        self._record(
+            "calibration-turn",
+            f"90 deg in {m.duration_s:.1f} s, advance {m.advance_m:.0f} m, "
+            f"transfer {m.transfer_m:.0f} m -> R_eff {m.effective_radius_m:.0f} m",
+        )
+
+    def _clear_point(
+        self, x0: float, y0: float, bearing_rad: float, dist: float
+    ) -> tuple[float, float]:
+        """The point `dist` along `bearing` from (x0, y0), pulled nearer if inside a zone."""
+        zones = () if self.safety_plan is None else self.safety_plan.zones_xyr
+        d = dist
+        while True:
+            x, y = x0 + d * math.sin(bearing_rad), y0 + d * math.cos(bearing_rad)
+            if d <= 50.0 or all(math.hypot(x - zx, y - zy) > zr for zx, zy, zr in zones):
+                return x, y
+            d *= 0.7
+
+    async def command_course(self, course_deg: float) -> None:
+        s = self.vehicle.state
+        x, y = self._clear_point(s.x_m, s.y_m, math.radians(course_deg), self.course_point_m)
+        await self._reposition(x, y)
+
+    async def command_point(self, x_m: float, y_m: float) -> None:
+        s = self.vehicle.state
+        dx, dy = x_m - s.x_m, y_m - s.y_m
+        d = math.hypot(dx, dy)
+        if math.isfinite(d) and 1.0 <= d < self.min_point_m:  # (under 1 m: circle the point)
+            x_m, y_m = self._clear_point(s.x_m, s.y_m, math.atan2(dx, dy), self.min_point_m)
+        await self._reposition(x_m, y_m)
+
+    async def _reposition(self, x_m: float, y_m: float) -> None:
+        lat_e7, lon_e7 = self.vehicle.frame.to_int_e7(x_m, y_m)
+        await self.vehicle.commands.command_int(
+            MavCmd.DO_REPOSITION,
+            (-1.0, 1.0, 0.0, math.nan),  # param2 bit 0: switch to Hold (the mode we steer in)
+            frame=_FRAME_GLOBAL_INT,
+            x=lat_e7,
+            y=lon_e7,
+            z=self._amsl(),
+        )
+
+    async def supervise(self) -> None:
+        v = self.vehicle
+        while True:
+            await self._left_hold.wait()
+            self._left_hold.clear()
+            mode = v.state.mode
+            if not self._want_hold or mode == HOLD:
+                continue
+            if self.config.yield_on_mode_change:
+                self._want_hold = False
+                self.in_control = False
+                log.warning(
+                    "vehicle %d left Hold for %s: yielding control (yield_on_mode_change)",
+                    v.system_id,
+                    mode_name(mode),
+                )
+                continue
+            log.warning(
+                "vehicle %d left Hold for %s: re-entering Hold", v.system_id, mode_name(mode)
+            )
+            try:
+                await self.set_mode(HOLD)
+                await v.wait_until(lambda s: s.mode == HOLD, 10.0)
+                if self.last_guidance is not None:
+                    await self.guide(self.last_guidance)
+                self.reentries += 1
+            except (LinkError, TimeoutError) as exc:
+                log.warning("vehicle %d: re-entering Hold failed: %s; will retry", v.system_id, exc)
+                await asyncio.sleep(1.0)
+                if v.state.mode != HOLD:
+                    self._left_hold.set()
+
+    async def shutdown(self, loiter: LoiterCircle | None = None) -> None:
+        self._want_hold = False
+        v = self.vehicle
+        if not self.in_control:
+            log.info(
+                "vehicle %d: not in our control; leaving it in %s",
+                v.system_id,
+                mode_name(v.state.mode),
+            )
+            return
+        if self.config.on_exit is OnExit.RTL:
+            await self.set_mode(RTL)
+            log.info("vehicle %d: mission over, RTL", v.system_id)
+            return
+        if loiter is not None:
+            lat_e7, lon_e7 = v.frame.to_int_e7(loiter.x_m, loiter.y_m)
+            radius = -loiter.radius_m if loiter.ccw else loiter.radius_m
+            try:
+                await v.commands.command_int(
+                    MAV_CMD_DO_ORBIT,
+                    (radius, math.nan, math.nan, math.nan),
+                    frame=_FRAME_GLOBAL_INT,
+                    x=lat_e7,
+                    y=lon_e7,
+                    z=self._amsl(),
+                )
+            except LinkError as exc:
+                log.warning(
+                    "vehicle %d: zone-clear orbit refused (%s); Hold here", v.system_id, exc
+                )
+            else:
+                log.warning(
+                    "vehicle %d: mission over, orbiting r=%.0f m %s around (%.0f, %.0f): a Hold "
+                    "here would come too close to a forbidden zone",
+                    v.system_id,
+                    loiter.radius_m,
+                    "CCW" if loiter.ccw else "CW",
+                    loiter.x_m,
+                    loiter.y_m,
+                )
+                return
+        # Hold where it is: a reposition with no position circles the current point.
+        s = v.state
+        await self._reposition(s.x_m, s.y_m)
+        log.info("vehicle %d: mission over, Hold", v.system_id)
