@@ -18,7 +18,8 @@ look-ahead point), `lookahead_s`, `on_exit` (`loiter` | `rtl`),
 `allow_unsigned`, `command_timeout_s`, `command_retries`; fleet-level `fence:`
 and `failsafe:` (what the autopilot is told at start-up so that it knows the
 zones and acts when the GCS falls silent; both on by default, see `FenceConfig`
-and `FailsafeConfig`), each of which a vehicle may replace with its own `fence:` / `failsafe:` section.
+and `FailsafeConfig`), each of which a vehicle may replace with its own
+`fence:` / `failsafe:` section.
 
 `load_fleet(path)` raises `ConfigError` (a `LinkError`) whose message is one
 line naming the file and the field; `uavplan-gcs` prints it and exits 2.
