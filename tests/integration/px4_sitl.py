@@ -378,5 +378,5 @@ class Px4Fleet:
             self.instances.append(inst)
             started.append(inst)
         for inst in started:
-            inst.truth.wait_for(lambda rows: bool(rows), 60.0, "sending its state")
+            inst.truth.wait_for(lambda rows: bool(rows), 240.0, "sending its state")
         return started

@@ -1,0 +1,472 @@
+"""uavplan-gcs flying real PX4 SITL (PX4_SITL, SIH fixed-wing), judged on PX4's own state.
+
+Every vehicle takes off from the ground as the px4-plane strategy does it (MANUAL
+work-around, NAV_TAKEOFF, arm, Hold, calibration turn). Two missions fly side by
+side (five instances), so the file costs one mission's wall time:
+
+- A: scenario 1, two PX4 vehicles, 600 mission-s. A MAVSDK client (PX4's own SDK),
+  connected to vehicle 1's API link as a companion computer, watches it throughout.
+- B: scenario 2 (three vehicles: one for the west cluster, two sharing the east);
+  vehicle 3's instance is SIGKILLed at KILL_AT_S and its partner takes its targets
+  over; at GCS_KILL_AT_S the GCS itself is SIGKILLed, and the two survivors are
+  watched for WATCH_S vehicle-s: PX4's data-link-loss failsafe (NAV_DLL_ACT Hold,
+  after COM_DL_LOSS_T) keeps each circling where it was, clear of the zones.
+
+Truth is each instance's HIL_STATE_QUATERNION (the simulator's state) on its own
+clock, put on the GCS's mission clock with the offsets in the mission record
+(`merge_truth`) and judged by planner.metrics (`ground_truth.judge`). Both pin the
+'gain' objective. `test_mixed_fleet_*` (also ARDUPLANE_SITL) flies one ArduPlane
+and one PX4 vehicle in one fleet.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from arduplane_sitl import Home, SitlFleet, clock_offsets, fleet_entry, merge_truth, sitl_binary
+from ground_truth import Truth, assigned_targets, derived_scenario, judge
+from processes import stop
+from px4_sitl import PX4_ENV, Px4Fleet, Px4Instance, px4_binary, px4_fleet_entry
+
+from link.geo import GeoFrame
+from link.missionlog import DB_NAME, read_events, read_missions
+from planner.scenario import Scenario, load_scenario
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+SCENARIOS = ROOT / "configs" / "scenarios"
+SPEEDUP = 8.0
+"""PX4_SIM_SPEED_FACTOR (lockstep: PX4's clock runs 8x the host's where the host keeps up)."""
+HEARTBEAT_TIMEOUT_S = 5.0
+HOST_LAG_S = 4.0
+"""Mission-s a loaded host may delay the GCS's loss detection."""
+DL_LOSS_S = 30.0
+"""failsafe.long_timeout_s -> COM_DL_LOSS_T (vehicle-s; 3.75 host-s at 8x)."""
+END_A_S = 600.0
+KILL_AT_S = 250.0
+GCS_KILL_AT_S = 600.0
+WATCH_S = 300.0
+"""Vehicle-s the survivors are watched after the GCS is gone (after DL_LOSS_S)."""
+WALL_LIMIT_S = 900.0
+
+
+def _frame(sc: Scenario) -> GeoFrame:
+    assert sc.origin is not None
+    return GeoFrame(sc.origin)
+
+
+@dataclass
+class Px4Mission:
+    """One mission flown on PX4 SITL: its record, the GCS's console, each instance's truth."""
+
+    scenario: Scenario
+    log_dir: Path
+    instances: dict[int, Px4Instance]
+    gcs: subprocess.Popen[bytes] | None = None
+    out_path: Path | None = None
+    raw: dict[int, list[dict[str, Any]]] = field(default_factory=dict)
+    killed_at_s: float | None = None
+    gcs_killed_boot_s: dict[int, float] = field(default_factory=dict)
+    """Vehicle id -> its own clock (truth) when the GCS was SIGKILLed (B)."""
+    observer: MavsdkObserver | None = None
+    _offsets: dict[int, float] | None = None
+
+    @property
+    def db(self) -> Path:
+        return self.log_dir / DB_NAME
+
+    @property
+    def rc(self) -> int | None:
+        return None if self.gcs is None else self.gcs.returncode
+
+    @property
+    def out(self) -> str:
+        return "" if self.out_path is None else self.out_path.read_text(errors="replace")
+
+    def elapsed_s(self) -> float:
+        try:
+            ms = read_missions(self.db)
+        except Exception:  # the record may not exist yet
+            return 0.0
+        return ms[-1].elapsed_s if ms else 0.0
+
+    def truth(self, t_to_s: float | None = None) -> Truth:
+        end = read_missions(self.db)[-1].elapsed_s if t_to_s is None else t_to_s
+        return judge(self.scenario, merge_truth(self.raw, clock_offsets(self.db), t_to_s=end))
+
+    def mission_time(self, vid: int, boot_s: float) -> float:
+        if self._offsets is None:
+            self._offsets = clock_offsets(self.db)
+        return boot_s - self._offsets[vid]
+
+
+class MavsdkObserver:
+    """A MAVSDK client on one instance's API link, sampling armed, flight mode and position.
+
+    Runs its own event loop in a thread. It connects as a companion computer, so PX4
+    does not take its heartbeats for a GCS's (the data-link-loss failsafe watches those).
+    """
+
+    def __init__(self, port: int) -> None:
+        self.port = port
+        self.samples: list[dict[str, Any]] = []
+        """{"wall_s", "armed", "mode", "lat", "lon", "rel_alt_m"} every ~0.2 host-s."""
+        self.autopilot: str | None = None
+        self.error: BaseException | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="mavsdk-observer", daemon=True)
+
+    def start(self) -> MavsdkObserver:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(20.0)
+
+    def _run(self) -> None:
+        try:
+            asyncio.run(self._observe())
+        except BaseException as exc:  # reported by the test
+            self.error = exc
+
+    async def _observe(self) -> None:
+        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+        sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))
+        await sdk.add_any_connection(f"udpin://127.0.0.1:{self.port}")
+        async with sdk:
+            system = await sdk.first_autopilot(timeout_s=60.0)
+            assert system is not None, "MAVSDK found no autopilot"
+            self.autopilot = str(await system.autopilot_type())
+            tel = TelemetryAsync(system)
+            state: dict[str, Any] = {}
+
+            async def follow(gen: Any, put: Any) -> None:
+                async for item in gen:
+                    put(item)
+
+            tasks = [
+                asyncio.create_task(follow(tel.subscribe_armed(), lambda a: state.update(armed=a))),
+                asyncio.create_task(
+                    follow(tel.subscribe_flight_mode(), lambda m: state.update(mode=str(m)))
+                ),
+                asyncio.create_task(
+                    follow(
+                        tel.subscribe_position(),
+                        lambda p: state.update(
+                            lat=p.latitude_deg, lon=p.longitude_deg, rel_alt_m=p.relative_altitude_m
+                        ),
+                    )
+                ),
+            ]
+            try:
+                while not self._stop.is_set():
+                    await asyncio.sleep(0.2)
+                    if {"armed", "mode", "lat"} <= state.keys():
+                        self.samples.append({"wall_s": time.time(), **state})
+            finally:
+                for t in tasks:
+                    t.cancel()
+                await asyncio.gather(*tasks, return_exceptions=True)
+
+
+def _write_fleet(tmp: Path, sc_path: Path, vehicles: list[dict[str, Any]]) -> Path:
+    path = tmp / "fleet.yaml"
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "mission": str(sc_path),
+                "gcs": {"system_id": 255, "heartbeat_timeout_s": HEARTBEAT_TIMEOUT_S},
+                "failsafe": {"long_timeout_s": DL_LOSS_S},
+                "vehicles": vehicles,
+            }
+        ),
+        encoding="utf-8",
+    )
+    return path
+
+
+def _start_gcs(
+    stack: contextlib.ExitStack, mission: Px4Mission, fleet_path: Path, duration_s: float, n: int
+) -> None:
+    assert mission.out_path is not None
+    with mission.out_path.open("wb") as out:
+        mission.gcs = subprocess.Popen(
+            [str(BIN / "uavplan-gcs"), "--fleet", str(fleet_path), "--duration", str(duration_s),
+             "--log-dir", str(mission.log_dir), "--progress", "100", "--no-figures",
+             "--min-vehicles", str(n)],
+            stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
+        )  # fmt: skip
+    stack.callback(stop, mission.gcs, grace_s=20.0)
+
+
+def _launch(
+    stack: contextlib.ExitStack, binary: Path, tmp: Path, scenario: str, duration_s: float
+) -> Px4Mission:
+    sc_path = derived_scenario(
+        SCENARIOS / f"{scenario}.yaml", tmp / f"{scenario}.yaml", planner={"objective": "gain"}
+    )
+    sc = load_scenario(sc_path)
+    fleet = stack.enter_context(Px4Fleet(binary, tmp / "px4", _frame(sc), speedup=SPEEDUP))
+    started = fleet.start([(u.x_m, u.y_m) for u in sc.uavs], [u.id for u in sc.uavs])
+    by_vid = {inst.uav_id: inst for inst in started}
+    fleet_path = _write_fleet(tmp, sc_path, [px4_fleet_entry(i) for i in started])
+    mission = Px4Mission(sc, tmp / "gcs", by_vid, out_path=tmp / "gcs.out")
+    _start_gcs(stack, mission, fleet_path, duration_s, len(started))
+    return mission
+
+
+@pytest.fixture(scope="module")
+def px4_binary_path() -> Path:
+    path = px4_binary()
+    if path is None:
+        pytest.skip(
+            f"{PX4_ENV} is not set: the path of the PX4 SITL binary bin/px4 "
+            "(.ci/run sets it where the PX4 SITL binary is installed)"
+        )
+    if not path.is_file():
+        pytest.fail(f"{PX4_ENV}={path}: no such file")
+    return path
+
+
+@pytest.fixture(scope="module")
+def px4_missions(
+    px4_binary_path: Path, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[dict[str, Px4Mission]]:
+    """Missions A and B flown side by side; instances stopped by PID at the end."""
+    with contextlib.ExitStack() as stack:
+        a = _launch(stack, px4_binary_path, tmp_path_factory.mktemp("px4_a"), "scenario-1", END_A_S)
+        a.observer = MavsdkObserver(a.instances[1].api_port).start()
+        stack.callback(a.observer.stop)
+        b = _launch(stack, px4_binary_path, tmp_path_factory.mktemp("px4_b"), "scenario-2", 3000)
+        deadline = time.monotonic() + WALL_LIMIT_S
+        watch_until: float | None = None
+        while time.monotonic() < deadline:
+            if b.killed_at_s is None and b.elapsed_s() >= KILL_AT_S:
+                b.killed_at_s = b.elapsed_s()
+                b.instances[3].kill()
+            if b.gcs_killed_boot_s == {} and b.elapsed_s() >= GCS_KILL_AT_S:
+                assert b.gcs is not None
+                b.gcs.send_signal(signal.SIGKILL)
+                b.gcs.wait(10)
+                b.gcs_killed_boot_s = {
+                    vid: b.instances[vid].truth.rows()[-1]["t"] for vid in (1, 2)
+                }
+                watch_until = max(b.gcs_killed_boot_s.values()) + DL_LOSS_S + WATCH_S
+            a_done = a.gcs is not None and a.gcs.poll() is not None
+            b_done = watch_until is not None and all(
+                b.instances[vid].truth.rows()[-1]["t"] >= watch_until for vid in (1, 2)
+            )
+            if b.gcs is not None and b.gcs.poll() is not None and not b.gcs_killed_boot_s:
+                break  # B's GCS ended on its own: the tests say why
+            if a_done and b_done:
+                break
+            time.sleep(0.2)
+        for m in (a, b):
+            assert m.gcs is not None
+            stop(m.gcs, grace_s=20.0)
+            m.raw = {vid: inst.truth.rows() for vid, inst in m.instances.items()}
+        a.observer.stop()
+        yield {"A": a, "B": b}
+
+
+def _zone_clearance_m(sc: Scenario, rows: list[dict[str, Any]]) -> float:
+    """Smallest distance outside any forbidden zone over the rows (negative = inside)."""
+    best = math.inf
+    for row in rows:
+        for u in row["uavs"]:
+            for z in sc.forbidden:
+                best = min(best, math.hypot(u["x"] - z.x_m, u["y"] - z.y_m) - z.radius_m)
+    return best
+
+
+# ---- A: two vehicles from the ground -------------------------------------------------
+
+
+def test_two_px4_vehicles_take_off_and_fly_the_whole_mission(
+    px4_missions: dict[str, Px4Mission],
+) -> None:
+    a = px4_missions["A"]
+    assert a.rc == 0, a.out
+    [m] = read_missions(a.db)
+    assert m.status == "finished" and m.elapsed_s >= END_A_S - 10.0, a.out
+    for vid, rows in a.raw.items():
+        assert rows[0]["uavs"][0]["alt_m"] < 5.0  # booted on the ground
+        assert "TAKEOFF" in {r["uavs"][0]["mode"] for r in rows}
+        flying = [r for r in rows if 0.0 <= a.mission_time(vid, r["t"]) <= m.elapsed_s - 10.0]
+        assert flying and a.mission_time(vid, flying[-1]["t"]) >= END_A_S - 12.0
+        assert all(r["uavs"][0]["alt_m"] > 60.0 for r in flying), vid
+        assert {r["uavs"][0]["mode"] for r in flying} == {"HOLD"}, vid
+
+
+def test_px4_mission_has_zero_zone_seconds(px4_missions: dict[str, Px4Mission]) -> None:
+    a = px4_missions["A"]
+    truth = a.truth()
+    assert truth.t_end_s >= END_A_S - 10.0
+    assert truth.summary["fr_violation_s"] == 0.0
+    assert _zone_clearance_m(a.scenario, [r for rows in a.raw.values() for r in rows]) > 0.0
+
+
+def test_every_target_is_visited_on_px4(px4_missions: dict[str, Px4Mission]) -> None:
+    a = px4_missions["A"]
+    truth = a.truth()
+    assert {v.target_id for v in truth.visits} == {t.id for t in a.scenario.targets}, truth.summary
+    assert {v.uav_id for v in truth.visits} == {1, 2}
+
+
+def test_mavsdk_observer_sees_the_vehicle_armed_in_hold_where_the_gcs_says(
+    px4_missions: dict[str, Px4Mission],
+) -> None:
+    """PX4's own SDK, on another link, agrees with the GCS's telemetry (its .tlog)."""
+    from pymavlink import mavutil
+
+    a = px4_missions["A"]
+    obs = a.observer
+    assert obs is not None and obs.error is None, obs and obs.error
+    assert obs.autopilot is not None and "PX4" in obs.autopilot
+    assert obs.samples, "MAVSDK saw nothing"
+    # The GCS's view: every GLOBAL_POSITION_INT of vehicle 1 in its .tlog, stamped on receipt.
+    tlog = mavutil.mavlink_connection(str(a.log_dir / "vehicle-1.tlog"))
+    gcs: list[tuple[float, float, float]] = []
+    while (msg := tlog.recv_match(type="GLOBAL_POSITION_INT")) is not None:
+        gcs.append((msg._timestamp, msg.lat / 1e7, msg.lon / 1e7))
+    assert gcs
+    frame = _frame(a.scenario)
+    t_lo, t_hi = gcs[0][0], gcs[-1][0]
+    flying = [
+        s
+        for s in obs.samples
+        if s["rel_alt_m"] > 60.0 and t_lo <= s["wall_s"] <= t_hi and s["mode"].endswith("HOLD")
+    ]
+    assert len(flying) > 50, {s["mode"] for s in obs.samples}
+    assert all(s["armed"] for s in flying)
+    near = 0
+    for s in flying:
+        i = min(range(len(gcs)), key=lambda k: abs(gcs[k][0] - s["wall_s"]))
+        dt = abs(gcs[i][0] - s["wall_s"])
+        if dt > 0.15:
+            continue
+        x0, y0 = frame.to_local(s["lat"], s["lon"])
+        x1, y1 = frame.to_local(gcs[i][1], gcs[i][2])
+        # 22 m/s at 8x: 0.15 host-s of receipt skew is up to 26 m; 60 m bounds it with margin
+        assert math.hypot(x1 - x0, y1 - y0) < 60.0, (s, gcs[i])
+        near += 1
+    assert near > 20
+
+
+# ---- B: an instance killed, then the GCS ---------------------------------------------
+
+
+def test_killed_px4_instance_is_lost_and_its_targets_reassigned(
+    px4_missions: dict[str, Px4Mission],
+) -> None:
+    b = px4_missions["B"]
+    assert b.killed_at_s is not None, b.out
+    t_last = b.mission_time(3, b.raw[3][-1]["t"])
+    mid = read_missions(b.db)[-1].id
+    lost = [e.t_s for e in read_events(b.db, mid) if e.kind == "lost" and e.vehicle_id == 3]
+    assert lost, b.out
+    due = t_last + HEARTBEAT_TIMEOUT_S
+    assert due - 1.0 <= lost[0] <= due + 1.0 + HOST_LAG_S, (lost[0], due)
+    before = assigned_targets(b.db, 3, t_last - 200.0, t_last)
+    assert before
+    gone = b.mission_time(1, b.gcs_killed_boot_s[1])
+    after = assigned_targets(b.db, 2, t_last + HEARTBEAT_TIMEOUT_S, gone) | assigned_targets(
+        b.db, 1, t_last + HEARTBEAT_TIMEOUT_S, gone
+    )
+    assert before <= after, (before, after)
+    assert assigned_targets(b.db, 3, t_last + HEARTBEAT_TIMEOUT_S + 2.0, 1e9) == set()
+    truth = b.truth(t_to_s=gone)
+    assert truth.summary["fr_violation_s"] == 0.0
+    visited_after = {v.target_id for v in truth.visits if v.uav_id != 3 and v.t_s > t_last}
+    assert visited_after & before, (visited_after, before)
+
+
+def test_gcs_kill_leaves_px4_vehicles_holding_clear_of_zones(
+    px4_missions: dict[str, Px4Mission],
+) -> None:
+    b = px4_missions["B"]
+    assert b.gcs_killed_boot_s, b.out
+    sc = b.scenario
+    for vid in (1, 2):
+        rows = b.raw[vid]
+        t_kill = b.gcs_killed_boot_s[vid]
+        after = [r for r in rows if r["t"] >= t_kill]
+        assert after and after[-1]["t"] >= t_kill + DL_LOSS_S + WATCH_S - 5.0, (vid, after[-1:])
+        u0 = after[0]["uavs"][0]
+        for r in after:
+            u = r["uavs"][0]
+            # airborne, in Hold, never in a zone, never far from where the link was lost
+            assert u["alt_m"] > 60.0, (vid, r)
+            assert u["mode"] == "HOLD", (vid, r)
+            assert math.hypot(u["x"] - u0["x"], u["y"] - u0["y"]) < 800.0, (vid, r)
+        assert _zone_clearance_m(sc, after) > 0.0, vid
+    out = "\n".join(b.instances[vid].output() for vid in (1, 2))
+    # PX4's console names the failsafe's cause (commander's failsafe notification)
+    assert "connection to the ground control station" in out.lower(), out[-2000:]
+
+
+# ---- mixed fleet: ArduPlane SITL and PX4 SITL in one mission -----------------------------
+
+
+@pytest.fixture(scope="module")
+def mixed_mission(
+    px4_binary_path: Path, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[Px4Mission]:
+    ardu = sitl_binary()
+    if ardu is None:
+        pytest.skip("ARDUPLANE_SITL is not set: the mixed fleet needs ArduPlane SITL too")
+    tmp = tmp_path_factory.mktemp("px4_mixed")
+    sc_path = derived_scenario(
+        SCENARIOS / "scenario-1.yaml", tmp / "scenario-1.yaml", planner={"objective": "gain"}
+    )
+    sc = load_scenario(sc_path)
+    frame = _frame(sc)
+    u1, u2 = sc.uavs
+    with contextlib.ExitStack() as stack:
+        afleet = stack.enter_context(SitlFleet(ardu, tmp / "sitl", frame, speedup=SPEEDUP))
+        [ap] = afleet.start([Home.local(frame, u1.x_m, u1.y_m, u1.heading_deg)])
+        pfleet = stack.enter_context(Px4Fleet(px4_binary_path, tmp / "px4", frame, SPEEDUP))
+        [px] = pfleet.start([(u2.x_m, u2.y_m)], [u2.id])
+        vehicles = [
+            {**fleet_entry(ap), "id": u1.id, "system_id": ap.sysid},
+            px4_fleet_entry(px, system_id=px.sysid),
+        ]
+        fleet_path = _write_fleet(tmp, sc_path, vehicles)
+        mission = Px4Mission(sc, tmp / "gcs", {u2.id: px}, out_path=tmp / "gcs.out")
+        _start_gcs(stack, mission, fleet_path, 300.0, 2)
+        assert mission.gcs is not None
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            mission.gcs.wait(WALL_LIMIT_S)
+        stop(mission.gcs, grace_s=20.0)
+        mission.raw = {u1.id: ap.truth.rows(), u2.id: px.truth.rows()}
+        yield mission
+
+
+def test_mixed_fleet_flies_one_mission_with_arduplane_and_px4(mixed_mission: Px4Mission) -> None:
+    m = mixed_mission
+    assert m.rc == 0, m.out
+    [rec] = read_missions(m.db)
+    assert rec.status == "finished" and rec.elapsed_s >= 290.0, m.out
+    modes = {vid: {r["uavs"][0]["mode"] for r in rows} for vid, rows in m.raw.items()}
+    assert "GUIDED" in modes[1] and "HOLD" in modes[2], modes
+    truth = m.truth()
+    assert truth.summary["fr_violation_s"] == 0.0
+    assert {v.uav_id for v in truth.visits} == {1, 2}, truth.summary

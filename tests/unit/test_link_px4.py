@@ -1,0 +1,89 @@
+"""The px4-plane strategy's pieces that need no autopilot: config, modes, parameter encoding."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from link.autopilots import STRATEGIES, Px4PlaneStrategy
+from link.autopilots.px4_plane import HOLD, MANUAL, OFFBOARD, RTL, mode_name, px4_mode
+from link.autopilots.px4_safety import (
+    GF_ACTION_VALUES,
+    NAV_DLL_ACT_VALUES,
+    _int_to_raw,
+    _raw_to_int,
+)
+from link.config import FenceAction, LongAction, load_fleet
+from link.errors import AutopilotMismatch, ConfigError
+
+FLEET = """
+mission: s1.yaml
+vehicles:
+  - {id: 1, connection: "udpout:127.0.0.1:18570", system_id: 1, autopilot: px4-plane,
+     speed_mps: 22, max_bank_deg: 45, altitude_m: 110, parameters: {FW_AIRSPD_TRIM: 22}}
+  - {id: 2, connection: "tcp:127.0.0.1:5760", system_id: 2, autopilot: ardupilot-plane,
+     speed_mps: 25, max_bank_deg: 30, altitude_m: 120}
+"""
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    (tmp_path / "s1.yaml").write_text("name: x\n")
+    p = tmp_path / "fleet.yaml"
+    p.write_text(text)
+    return p
+
+
+def test_a_mixed_fleet_loads_with_px4_parameters(tmp_path: Path) -> None:
+    fleet = load_fleet(_write(tmp_path, FLEET))
+    px4, ardu = fleet.vehicles
+    assert (px4.autopilot, ardu.autopilot) == ("px4-plane", "ardupilot-plane")
+    assert px4.parameters == {"FW_AIRSPD_TRIM": 22.0} and ardu.parameters == {}
+    assert STRATEGIES["px4-plane"] is Px4PlaneStrategy
+    assert fleet.failsafe.px4_hold is True
+
+
+def test_unknown_autopilot_names_the_field_and_the_value_seen(tmp_path: Path) -> None:
+    p = _write(tmp_path, FLEET.replace("autopilot: px4-plane", "autopilot: px4-copter"))
+    with pytest.raises(ConfigError) as info:
+        load_fleet(p)
+    msg = str(info.value)
+    assert info.value.field == "vehicles[0].autopilot"
+    assert "'px4-copter'" in msg and "px4-plane" in msg and "\n" not in msg
+
+
+def test_a_parameter_name_longer_than_mavlink_allows_is_refused(tmp_path: Path) -> None:
+    p = _write(tmp_path, FLEET.replace("FW_AIRSPD_TRIM", "FW_AIRSPD_TRIM_TOO_LONG"))
+    with pytest.raises(ConfigError) as info:
+        load_fleet(p)
+    assert info.value.field.startswith("vehicles[0].parameters")
+
+
+def test_px4_custom_modes_pack_main_and_sub_mode() -> None:
+    # What real PX4 SITL sends: 50593792 in Hold (main 4 AUTO, sub 3 LOITER), 65536 MANUAL.
+    assert HOLD == 50593792 and MANUAL == 65536
+    assert OFFBOARD == 6 << 16 and RTL == (4 << 16 | 5 << 24)
+    assert px4_mode(4, 2) == 33816576  # AUTO_TAKEOFF, as seen on the binary
+    assert mode_name(HOLD) == "HOLD" and mode_name(px4_mode(9, 9)) == "PX4:9/9"
+
+
+@pytest.mark.parametrize("value", [0, 1, 2, 30, 80, 255, 100000])
+def test_int32_parameters_travel_bytewise(value: int) -> None:
+    raw = _int_to_raw(value)
+    assert _raw_to_int(raw) == value
+    if value:
+        assert raw != float(value)  # PX4 does not send the value as a float
+
+
+def test_every_fence_and_failsafe_action_has_a_px4_value() -> None:
+    assert set(GF_ACTION_VALUES) == set(FenceAction)
+    assert set(NAV_DLL_ACT_VALUES) == set(LongAction)
+    assert NAV_DLL_ACT_VALUES[LongAction.RTL] == 2 and GF_ACTION_VALUES[FenceAction.RTL] == 3
+
+
+def test_autopilot_mismatch_is_one_line_naming_vehicle_field_and_what_was_seen() -> None:
+    err = AutopilotMismatch(1, "vehicles[0].autopilot", "px4-plane", 3)
+    msg = str(err)
+    assert "\n" not in msg and "vehicle 1" in msg and "vehicles[0].autopilot" in msg
+    assert "autopilot 3 (ArduPilot)" in msg and not math.isnan(err.seen)
