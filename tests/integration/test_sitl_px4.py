@@ -50,13 +50,14 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 SCENARIOS = ROOT / "configs" / "scenarios"
-SPEEDUP = 8.0
-"""PX4_SIM_SPEED_FACTOR (lockstep: PX4's clock runs 8x the host's where the host keeps up)."""
+SPEEDUP = 5.0
+"""PX4_SIM_SPEED_FACTOR (lockstep: PX4's clock runs 5x the host's where the host keeps up;
+each instance then takes about a fifth of a core)."""
 HEARTBEAT_TIMEOUT_S = 5.0
 HOST_LAG_S = 4.0
 """Mission-s a loaded host may delay the GCS's loss detection."""
 DL_LOSS_S = 30.0
-"""failsafe.long_timeout_s -> COM_DL_LOSS_T (vehicle-s; 3.75 host-s at 8x)."""
+"""failsafe.long_timeout_s -> COM_DL_LOSS_T (vehicle-s; 6 host-s at 5x)."""
 END_A_S = 600.0
 KILL_AT_S = 250.0
 GCS_KILL_AT_S = 600.0
@@ -193,7 +194,12 @@ def _write_fleet(tmp: Path, sc_path: Path, vehicles: list[dict[str, Any]]) -> Pa
         yaml.safe_dump(
             {
                 "mission": str(sc_path),
-                "gcs": {"system_id": 255, "heartbeat_timeout_s": HEARTBEAT_TIMEOUT_S},
+                # command_timeout_s 3 host-s: a loaded 2-core host delays answers past 1 s
+                "gcs": {
+                    "system_id": 255,
+                    "heartbeat_timeout_s": HEARTBEAT_TIMEOUT_S,
+                    "command_timeout_s": 3.0,
+                },
                 "failsafe": {"long_timeout_s": DL_LOSS_S},
                 "vehicles": vehicles,
             }
@@ -247,44 +253,54 @@ def px4_binary_path() -> Path:
 
 
 @pytest.fixture(scope="module")
-def px4_missions(
+def px4_mission_a(
     px4_binary_path: Path, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[dict[str, Px4Mission]]:
-    """Missions A and B flown side by side; instances stopped by PID at the end."""
+) -> Iterator[Px4Mission]:
+    """Mission A with the MAVSDK observer; instances stopped by PID at the end."""
     with contextlib.ExitStack() as stack:
         a = _launch(stack, px4_binary_path, tmp_path_factory.mktemp("px4_a"), "scenario-1", END_A_S)
         a.observer = MavsdkObserver(a.instances[1].api_port).start()
         stack.callback(a.observer.stop)
+        assert a.gcs is not None
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            a.gcs.wait(WALL_LIMIT_S)
+        stop(a.gcs, grace_s=20.0)
+        a.raw = {vid: inst.truth.rows() for vid, inst in a.instances.items()}
+        a.observer.stop()
+        yield a
+
+
+@pytest.fixture(scope="module")
+def px4_mission_b(
+    px4_binary_path: Path, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[Px4Mission]:
+    """Mission B: an instance killed, later the GCS; the survivors watched on their truth."""
+    with contextlib.ExitStack() as stack:
         b = _launch(stack, px4_binary_path, tmp_path_factory.mktemp("px4_b"), "scenario-2", 3000)
+        assert b.gcs is not None
         deadline = time.monotonic() + WALL_LIMIT_S
         watch_until: float | None = None
         while time.monotonic() < deadline:
             if b.killed_at_s is None and b.elapsed_s() >= KILL_AT_S:
                 b.killed_at_s = b.elapsed_s()
                 b.instances[3].kill()
-            if b.gcs_killed_boot_s == {} and b.elapsed_s() >= GCS_KILL_AT_S:
-                assert b.gcs is not None
+            if not b.gcs_killed_boot_s and b.elapsed_s() >= GCS_KILL_AT_S:
                 b.gcs.send_signal(signal.SIGKILL)
                 b.gcs.wait(10)
                 b.gcs_killed_boot_s = {
                     vid: b.instances[vid].truth.rows()[-1]["t"] for vid in (1, 2)
                 }
                 watch_until = max(b.gcs_killed_boot_s.values()) + DL_LOSS_S + WATCH_S
-            a_done = a.gcs is not None and a.gcs.poll() is not None
-            b_done = watch_until is not None and all(
+            if watch_until is not None and all(
                 b.instances[vid].truth.rows()[-1]["t"] >= watch_until for vid in (1, 2)
-            )
-            if b.gcs is not None and b.gcs.poll() is not None and not b.gcs_killed_boot_s:
-                break  # B's GCS ended on its own: the tests say why
-            if a_done and b_done:
+            ):
                 break
+            if b.gcs.poll() is not None and not b.gcs_killed_boot_s:
+                break  # the GCS ended on its own: the tests say why
             time.sleep(0.2)
-        for m in (a, b):
-            assert m.gcs is not None
-            stop(m.gcs, grace_s=20.0)
-            m.raw = {vid: inst.truth.rows() for vid, inst in m.instances.items()}
-        a.observer.stop()
-        yield {"A": a, "B": b}
+        stop(b.gcs, grace_s=20.0)
+        b.raw = {vid: inst.truth.rows() for vid, inst in b.instances.items()}
+        yield b
 
 
 def _zone_clearance_m(sc: Scenario, rows: list[dict[str, Any]]) -> float:
@@ -301,9 +317,9 @@ def _zone_clearance_m(sc: Scenario, rows: list[dict[str, Any]]) -> float:
 
 
 def test_two_px4_vehicles_take_off_and_fly_the_whole_mission(
-    px4_missions: dict[str, Px4Mission],
+    px4_mission_a: Px4Mission,
 ) -> None:
-    a = px4_missions["A"]
+    a = px4_mission_a
     assert a.rc == 0, a.out
     [m] = read_missions(a.db)
     assert m.status == "finished" and m.elapsed_s >= END_A_S - 10.0, a.out
@@ -316,28 +332,28 @@ def test_two_px4_vehicles_take_off_and_fly_the_whole_mission(
         assert {r["uavs"][0]["mode"] for r in flying} == {"HOLD"}, vid
 
 
-def test_px4_mission_has_zero_zone_seconds(px4_missions: dict[str, Px4Mission]) -> None:
-    a = px4_missions["A"]
+def test_px4_mission_has_zero_zone_seconds(px4_mission_a: Px4Mission) -> None:
+    a = px4_mission_a
     truth = a.truth()
     assert truth.t_end_s >= END_A_S - 10.0
     assert truth.summary["fr_violation_s"] == 0.0
     assert _zone_clearance_m(a.scenario, [r for rows in a.raw.values() for r in rows]) > 0.0
 
 
-def test_every_target_is_visited_on_px4(px4_missions: dict[str, Px4Mission]) -> None:
-    a = px4_missions["A"]
+def test_every_target_is_visited_on_px4(px4_mission_a: Px4Mission) -> None:
+    a = px4_mission_a
     truth = a.truth()
     assert {v.target_id for v in truth.visits} == {t.id for t in a.scenario.targets}, truth.summary
     assert {v.uav_id for v in truth.visits} == {1, 2}
 
 
 def test_mavsdk_observer_sees_the_vehicle_armed_in_hold_where_the_gcs_says(
-    px4_missions: dict[str, Px4Mission],
+    px4_mission_a: Px4Mission,
 ) -> None:
     """PX4's own SDK, on another link, agrees with the GCS's telemetry (its .tlog)."""
     from pymavlink import mavutil
 
-    a = px4_missions["A"]
+    a = px4_mission_a
     obs = a.observer
     assert obs is not None and obs.error is None, obs and obs.error
     assert obs.autopilot is not None and "PX4" in obs.autopilot
@@ -365,7 +381,7 @@ def test_mavsdk_observer_sees_the_vehicle_armed_in_hold_where_the_gcs_says(
             continue
         x0, y0 = frame.to_local(s["lat"], s["lon"])
         x1, y1 = frame.to_local(gcs[i][1], gcs[i][2])
-        # 22 m/s at 8x: 0.15 host-s of receipt skew is up to 26 m; 60 m bounds it with margin
+        # 22 m/s at 5x: 0.15 host-s of receipt skew is up to 17 m; 60 m bounds it with margin
         assert math.hypot(x1 - x0, y1 - y0) < 60.0, (s, gcs[i])
         near += 1
     assert near > 20
@@ -375,9 +391,9 @@ def test_mavsdk_observer_sees_the_vehicle_armed_in_hold_where_the_gcs_says(
 
 
 def test_killed_px4_instance_is_lost_and_its_targets_reassigned(
-    px4_missions: dict[str, Px4Mission],
+    px4_mission_b: Px4Mission,
 ) -> None:
-    b = px4_missions["B"]
+    b = px4_mission_b
     assert b.killed_at_s is not None, b.out
     t_last = b.mission_time(3, b.raw[3][-1]["t"])
     mid = read_missions(b.db)[-1].id
@@ -400,9 +416,9 @@ def test_killed_px4_instance_is_lost_and_its_targets_reassigned(
 
 
 def test_gcs_kill_leaves_px4_vehicles_holding_clear_of_zones(
-    px4_missions: dict[str, Px4Mission],
+    px4_mission_b: Px4Mission,
 ) -> None:
-    b = px4_missions["B"]
+    b = px4_mission_b
     assert b.gcs_killed_boot_s, b.out
     sc = b.scenario
     for vid in (1, 2):
