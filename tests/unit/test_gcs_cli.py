@@ -112,7 +112,10 @@ def test_help_explains_start_up_and_hand_over(capsys: pytest.CaptureFixture[str]
     assert "--min-vehicles" in out and "retried" in out and "handed over" in out
 
 
-@pytest.mark.parametrize("name", ["fleet.yaml", "fleet.sitl.yaml", "fleet.compose.yaml"])
+@pytest.mark.parametrize(
+    "name",
+    ["fleet.yaml", "fleet.sitl.yaml", "fleet.compose.yaml", "fleet.px4.yaml", "fleet.mixed.yaml"],
+)
 def test_shipped_fleet_files_load(repo_root: Path, name: str) -> None:
     from link.config import load_fleet
     from planner.scenario import load_scenario
