@@ -133,8 +133,9 @@ class Px4PlaneStrategy(AutopilotStrategy):
     """Hold keeps altitude within a few metres (103.5-111.4 m measured at 110 m)."""
     course_point_m = 500.0
     """How far ahead a course becomes a point (the binary's loiter radius is 100 m)."""
-    min_point_m = 300.0
-    """A look-ahead point nearer than this is pushed out along its bearing."""
+    min_point_m = 250.0
+    """A point nearer than this is pushed out along its bearing: PX4 starts circling a
+    point it comes within about 2 NAV_LOITER_RAD of, and guidance is re-sent well before."""
     calibration_turn_deg = 90.0
     calibration_budget_s = 90.0
 
@@ -468,7 +469,9 @@ class Px4PlaneStrategy(AutopilotStrategy):
         d = dist
         while True:
             x, y = x0 + d * math.sin(bearing_rad), y0 + d * math.cos(bearing_rad)
-            if d <= 50.0 or all(math.hypot(x - zx, y - zy) > zr for zx, zy, zr in zones):
+            if d <= self.min_point_m or all(
+                math.hypot(x - zx, y - zy) > zr for zx, zy, zr in zones
+            ):
                 return x, y
             d *= 0.7
 

@@ -127,7 +127,8 @@ class MavsdkObserver:
         self.port = port
         self.samples: list[dict[str, Any]] = []
         """{"wall_s", "armed", "mode", "lat", "lon", "rel_alt_m"} every ~0.2 host-s."""
-        self.autopilot: str | None = None
+        self.autopilot: Any = None
+        """What MAVSDK says the autopilot is (`mavsdk.asyncio.Autopilot`)."""
         self.error: BaseException | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="mavsdk-observer", daemon=True)
@@ -155,7 +156,7 @@ class MavsdkObserver:
         async with sdk:
             system = await sdk.first_autopilot(timeout_s=60.0)
             assert system is not None, "MAVSDK found no autopilot"
-            self.autopilot = str(await system.autopilot_type())
+            self.autopilot = await system.autopilot_type()
             tel = TelemetryAsync(system)
             state: dict[str, Any] = {}
 
@@ -356,7 +357,9 @@ def test_mavsdk_observer_sees_the_vehicle_armed_in_hold_where_the_gcs_says(
     a = px4_mission_a
     obs = a.observer
     assert obs is not None and obs.error is None, obs and obs.error
-    assert obs.autopilot is not None and "PX4" in obs.autopilot
+    from mavsdk.asyncio import Autopilot
+
+    assert obs.autopilot == Autopilot.PX4, obs.autopilot
     assert obs.samples, "MAVSDK saw nothing"
     # The GCS's view: every GLOBAL_POSITION_INT of vehicle 1 in its .tlog, stamped on receipt.
     tlog = mavutil.mavlink_connection(str(a.log_dir / "vehicle-1.tlog"))
@@ -486,3 +489,27 @@ def test_mixed_fleet_flies_one_mission_with_arduplane_and_px4(mixed_mission: Px4
     truth = m.truth()
     assert truth.summary["fr_violation_s"] == 0.0
     assert {v.uav_id for v in truth.visits} == {1, 2}, truth.summary
+
+
+# ---- bad input: an ArduPlane entry behind real PX4 -------------------------------------
+
+
+def test_ardupilot_entry_behind_px4_exits_2_with_one_line(
+    px4_binary_path: Path, tmp_path: Path
+) -> None:
+    sc = load_scenario(SCENARIOS / "scenario-1.yaml")
+    u = sc.uavs[0]
+    with Px4Fleet(px4_binary_path, tmp_path / "px4", _frame(sc), speedup=SPEEDUP) as fleet:
+        [inst] = fleet.start([(u.x_m, u.y_m)], [u.id])
+        entry = {**px4_fleet_entry(inst), "autopilot": "ardupilot-plane"}
+        fleet_path = _write_fleet(tmp_path, SCENARIOS / "scenario-1.yaml", [entry])
+        done = subprocess.run(
+            [str(BIN / "uavplan-gcs"), "--fleet", str(fleet_path), "--duration", "600",
+             "--log-dir", str(tmp_path / "gcs"), "--no-figures"],
+            capture_output=True, text=True, timeout=300, cwd=ROOT,
+        )  # fmt: skip
+    err = done.stderr.strip().splitlines()
+    assert done.returncode == 2, done.stderr
+    assert len(err) == 1, err
+    assert "vehicles[0].autopilot" in err[0] and "ardupilot-plane" in err[0], err
+    assert "autopilot 12 (PX4)" in err[0], err
