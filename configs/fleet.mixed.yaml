@@ -15,6 +15,6 @@ vehicles:
   - {id: 2, connection: "tcp:127.0.0.1:5770", autopilot: ardupilot-plane,
      speed_mps: 25, max_bank_deg: 30, altitude_m: 120}
   - {id: 3, connection: "udpout:127.0.0.1:18572", system_id: 3, autopilot: px4-plane,
-     speed_mps: 22, max_bank_deg: 45, altitude_m: 110,
+     speed_mps: 22, max_bank_deg: 45, altitude_m: 110, lookahead_s: 14,
      parameters: {SIH_T_MAX: 20, FW_AIRSPD_MIN: 15, FW_AIRSPD_TRIM: 22, FW_AIRSPD_MAX: 28,
                   FW_THR_TRIM: 0.62, MIS_TAKEOFF_ALT: 110, NAV_LOITER_RAD: 100}}

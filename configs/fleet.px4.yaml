@@ -15,14 +15,14 @@ gcs: {system_id: 255, heartbeat_timeout_s: 5.0, command_timeout_s: 2.0}
 failsafe: {long_timeout_s: 30}
 vehicles:
   - {id: 1, connection: "udpout:127.0.0.1:18570", system_id: 1, autopilot: px4-plane,
-     speed_mps: 22, max_bank_deg: 45, altitude_m: 110,
+     speed_mps: 22, max_bank_deg: 45, altitude_m: 110, lookahead_s: 14,
      parameters: {SIH_T_MAX: 20, FW_AIRSPD_MIN: 15, FW_AIRSPD_TRIM: 22, FW_AIRSPD_MAX: 28,
                   FW_THR_TRIM: 0.62, MIS_TAKEOFF_ALT: 110, NAV_LOITER_RAD: 100}}
   - {id: 2, connection: "udpout:127.0.0.1:18571", system_id: 2, autopilot: px4-plane,
-     speed_mps: 22, max_bank_deg: 45, altitude_m: 110,
+     speed_mps: 22, max_bank_deg: 45, altitude_m: 110, lookahead_s: 14,
      parameters: {SIH_T_MAX: 20, FW_AIRSPD_MIN: 15, FW_AIRSPD_TRIM: 22, FW_AIRSPD_MAX: 28,
                   FW_THR_TRIM: 0.62, MIS_TAKEOFF_ALT: 110, NAV_LOITER_RAD: 100}}
   - {id: 3, connection: "udpout:127.0.0.1:18572", system_id: 3, autopilot: px4-plane,
-     speed_mps: 22, max_bank_deg: 45, altitude_m: 110,
+     speed_mps: 22, max_bank_deg: 45, altitude_m: 110, lookahead_s: 14,
      parameters: {SIH_T_MAX: 20, FW_AIRSPD_MIN: 15, FW_AIRSPD_TRIM: 22, FW_AIRSPD_MAX: 28,
                   FW_THR_TRIM: 0.62, MIS_TAKEOFF_ALT: 110, NAV_LOITER_RAD: 100}}
