@@ -126,7 +126,8 @@ class MavsdkObserver:
     def __init__(self, port: int) -> None:
         self.port = port
         self.samples: list[dict[str, Any]] = []
-        """{"wall_s", "armed", "mode", "lat", "lon", "rel_alt_m"} every ~0.2 host-s."""
+        """{"wall_s", "armed", "mode" (a FlightMode value), "lat", "lon", "rel_alt_m"} every
+        ~0.2 host-s."""
         self.autopilot: Any = None
         """What MAVSDK says the autopilot is (`mavsdk.asyncio.Autopilot`)."""
         self.error: BaseException | None = None
@@ -167,7 +168,7 @@ class MavsdkObserver:
             tasks = [
                 asyncio.create_task(follow(tel.subscribe_armed(), lambda a: state.update(armed=a))),
                 asyncio.create_task(
-                    follow(tel.subscribe_flight_mode(), lambda m: state.update(mode=str(m)))
+                    follow(tel.subscribe_flight_mode(), lambda m: state.update(mode=int(m)))
                 ),
                 asyncio.create_task(
                     follow(
@@ -358,6 +359,7 @@ def test_mavsdk_observer_sees_the_vehicle_armed_in_hold_where_the_gcs_says(
     obs = a.observer
     assert obs is not None and obs.error is None, obs and obs.error
     from mavsdk.asyncio import Autopilot
+    from mavsdk.plugins.telemetry import FlightMode
 
     assert obs.autopilot == Autopilot.PX4, obs.autopilot
     assert obs.samples, "MAVSDK saw nothing"
@@ -372,7 +374,7 @@ def test_mavsdk_observer_sees_the_vehicle_armed_in_hold_where_the_gcs_says(
     flying = [
         s
         for s in obs.samples
-        if s["rel_alt_m"] > 60.0 and t_lo <= s["wall_s"] <= t_hi and s["mode"].endswith("HOLD")
+        if s["rel_alt_m"] > 60.0 and t_lo <= s["wall_s"] <= t_hi and s["mode"] == FlightMode.HOLD
     ]
     assert len(flying) > 50, {s["mode"] for s in obs.samples}
     assert all(s["armed"] for s in flying)
