@@ -464,16 +464,33 @@ class Px4PlaneStrategy(AutopilotStrategy):
     def _clear_point(
         self, x0: float, y0: float, bearing_rad: float, dist: float
     ) -> tuple[float, float]:
-        """The point `dist` along `bearing` from (x0, y0), pulled nearer if inside a zone."""
+        """A point about `dist` along `bearing` from (x0, y0) whose line from there is clear.
+
+        PX4 flies straight to the point and refuses one inside its geofence (it then keeps
+        the previous point): the line must miss every zone. Nearer (down to
+        `min_point_m`) first, then turned away by 10 degree steps up to 90.
+        """
         zones = () if self.safety_plan is None else self.safety_plan.zones_xyr
-        d = dist
-        while True:
-            x, y = x0 + d * math.sin(bearing_rad), y0 + d * math.cos(bearing_rad)
-            if d <= self.min_point_m or all(
-                math.hypot(x - zx, y - zy) > zr for zx, zy, zr in zones
-            ):
-                return x, y
-            d *= 0.7
+        if not zones:
+            return x0 + dist * math.sin(bearing_rad), y0 + dist * math.cos(bearing_rad)
+
+        def clear(x: float, y: float) -> bool:
+            for k in range(1, 11):
+                px, py = x0 + (x - x0) * k / 10.0, y0 + (y - y0) * k / 10.0
+                if any(math.hypot(px - zx, py - zy) <= zr for zx, zy, zr in zones):
+                    return False
+            return True
+
+        dists = [dist]
+        while dists[-1] * 0.7 >= self.min_point_m:
+            dists.append(dists[-1] * 0.7)
+        for turn in (0, 10, -10, 20, -20, 30, -30, 45, -45, 60, -60, 90, -90):
+            b = bearing_rad + math.radians(turn)
+            for d in dists:
+                x, y = x0 + d * math.sin(b), y0 + d * math.cos(b)
+                if clear(x, y):
+                    return x, y
+        return x0 + dist * math.sin(bearing_rad), y0 + dist * math.cos(bearing_rad)
 
     async def command_course(self, course_deg: float) -> None:
         s = self.vehicle.state
@@ -484,15 +501,18 @@ class Px4PlaneStrategy(AutopilotStrategy):
         s = self.vehicle.state
         dx, dy = x_m - s.x_m, y_m - s.y_m
         d = math.hypot(dx, dy)
-        if math.isfinite(d) and 1.0 <= d < self.min_point_m:  # (under 1 m: circle the point)
-            x_m, y_m = self._clear_point(s.x_m, s.y_m, math.atan2(dx, dy), self.min_point_m)
+        if math.isfinite(d) and d >= 1.0:  # (under 1 m: circle the point)
+            x_m, y_m = self._clear_point(s.x_m, s.y_m, math.atan2(dx, dy), max(d, self.min_point_m))
         await self._reposition(x_m, y_m)
 
     async def _reposition(self, x_m: float, y_m: float) -> None:
         lat_e7, lon_e7 = self.vehicle.frame.to_int_e7(x_m, y_m)
+        # param2 bit 0 asks commander to switch to Hold: only when not in Hold already (in
+        # Hold the navigator takes the point as it is, without a mode-change request each time).
+        change_mode = 0.0 if self.vehicle.state.mode == HOLD else 1.0
         await self.vehicle.commands.command_int(
             MavCmd.DO_REPOSITION,
-            (-1.0, 1.0, 0.0, math.nan),  # param2 bit 0: switch to Hold (the mode we steer in)
+            (-1.0, change_mode, 0.0, math.nan),
             frame=_FRAME_GLOBAL_INT,
             x=lat_e7,
             y=lon_e7,

@@ -87,3 +87,26 @@ def test_autopilot_mismatch_is_one_line_naming_vehicle_field_and_what_was_seen()
     msg = str(err)
     assert "\n" not in msg and "vehicle 1" in msg and "vehicles[0].autopilot" in msg
     assert "autopilot 3 (ArduPilot)" in msg and not math.isnan(err.seen)
+
+
+def _segment_clear(x0: float, y0: float, x: float, y: float, zones: list[tuple]) -> bool:
+    return all(
+        math.hypot(x0 + (x - x0) * k / 50 - zx, y0 + (y - y0) * k / 50 - zy) > zr
+        for k in range(51)
+        for zx, zy, zr in zones
+    )
+
+
+@pytest.mark.parametrize("bearing_deg", [0.0, 10.0, -15.0, 45.0])
+def test_reposition_points_keep_the_line_to_them_out_of_every_zone(bearing_deg: float) -> None:
+    """PX4 flies straight to the point and drops one inside its geofence."""
+    from types import SimpleNamespace
+
+    zones = [(0.0, 700.0, 300.0), (900.0, 200.0, 200.0)]
+    fake = SimpleNamespace(
+        safety_plan=SimpleNamespace(zones_xyr=tuple(zones)),
+        min_point_m=Px4PlaneStrategy.min_point_m,
+    )
+    x, y = Px4PlaneStrategy._clear_point(fake, 0.0, 0.0, math.radians(bearing_deg), 500.0)  # type: ignore[arg-type]
+    assert _segment_clear(0.0, 0.0, x, y, zones), (x, y)
+    assert math.hypot(x, y) >= Px4PlaneStrategy.min_point_m - 1e-6
