@@ -310,9 +310,9 @@ class Px4PlaneStrategy(AutopilotStrategy):
         return s.groundspeed_mps if math.isnan(s.airspeed_mps) else s.airspeed_mps
 
     def _on_ground(self, s: VehicleState) -> bool:
-        if s.landed_state is not None:
-            return s.landed_state == _LANDED_ON_GROUND
-        return not s.armed and (math.isnan(s.alt_m) or s.alt_m < 5.0)
+        # Disarmed is on the ground for a fixed-wing (a start-up retried after a failed step
+        # finds it still disarmed, whatever EXTENDED_SYS_STATE said or did not say yet).
+        return not s.armed or s.landed_state == _LANDED_ON_GROUND
 
     # ---- the interface ----------------------------------------------------------------
 
