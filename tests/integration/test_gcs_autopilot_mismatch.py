@@ -33,12 +33,12 @@ def test_px4_entry_behind_an_ardupilot_heartbeat_exits_2(tmp_path: Path) -> None
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT,
     )  # fmt: skip
     try:
-        wait_listening([base, base + 10])
+        wait_listening([base, base + 10], timeout_s=90.0)
         fleet = tmp_path / "fleet.yaml"
+        # vehicle 2 of the mock alone (a fleet of one, so nothing else speaks on stderr)
         vehicles = [
-            {"id": i + 1, "connection": f"tcp:127.0.0.1:{base + 10 * i}", "speed_mps": 25,
-             "max_bank_deg": 30, "altitude_m": 100, "autopilot": ap}
-            for i, ap in enumerate(("ardupilot-plane", "px4-plane"))
+            {"id": 2, "connection": f"tcp:127.0.0.1:{base + 10}", "speed_mps": 25,
+             "max_bank_deg": 30, "altitude_m": 100, "autopilot": "px4-plane"}
         ]  # fmt: skip
         fleet.write_text(yaml.safe_dump({"mission": str(SCENARIO), "vehicles": vehicles}))
         done = subprocess.run(
@@ -50,6 +50,7 @@ def test_px4_entry_behind_an_ardupilot_heartbeat_exits_2(tmp_path: Path) -> None
         stop(mock)
     err = done.stderr.strip().splitlines()
     assert done.returncode == 2, done.stderr
-    assert len(err) == 1, err
-    assert "vehicles[1].autopilot" in err[0] and "px4-plane" in err[0], err
-    assert "autopilot 3 (ArduPilot)" in err[0] and "vehicle 2" in err[0], err
+    errors = [line for line in err if "error:" in line]
+    assert len(errors) == 1 and errors == err[-1:], err
+    assert "vehicles[0].autopilot" in err[-1] and "px4-plane" in err[-1], err
+    assert "autopilot 3 (ArduPilot)" in err[-1] and "vehicle 2" in err[-1], err

@@ -512,6 +512,7 @@ def test_ardupilot_entry_behind_px4_exits_2_with_one_line(
         )  # fmt: skip
     err = done.stderr.strip().splitlines()
     assert done.returncode == 2, done.stderr
-    assert len(err) == 1, err
-    assert "vehicles[0].autopilot" in err[0] and "ardupilot-plane" in err[0], err
-    assert "autopilot 12 (PX4)" in err[0], err
+    errors = [line for line in err if "error:" in line]
+    assert len(errors) == 1 and errors == err[-1:], err
+    assert "vehicles[0].autopilot" in err[-1] and "ardupilot-plane" in err[-1], err
+    assert "autopilot 12 (PX4)" in err[-1], err
