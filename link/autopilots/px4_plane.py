@@ -507,12 +507,11 @@ class Px4PlaneStrategy(AutopilotStrategy):
 
     async def _reposition(self, x_m: float, y_m: float) -> None:
         lat_e7, lon_e7 = self.vehicle.frame.to_int_e7(x_m, y_m)
-        # param2 bit 0 asks commander to switch to Hold: only when not in Hold already (in
-        # Hold the navigator takes the point as it is, without a mode-change request each time).
-        change_mode = 0.0 if self.vehicle.state.mode == HOLD else 1.0
+        # param2 bit 0: switch to Hold. Always set: without it this PX4 version answers
+        # UNSUPPORTED even in Hold (measured on the SITL binary).
         await self.vehicle.commands.command_int(
             MavCmd.DO_REPOSITION,
-            (-1.0, change_mode, 0.0, math.nan),
+            (-1.0, 1.0, 0.0, math.nan),
             frame=_FRAME_GLOBAL_INT,
             x=lat_e7,
             y=lon_e7,
