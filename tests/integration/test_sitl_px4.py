@@ -85,6 +85,8 @@ class Px4Mission:
     gcs_killed_boot_s: dict[int, float] = field(default_factory=dict)
     """Vehicle id -> its own clock (truth) when the GCS was SIGKILLed (B)."""
     observer: MavsdkObserver | None = None
+    outputs: dict[int, str] = field(default_factory=dict)
+    """Vehicle id -> its PX4 console, kept when the instance stopped."""
     _offsets: dict[int, float] | None = None
 
     @property
@@ -269,7 +271,7 @@ def px4_mission_a(
         stop(a.gcs, grace_s=20.0)
         a.raw = {vid: inst.truth.rows() for vid, inst in a.instances.items()}
         a.observer.stop()
-        yield a
+    yield a  # the instances are stopped before the next mission starts
 
 
 @pytest.fixture(scope="module")
@@ -302,7 +304,8 @@ def px4_mission_b(
             time.sleep(0.2)
         stop(b.gcs, grace_s=20.0)
         b.raw = {vid: inst.truth.rows() for vid, inst in b.instances.items()}
-        yield b
+        b.outputs = {vid: inst.output() for vid, inst in b.instances.items()}
+    yield b
 
 
 def _zone_clearance_m(sc: Scenario, rows: list[dict[str, Any]]) -> float:
@@ -439,7 +442,7 @@ def test_gcs_kill_leaves_px4_vehicles_holding_clear_of_zones(
             assert u["mode"] == "HOLD", (vid, r)
             assert math.hypot(u["x"] - u0["x"], u["y"] - u0["y"]) < 800.0, (vid, r)
         assert _zone_clearance_m(sc, after) > 0.0, vid
-    out = "\n".join(b.instances[vid].output() for vid in (1, 2))
+    out = "\n".join(b.outputs[vid] for vid in (1, 2))
     # PX4's console names the failsafe's cause (commander's failsafe notification)
     assert "connection to the ground control station" in out.lower(), out[-2000:]
 
@@ -478,7 +481,7 @@ def mixed_mission(
             mission.gcs.wait(WALL_LIMIT_S)
         stop(mission.gcs, grace_s=20.0)
         mission.raw = {u1.id: ap.truth.rows(), u2.id: px.truth.rows()}
-        yield mission
+    yield mission
 
 
 def test_mixed_fleet_flies_one_mission_with_arduplane_and_px4(mixed_mission: Px4Mission) -> None:
