@@ -566,15 +566,20 @@ class SitlFleet:
         for inst in reversed(self.instances):
             inst.stop()
 
-    def start(self, homes: Sequence[Home], ready_timeout_s: float = 60.0) -> list[SitlInstance]:
-        """One instance per home, system ids continuing from those already started.
+    def start(
+        self,
+        homes: Sequence[Home],
+        ready_timeout_s: float = 60.0,
+        sysids: Sequence[int] | None = None,
+    ) -> list[SitlInstance]:
+        """One instance per home, system ids `sysids` or continuing from those already started.
 
         Returns once each has sent a heartbeat (on SERIAL1, to its truth recorder)
         carrying the system id asked for.
         """
         new = []
-        for home in homes:
-            sysid = len(self.instances) + 1
+        for k, home in enumerate(homes):
+            sysid = sysids[k] if sysids is not None else len(self.instances) + 1
             i, lock = reserve_instance()
             workdir = self.workroot / f"sitl-{sysid}"
             workdir.mkdir(parents=True, exist_ok=True)
