@@ -78,7 +78,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from planner.geodesy import LocalFrame
+from planner.geometry.geodesy import LocalFrame
 from sitl_mock.enums import (
     REPOSITION_FLAG_CHANGE_MODE,
     Capability,

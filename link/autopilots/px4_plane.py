@@ -49,7 +49,7 @@ from link.mission_protocol import MissionClient
 from link.safety import SettingChange
 from link.turning import TrackPoint, turn_radius_from_track
 from link.vehicle import VehicleState
-from planner.loiter import LoiterCircle
+from planner.geometry.loiter import LoiterCircle
 
 log = logging.getLogger(__name__)
 

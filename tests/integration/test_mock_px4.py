@@ -25,7 +25,7 @@ import pytest
 from processes import stop
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from planner.geodesy import LocalFrame, Origin
+from planner.geometry.geodesy import LocalFrame, Origin
 
 pytestmark = pytest.mark.integration
 

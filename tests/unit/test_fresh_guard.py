@@ -11,10 +11,10 @@ import dataclasses
 
 import pytest
 
-from planner import sim
 from planner.errors import PlannerError
 from planner.planner import Planner, PlannerConfig
 from planner.scenario import parse_scenario
+from planner.sim import simulator as sim
 
 NEAR_AND_FAR = """
 name: near-and-far

@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from planner.geodesy import LocalFrame, Origin
+from planner.geometry.geodesy import LocalFrame, Origin
 from sitl_mock.cli import build_parser, config_from_args, main
 from sitl_mock.faults import FaultPlan
 from sitl_mock.params import ParamTable
