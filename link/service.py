@@ -641,6 +641,9 @@ class GcsService:
             self._wakeup.clear()
             while not self.hub.events.empty():
                 self._on_vehicle_event(self.hub.events.get_nowait())
+            # The clocks first: a vehicle that came up (during a long planning step, say)
+            # is anchored against the mission time of now, not of the last pass.
+            self._readback_clocks(clock)
             late.update(self._join_late(clock, state))
             self._readback_clocks(clock)
             now = clock.now_s

@@ -17,6 +17,7 @@ import contextlib
 import logging
 import os
 import signal
+import sqlite3
 import time
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field
@@ -62,7 +63,16 @@ def _version(major: int, minor: int, patch: int) -> int:
 class FakeAutopilot:
     """A TCP server on 127.0.0.1 that flies east at 25 m/s on a simulated clock."""
 
-    def __init__(self, sysid: int, frame: GeoFrame, x_m: float, y_m: float, port: int = 0) -> None:
+    def __init__(
+        self,
+        sysid: int,
+        frame: GeoFrame,
+        x_m: float,
+        y_m: float,
+        port: int = 0,
+        t0: float | None = None,
+    ) -> None:
+        """`t0`: the loop time its clock counts from (another's: one simulator's clock)."""
         self.sysid = sysid
         self.frame = frame
         self.x0_m, self.y0_m = x_m, y_m
@@ -76,6 +86,7 @@ class FakeAutopilot:
         self.gcs_heartbeats: list[float] = []
         """Host time (time.monotonic) at which each GCS heartbeat was read."""
         self._t0 = 0.0
+        self._shared_t0 = t0
         self._server: asyncio.Server | None = None
         self._writers: set[asyncio.StreamWriter] = set()
 
@@ -86,7 +97,8 @@ class FakeAutopilot:
         return [int(p[1]) for c, p in self.commands if c == dialect.MAV_CMD_DO_SET_MODE]
 
     async def __aenter__(self) -> FakeAutopilot:
-        self._t0 = asyncio.get_running_loop().time()
+        now = asyncio.get_running_loop().time()
+        self._t0 = now if self._shared_t0 is None else self._shared_t0
         self._server = await asyncio.start_server(self._client, "127.0.0.1", self.port)
         self.port = int(self._server.sockets[0].getsockname()[1])
         return self
@@ -626,6 +638,60 @@ async def test_vehicle_that_comes_up_late_joins_as_a_rejoin(
     lines = [m.getMessage() for m in caplog.records]
     fails = [m for m in lines if m.startswith("vehicle 2: start-up attempt")]
     assert fails and all("cannot connect to tcp:127.0.0.1:" in m for m in fails), lines
+
+
+async def test_vehicle_of_the_same_simulator_coming_up_during_a_slow_step_flies_alive(
+    tmp_path: Path,
+) -> None:
+    # Vehicle 2 shares vehicle 1's clock (one simulator) and finishes its start-up while a
+    # planning step holds its thread for 0.6 host-s (12 vehicle-s): it must be anchored
+    # against the mission time of when it joins, not of the pass before the step, or its
+    # clock reads 12 s behind for ever and it is never alive.
+    async with rig(tmp_path, 2, dead=(2,)) as r:
+        port2 = int(r.fleet.vehicles[1].connection.rsplit(":", 1)[1])
+        assert r.scenario.origin is not None
+        up, done, stop = asyncio.Event(), asyncio.Event(), asyncio.Event()
+        slow_steps: list[float] = []
+
+        def hook(t_s: float) -> None:
+            if t_s >= EVENT_AT_S and not up.is_set():
+                up.set()  # vehicle 2's autopilot starts now
+            late = r.strategies[2]
+            if up.is_set() and not slow_steps:
+                # (this runs in the planner's thread: the loop runs vehicle 2's start-up)
+                deadline = time.monotonic() + 10.0
+                while not late.started.is_set() and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                assert late.started.is_set(), "vehicle 2's start-up did not run meanwhile"
+                slow_steps.append(t_s)
+                time.sleep(0.6)
+            if sum(2 in a for a in planner.alive) >= 5:
+                stop.set()
+
+        async def serve_late() -> None:
+            await up.wait()
+            shared = r.autopilots[1]._t0
+            frame = GeoFrame(r.scenario.origin)  # type: ignore[arg-type]
+            async with FakeAutopilot(2, frame, 1000.0, 2500.0, port=port2, t0=shared) as late:
+                r.autopilots[2] = late
+                await done.wait()
+
+        planner = FakePlanner(hook)
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(serve_late())
+            try:
+                async with r.service(tmp_path, planner, duration_s=200.0) as gcs:
+                    await gcs.run(stop)
+                    r.assert_handed_over()
+            finally:
+                up.set()
+                done.set()
+    assert slow_steps
+    assert stop.is_set(), "vehicle 2 came up but was never alive in the mission"
+    db = tmp_path / "log" / DB_NAME
+    with contextlib.closing(sqlite3.connect(db)) as conn:
+        [(offset_s,)] = conn.execute("SELECT offset_s FROM clocks WHERE vehicle_id = 2")
+    assert offset_s == 0.0  # one simulator's clock: kept as it is
 
 
 class _StopOnLog(logging.Handler):
