@@ -264,18 +264,18 @@ class GcsService:
         self._flying = False
         """True once the mission loop runs (the quorum was reached)."""
         self._observer = observer
+        self._planner_ready: asyncio.Future[None] | None = None
+        """The default planner being built (see __aenter__)."""
         """Handed a read-only PeriodView every planning period (the web dashboard)."""
 
     # ---- lifecycle -----------------------------------------------------------------
 
     async def __aenter__(self) -> Self:
-        # The planner's imports and set-up take seconds on a loaded host: done before any
-        # link opens, as no autopilot counts our heartbeats yet (a stall later, with the
-        # failsafe armed, would be a GCS silence of FS_LONG_TIMEOUT).
-        if self._planner is None:
-            self._planner = default_planner(self.scenario)
-        if self._follower is None:
-            self._follower = default_follower(self.options.course_response_s)
+        # The planner's imports and set-up take seconds on a loaded host: in a worker
+        # thread, so that neither the heartbeats (a stall with the failsafe armed is a GCS
+        # silence of FS_LONG_TIMEOUT) nor the vehicles' start-ups wait for them.
+        if self._planner is None or self._follower is None:
+            self._planner_ready = asyncio.ensure_future(asyncio.to_thread(self._build_planner))
         await self._stack.__aenter__()
         try:
             log_dir = self.options.log_dir
@@ -316,6 +316,13 @@ class GcsService:
             await self._hand_over()  # anything `run` did not hand over, links still open
         finally:
             await self._stack.__aexit__(et, e, tb)
+
+    def _build_planner(self) -> None:
+        """The default planner and follower, where the caller gave none (a worker thread)."""
+        if self._planner is None:
+            self._planner = default_planner(self.scenario)
+        if self._follower is None:
+            self._follower = default_follower(self.options.course_response_s)
 
     def _safety_plan(self, vc: VehicleConfig) -> SafetyPlan:
         """The zones and failsafe for `vc` (with the owner's values an earlier GCS recorded)."""
@@ -401,8 +408,10 @@ class GcsService:
             start_s=start_s,
             targets=record.targets() if resumed else None,
         )
+        if self._planner_ready is not None:
+            await self._planner_ready
         planner = self._planner
-        assert planner is not None  # built in __aenter__
+        assert planner is not None  # built in __aenter__'s thread
         self._objective = str(getattr(getattr(planner, "config", None), "objective", ""))
         self._readback_clocks(clock)
         now = clock.now_s

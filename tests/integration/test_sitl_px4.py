@@ -322,8 +322,11 @@ def test_mavsdk_observer_sees_the_vehicle_armed_in_hold_where_the_gcs_says(
     # The GCS's view: every GLOBAL_POSITION_INT of vehicle 1 in its .tlog, stamped on receipt.
     tlog = mavutil.mavlink_connection(str(a.log_dir / "vehicle-1.tlog"))
     gcs: list[tuple[float, float, float]] = []
-    while (msg := tlog.recv_match(type="GLOBAL_POSITION_INT")) is not None:
-        gcs.append((msg._timestamp, msg.lat / 1e7, msg.lon / 1e7))
+    try:
+        while (msg := tlog.recv_match(type="GLOBAL_POSITION_INT")) is not None:
+            gcs.append((msg._timestamp, msg.lat / 1e7, msg.lon / 1e7))
+    finally:
+        tlog.close()
     assert gcs
     frame = _frame(a.scenario)
     t_lo, t_hi = gcs[0][0], gcs[-1][0]
