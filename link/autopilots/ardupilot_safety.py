@@ -45,9 +45,12 @@ from link.config import (
 from link.errors import LinkError, MissionMismatch, ParamError, StartupError
 from link.mission_protocol import MissionClient, MissionItem, MissionType
 from link.safety import FenceCircle, SafetyPlan, SettingChange
-from link.vehicle import Vehicle
+from link.vehicle import Vehicle, VehicleState
 
 log = logging.getLogger(__name__)
+
+FENCE_WAIT_S = 120.0
+"""Host seconds a start-up waits for the aircraft to leave a zone before the fence goes on."""
 
 MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
 MAV_CMD_NAV_RALLY_POINT = 5100
@@ -164,7 +167,35 @@ class ArduPilotSafety:
         action = FENCE_ACTION_VALUES[self.plan.fence.action]
         await self._set("fence", "FENCE_TYPE", FENCE_TYPE_POLYGON)
         await self._set("fence", "FENCE_ACTION", action)
+        await self._outside_the_fence()
         await self._set("fence", "FENCE_ENABLE", 1)
+
+    async def _outside_the_fence(self) -> None:
+        """Wait until the aircraft is outside every circle before the fence goes on.
+
+        Enabled with the aircraft inside a circle, ArduPlane breaches at once and flies
+        FENCE_ACTION (RTL: straight toward home or the rally point, across the other
+        zones). Seen on the mock: a vehicle that had flown into a zone in its own mode
+        before the GCS took it. One that is not out within FENCE_WAIT_S fails this
+        start-up attempt (which is retried).
+        """
+        v = self.vehicle
+        circles = [(*v.frame.to_local(c.lat_e7 / 1e7, c.lon_e7 / 1e7), c.radius_m)
+                   for c in self.plan.circles]  # fmt: skip
+
+        def outside(s: VehicleState) -> bool:
+            return s.has_position and all(
+                math.hypot(s.x_m - x, s.y_m - y) > r for x, y, r in circles
+            )
+
+        if v.state.has_position and not outside(v.state):
+            log.warning("vehicle %d: inside a zone: the fence goes on once it is out", v.system_id)
+        try:
+            await v.wait_until(outside, FENCE_WAIT_S)
+        except TimeoutError as exc:
+            raise StartupError(
+                v.system_id, "fence", f"still inside a zone after {FENCE_WAIT_S:g} s"
+            ) from exc
 
     async def _failsafe(self) -> None:
         fs = self.plan.failsafe

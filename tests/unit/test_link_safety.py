@@ -6,6 +6,7 @@ import asyncio
 import math
 from collections.abc import Callable
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -45,6 +46,8 @@ ARDUPLANE_47 = {
 }
 """An autopilot with ArduPlane's defaults (and a user's FENCE_TYPE / GCS id)."""
 
+FRAME = GeoFrame(Origin(39.9, 32.8, 900.0))
+"""The local frame the fake vehicles' positions are in (circle 1 is at its origin)."""
 CIRCLES = (
     FenceCircle(1, 399_000_000, 328_000_000, 800.0),
     FenceCircle(2, 399_100_000, 328_200_000, 450.5),
@@ -168,9 +171,20 @@ class FakeAutopilot:
 class _Vehicle:
     """The two things ArduPilotSafety uses of a link.vehicle.Vehicle."""
 
-    def __init__(self, peer: FakeAutopilot) -> None:
+    def __init__(self, peer: FakeAutopilot, x_m: float = -50_000.0, y_m: float = 0.0) -> None:
         self.system_id = peer.system_id
         self.commands = CommandSender(peer, timeout_s=0.05, retries=2)
+        self.frame = FRAME
+        self.state = SimpleNamespace(has_position=True, x_m=x_m, y_m=y_m)
+        """Where the aircraft is (local metres); a test may move it."""
+
+    async def wait_until(self, predicate: Any, timeout_s: float) -> Any:
+        deadline = asyncio.get_running_loop().time() + timeout_s
+        while not predicate(self.state):
+            if asyncio.get_running_loop().time() > deadline:
+                raise TimeoutError
+            await asyncio.sleep(0.01)
+        return self.state
 
 
 def safety(peer: FakeAutopilot, **plan: Any) -> ArduPilotSafety:
@@ -266,6 +280,28 @@ def test_apply_sets_fence_and_failsafe_and_keeps_every_previous_value() -> None:
     # the failsafe is switched on last, once its actions are in place
     sets = [m.param_id for m in peer.sent if m.get_type() == "PARAM_SET"]
     assert sets[-1] == "FS_GCS_ENABL" and sets.index("FENCE_ENABLE") > sets.index("FENCE_TYPE")
+
+
+def test_fence_goes_on_only_once_the_aircraft_is_out_of_every_zone() -> None:
+    # Enabled inside a circle, ArduPlane breaches at once and flies its FENCE_ACTION
+    # (RTL straight across the other zones): the start-up waits for it to leave.
+    peer = FakeAutopilot()
+    s = safety(peer)
+    vehicle = s.vehicle
+    vehicle.state.x_m, vehicle.state.y_m = 100.0, 0.0  # inside circle 1 (800 m at the origin)
+    enabled_at: list[float] = []
+
+    async def fly_out_then_apply() -> None:
+        async def fly_out() -> None:
+            await asyncio.sleep(0.2)
+            assert peer.params["FENCE_ENABLE"] == 0  # not while inside
+            vehicle.state.x_m = 900.0
+            enabled_at.append(vehicle.state.x_m)
+
+        await asyncio.gather(fly_out(), s.apply())
+
+    run(fly_out_then_apply())
+    assert enabled_at == [900.0] and peer.params["FENCE_ENABLE"] == 1
 
 
 def test_restore_writes_every_previous_value_back() -> None:
