@@ -41,17 +41,18 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from types import TracebackType
-from typing import ClassVar, Self
+from typing import Any, ClassVar, Self
 
 from link.config import GuidanceMode, VehicleConfig
-from link.errors import LinkError
+from link.errors import LinkError, StartupError
 from link.safety import SafetyPlan, SettingChange
 from link.tasks import TaskScope
 from link.turning import TurnMeasurement
-from link.vehicle import Vehicle
+from link.vehicle import Vehicle, VehicleState
 from planner.geometry.loiter import LoiterCircle
 
 log = logging.getLogger(__name__)
@@ -138,6 +139,58 @@ class AutopilotStrategy(ABC):
         self._guiding = True
         self.safety_plan: SafetyPlan | None = None
         """Fence and failsafe to set at start-up (None: leave the autopilot's alone)."""
+        self._steps: list[StartupStep] = []
+        """The start-up transcript so far (`_record`)."""
+        self._t0 = time.monotonic()
+
+    def mode_label(self, mode: int | None) -> str:
+        """The autopilot's name for a mode number, for the start-up transcript."""
+        return str(mode)
+
+    def _record(self, step: str, detail: str = "") -> None:
+        """One start-up step into the transcript (and the log), with the vehicle's state."""
+        s = self.vehicle.state
+        entry = StartupStep(
+            step=step,
+            vehicle_time_s=self.vehicle.vehicle_time_s(),
+            host_elapsed_s=time.monotonic() - self._t0,
+            mode=s.mode,
+            mode_name=self.mode_label(s.mode),
+            armed=s.armed,
+            alt_m=s.alt_m,
+            airspeed_mps=s.airspeed_mps,
+            detail=detail,
+        )
+        self._steps.append(entry)
+        log.info(
+            "vehicle %d startup: %s (t=%.1f s, mode %s, armed %s, alt %.1f m) %s",
+            self.vehicle.system_id,
+            step,
+            entry.vehicle_time_s,
+            entry.mode_name,
+            entry.armed,
+            entry.alt_m,
+            detail,
+        )
+
+    async def _wait(self, step: str, pred: Any, vehicle_budget_s: float) -> VehicleState:
+        """Wait for `pred(state)`, at most `vehicle_budget_s` on the vehicle clock."""
+        v = self.vehicle
+        start_vt = v.vehicle_time_s()
+
+        def check(s: VehicleState) -> bool:
+            if pred(s):
+                return True
+            vt = v.vehicle_time_s()
+            if not math.isnan(start_vt) and vt - start_vt > vehicle_budget_s:
+                raise StartupError(v.system_id, step, f"not reached within {vehicle_budget_s:g} s")
+            return False
+
+        host_budget = vehicle_budget_s / max(min(v.clock_rate, 1000.0), 1e-3) * 2.0 + 10.0
+        try:
+            return await v.wait_until(check, host_budget)
+        except TimeoutError as exc:
+            raise StartupError(v.system_id, step, "timed out (vehicle silent?)") from exc
 
     def configure_safety(self, plan: SafetyPlan) -> None:
         """Give the autopilot these zones and failsafe when `start()` runs."""

@@ -39,7 +39,7 @@ import math
 import time
 from typing import Any
 
-from link.autopilots.base import AutopilotStrategy, StartupReport, StartupStep
+from link.autopilots.base import AutopilotStrategy, StartupReport
 from link.autopilots.px4_safety import Px4Params, Px4Safety
 from link.codec import dialect
 from link.commands import MavCmd
@@ -141,8 +141,6 @@ class Px4PlaneStrategy(AutopilotStrategy):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self._steps: list[StartupStep] = []
-        self._t0 = time.monotonic()
         self._want_hold = False
         self._left_hold = asyncio.Event()
         self._ready_text = asyncio.Event()
@@ -230,49 +228,8 @@ class Px4PlaneStrategy(AutopilotStrategy):
 
     # ---- helpers --------------------------------------------------------------------
 
-    def _record(self, step: str, detail: str = "") -> None:
-        s = self.vehicle.state
-        entry = StartupStep(
-            step=step,
-            vehicle_time_s=self.vehicle.vehicle_time_s(),
-            host_elapsed_s=time.monotonic() - self._t0,
-            mode=s.mode,
-            mode_name=mode_name(s.mode),
-            armed=s.armed,
-            alt_m=s.alt_m,
-            airspeed_mps=s.airspeed_mps,
-            detail=detail,
-        )
-        self._steps.append(entry)
-        log.info(
-            "vehicle %d startup: %s (t=%.1f s, mode %s, armed %s, alt %.1f m) %s",
-            self.vehicle.system_id,
-            step,
-            entry.vehicle_time_s,
-            entry.mode_name,
-            entry.armed,
-            entry.alt_m,
-            detail,
-        )
-
-    async def _wait(self, step: str, pred: Any, vehicle_budget_s: float) -> VehicleState:
-        """Wait for `pred(state)`, at most `vehicle_budget_s` on the vehicle clock."""
-        v = self.vehicle
-        start_vt = v.vehicle_time_s()
-
-        def check(s: VehicleState) -> bool:
-            if pred(s):
-                return True
-            vt = v.vehicle_time_s()
-            if not math.isnan(start_vt) and vt - start_vt > vehicle_budget_s:
-                raise StartupError(v.system_id, step, f"not reached within {vehicle_budget_s:g} s")
-            return False
-
-        host_budget = vehicle_budget_s / max(min(v.clock_rate, 1000.0), 1e-3) * 2.0 + 10.0
-        try:
-            return await v.wait_until(check, host_budget)
-        except TimeoutError as exc:
-            raise StartupError(v.system_id, step, "timed out (vehicle silent?)") from exc
+    def mode_label(self, mode: int | None) -> str:
+        return mode_name(mode)
 
     async def _sleep_vehicle(self, seconds: float) -> None:
         v = self.vehicle
