@@ -643,6 +643,7 @@ class GcsService:
         # Host seconds without any vehicle clock advancing after which the mission ends.
         silent_limit_s = max(10.0, 3.0 * self.fleet.gcs.heartbeat_timeout_s)
         replan_reason = "start"
+        timeout = self.fleet.gcs.heartbeat_timeout_s
         while not stop.is_set():
             with contextlib.suppress(TimeoutError):
                 async with asyncio.timeout(0.1):
@@ -672,13 +673,20 @@ class GcsService:
                     if not up:
                         self._follow[vid].decision = None
                     kind = "rejoined" if up else "lost"
-                    silent = now - self._heard.get(vid, now)
-                    detail, note = f"silent {silent:.1f} s", ""
-                    if up and vid in late:
-                        late.discard(vid)
-                        detail = f"came up late, start-up attempt {self._attempts.get(vid, 1)}"
-                        note = f" ({detail})"
-                    record.add_event(now, kind, vehicle_id=vid, detail=detail)
+                    t_event, note = now, ""
+                    if up:
+                        detail = f"silent {now - self._heard.get(vid, now):.1f} s"
+                        if vid in late:
+                            late.discard(vid)
+                            detail = f"came up late, start-up attempt {self._attempts.get(vid, 1)}"
+                            note = f" ({detail})"
+                    else:
+                        # Lost is a fact of the vehicle's clock: `timeout` of silence after it
+                        # was last heard. The record dates it there; a pass that comes late
+                        # (a planning step, a loaded host) only notices it late, and says so.
+                        t_event = min(now, self._heard.get(vid, now) + timeout)
+                        detail = f"silent {timeout:g} s; noticed at t={now:.1f} s"
+                    record.add_event(t_event, kind, vehicle_id=vid, detail=detail)
                     self._say(f"  t={now:7.1f} s  vehicle {vid} {kind}{note}")
                     replan_reason = replan_reason or f"vehicle {vid} {kind}"
             if now > last_now:

@@ -7,6 +7,7 @@ merged onto the mission clock by `arduplane_sitl.merge_truth`).
 
 from __future__ import annotations
 
+import math
 import sqlite3
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -56,6 +57,37 @@ def judge(scenario: Scenario, rows: Iterable[Mapping[str, Any]]) -> Truth:
         tgts = [TargetSample(g.id, g.x_m, g.y_m, g.radius_m, g.active(t)) for g in targets]
         visits.extend(metrics.update(t, uavs, tgts))
     return Truth(metrics.summary(scenario.name, "paper"), visits, t_prev, kept)
+
+
+def zone_entries(scenario: Scenario, rows: Iterable[Mapping[str, Any]]) -> list[str]:
+    """Each stretch a vehicle spent inside a zone: who, which zone, when, in which modes.
+
+    The message of a failed zone check (a CI run keeps no files to look at afterwards).
+    """
+    open_: dict[tuple[int, int], list[Any]] = {}
+    out: list[str] = []
+
+    def close(key: tuple[int, int], span: list[Any]) -> None:
+        modes = ",".join(str(m) for m in dict.fromkeys(span[2]))
+        out.append(
+            f"UAV {key[0]} in zone {key[1]} t={span[0]:.1f}-{span[1]:.1f} s "
+            f"(modes {modes}; entered at ({span[3]:.0f}, {span[4]:.0f}))"
+        )
+
+    for row in rows:
+        t = float(row["t"])
+        for u in row["uavs"]:
+            for z in scenario.forbidden:
+                key = (int(u["id"]), z.id)
+                if math.hypot(u["x"] - z.x_m, u["y"] - z.y_m) < z.radius_m:
+                    span = open_.setdefault(key, [t, t, [], u["x"], u["y"]])
+                    span[1] = t
+                    span[2].append(u.get("mode"))
+                elif key in open_:
+                    close(key, open_.pop(key))
+    for key, span in open_.items():
+        close(key, span)
+    return out
 
 
 def ground_truth(mission: Flown) -> Truth:

@@ -40,7 +40,14 @@ from typing import Any
 
 import pytest
 import yaml
-from ground_truth import assigned_targets, derived_scenario, ground_truth, judge, lost_events
+from ground_truth import (
+    assigned_targets,
+    derived_scenario,
+    ground_truth,
+    judge,
+    lost_events,
+    zone_entries,
+)
 from processes import stop, wait_listening
 
 from link.missionlog import DB_NAME, read_events, read_missions, read_targets, read_visits
@@ -245,10 +252,10 @@ def test_every_target_is_visited(mission_a: Mission) -> None:
 def test_killed_vehicle_is_declared_lost_within_the_heartbeat_timeout(mission_a: Mission) -> None:
     lost = [t for kind, vid, t in lost_events(mission_a) if kind == "lost" and vid == 3]
     assert lost, lost_events(mission_a)
-    # Detection is due at most HEARTBEAT_TIMEOUT_S after the kill (the last heartbeat came
-    # before it); the rest is host lag. 1 mission-s of it is 33 ms of wall time at 30x,
-    # which a loaded machine exceeds (354.55 s seen): allow 2 mission-s (67 ms).
-    assert KILL_AT_S <= lost[0] <= KILL_AT_S + HEARTBEAT_TIMEOUT_S + 2.0
+    # The record dates a loss HEARTBEAT_TIMEOUT_S of vehicle clock after the vehicle was last
+    # heard, which was before the kill: that is a fact of the mock's clock, whatever the host's
+    # load (a pass that noticed it late, 356.35 s in a CI run, says so in the detail).
+    assert KILL_AT_S <= lost[0] <= KILL_AT_S + HEARTBEAT_TIMEOUT_S + 0.25
 
 
 def test_killed_vehicles_targets_are_visited_by_the_others(mission_a: Mission) -> None:
@@ -305,8 +312,13 @@ def test_bad_link_mission_has_zero_zone_entries(mission_b: Mission) -> None:
     # flies its own mode (the mock spawns them in CRUISE, and scenario 8's UAV 2 holds a
     # course into zone 3 by t = 121 s while this link's start-up is still going on).
     t_start = _event(mission_b.db, "start").t_s
-    flown = judge(mission_b.scenario, [r for r in truth.rows if r["t"] >= t_start])
-    assert flown.summary["fr_violation_s"] == 0.0, t_start
+    rows = [r for r in truth.rows if r["t"] >= t_start]
+    flown = judge(mission_b.scenario, rows)
+    assert flown.summary["fr_violation_s"] == 0.0, (
+        t_start,
+        zone_entries(mission_b.scenario, rows),
+        mission_b.gcs_out[-3000:],
+    )
 
 
 def test_popup_target_is_visited_soon_after_it_appears(mission_b: Mission) -> None:

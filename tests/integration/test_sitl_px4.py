@@ -35,7 +35,7 @@ import numpy as np
 import pytest
 import yaml
 from arduplane_sitl import Home, SitlFleet, clock_offsets, fleet_entry, merge_truth, sitl_binary
-from ground_truth import Truth, derived_scenario, judge
+from ground_truth import Truth, derived_scenario, judge, zone_entries
 from processes import stop
 from px4_sitl import PX4_ENV, Px4Fleet, Px4Instance, px4_binary, px4_fleet_entry
 
@@ -407,7 +407,10 @@ def test_mixed_fleet_flies_one_mission_with_arduplane_and_px4(mixed_mission: Px4
     modes = {vid: {r["uavs"][0]["mode"] for r in rows} for vid, rows in m.raw.items()}
     assert "GUIDED" in modes[1] and "HOLD" in modes[2], modes
     truth = m.truth()
-    assert truth.summary["fr_violation_s"] == 0.0
+    assert truth.summary["fr_violation_s"] == 0.0, (
+        zone_entries(m.scenario, truth.rows),
+        m.out[-3000:],
+    )
     assert {v.uav_id for v in truth.visits} == {1, 2}, truth.summary
 
 

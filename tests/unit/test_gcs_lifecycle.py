@@ -16,6 +16,7 @@ import asyncio
 import contextlib
 import logging
 import os
+import re
 import signal
 import sqlite3
 import time
@@ -85,6 +86,10 @@ class FakeAutopilot:
         """Set once a DO_SET_MODE to GUIDED arrived."""
         self.gcs_heartbeats: list[float] = []
         """Host time (time.monotonic) at which each GCS heartbeat was read."""
+        self.silent = False
+        """While set, no telemetry goes out (the vehicle is lost to the GCS)."""
+        self.last_sent_ms: int | None = None
+        """The time_boot_ms of the last telemetry sent."""
         self._t0 = 0.0
         self._shared_t0 = t0
         self._server: asyncio.Server | None = None
@@ -144,8 +149,10 @@ class FakeAutopilot:
             pos = mav.global_position_int_encode(
                 int(t * 1000), lat, lon, 1_000_000, 100_000, 0, 2500, 0, 9000
             )
-            writer.write(hb.pack(mav) + pos.pack(mav))
-            await writer.drain()
+            if not self.silent:
+                writer.write(hb.pack(mav) + pos.pack(mav))
+                self.last_sent_ms = int(t * 1000)
+                await writer.drain()
             await asyncio.sleep(TICK_S)
 
     async def _commands(
@@ -444,6 +451,35 @@ async def test_slow_planning_step_does_not_stop_the_gcs_heartbeats(tmp_path: Pat
     heard = [t for t in r.autopilots[1].gcs_heartbeats if start <= t <= end]
     gaps = np.diff([start, *heard, end])
     assert heard and gaps.max() < stall_s / 2, (len(heard), gaps.max())
+
+
+async def test_loss_noticed_late_is_recorded_when_it_happened(tmp_path: Path) -> None:
+    # Vehicle 2 falls silent, then a planning step holds its thread for 0.5 host-s (10
+    # vehicle-s): the loss is noticed some 7 vehicle-s late, but the record dates it at
+    # heartbeat_timeout_s after vehicle 2 was last heard, as its clock has it.
+    silenced: list[int] = []
+
+    def hook(t_s: float) -> None:
+        ap2 = r.autopilots[2]
+        if t_s >= EVENT_AT_S and not silenced:
+            ap2.silent = True  # (the telemetry task reads it at its next frame)
+            time.sleep(0.05)
+            assert ap2.last_sent_ms is not None
+            silenced.append(ap2.last_sent_ms)
+            time.sleep(0.5)
+
+    async with rig(tmp_path, 2) as r, r.service(tmp_path, FakePlanner(hook)) as gcs:
+        await gcs.run(asyncio.Event())
+    assert silenced
+    db = tmp_path / "log" / DB_NAME
+    mid = read_missions(db)[-1].id
+    [lost] = [e for e in read_events(db, mid) if e.kind == "lost" and e.vehicle_id == 2]
+    with contextlib.closing(sqlite3.connect(db)) as conn:
+        [(offset_s,)] = conn.execute("SELECT offset_s FROM clocks WHERE vehicle_id = 2")
+    due = silenced[0] / 1000.0 - offset_s + 3.0
+    assert due - 0.5 <= lost.t_s <= due + 0.01, (lost.t_s, due)
+    noticed = float(re.search(r"noticed at t=([\d.]+) s", lost.detail or "")[1])  # type: ignore[index]
+    assert noticed >= due + 5.0, lost.detail
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
