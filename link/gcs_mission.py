@@ -58,6 +58,8 @@ class VehicleSample:
     """Mission time of the sample (the vehicle's clock mapped to mission time)."""
     alive: bool = True
     """False while the vehicle is lost (heartbeat silence)."""
+    turn_rate_rps: float = 0.0
+    """Course rate, rad/s CCW (from the bank: -g tan(roll) / V, roll positive right)."""
 
     def extrapolated(self, t_s: float, max_dt_s: float = 2.0) -> VehicleSample:
         """Dead-reckoned along its course to mission time t_s (at most max_dt_s ahead).
@@ -278,6 +280,7 @@ class MissionState:
                 max_bank_deg=self._max_bank_deg[s.id],
                 alive=s.alive,
                 turn_radius_m=self._turn_radius_m.get(s.id),
+                turn_rate_rps=s.turn_rate_rps,
             )
             for s in samples
         )

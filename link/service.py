@@ -87,7 +87,7 @@ from planner.geometry.loiter import LoiterCircle, exit_loiter_circle, loiter_mod
 from planner.kinematics import ArduPlaneLike
 from planner.scenario import Scenario
 from planner.sim.metrics import summary_from_trace
-from planner.units import compass_deg_to_theta, theta_to_compass_deg
+from planner.units import G_MPS2, compass_deg_to_theta, theta_to_compass_deg
 from planner.world import World
 
 log = logging.getLogger(__name__)
@@ -747,6 +747,9 @@ class GcsService:
             if not st.has_position:
                 continue
             speed = st.groundspeed_mps if math.isfinite(st.groundspeed_mps) else 0.0
+            # MAVLink roll is positive right-wing-down (a right turn: the course falls)
+            bank = math.radians(st.bank_deg) if math.isfinite(st.bank_deg) else 0.0
+            turn_rate = -G_MPS2 * math.tan(bank) / max(speed, 1.0)
             sample = VehicleSample(
                 vid,
                 st.x_m,
@@ -755,6 +758,7 @@ class GcsService:
                 speed,
                 self._heard.get(vid, now),
                 alive=alive[vid],
+                turn_rate_rps=turn_rate,
             )
             out[vid] = sample.extrapolated(now) if sample.alive else sample
         return out

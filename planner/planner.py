@@ -812,7 +812,7 @@ class Planner:
         mems = [self._mem[v] for v in snap.vids]
         cl, hl = choice.tolist(), hold.tolist()
         xs, ys, ths = snap.x.tolist(), snap.y.tolist(), snap.th.tolist()
-        vs, rs = snap.v.tolist(), snap.rmin.tolist()
+        vs, rs, ws = snap.v.tolist(), snap.rmin.tolist(), snap.w.tolist()
         course_hold = [
             ths[i] if m.hold_course is None else float(m.hold_course) for i, m in enumerate(mems)
         ]
@@ -861,7 +861,7 @@ class Planner:
                     out.append(Decision(vid, tid, got[0], got[1], "target"))
                     continue
             m.target = -1
-            out.append(self._fallback(m, vid, pose, vs[i], rs[i], snap.zones, t))
+            out.append(self._fallback(m, vid, pose, vs[i], rs[i], snap.zones, t, ws[i]))
         return tuple(out)
 
     def _target_path(
@@ -909,15 +909,24 @@ class Planner:
         r_min: float,
         zones: F64,
         t: float,
+        turning: float = 0.0,
     ) -> Decision:
-        """No target path: safe loiter, else the previous safe path, else escape."""
+        """No target path: safe loiter, else the previous safe path, else escape.
+
+        A loiter once issued is kept while the vehicle is within R_min of its circle,
+        not only while it keeps the circle's schedule: one that lags (a slow course
+        loop, a late link) is still on its way there, and a new circle each period,
+        now on one side and now on the other, is what flies it straight on.
+        """
         tol = 0.25 * r_min
         tr = m.track
         if tr is not None and m.path_key is None:
             course = tr.follow(t, pose[0], pose[1], v, tol)
+            if course is None and tr.remaining(t, v):
+                course = tr.course_near(pose[0], pose[1], v, r_min)
             if course is not None:
                 return Decision(vid, None, tr.path, course, "loiter")  # keep circling
-        loiter = self.oracle.loiter(pose, r_min, zones)
+        loiter = self.oracle.loiter(pose, r_min, zones, turning)
         if loiter is not None:
             m.track, m.path_key = _Track.of(loiter, t, v), None
             return Decision(vid, None, loiter, m.track.course(t, v), "loiter")

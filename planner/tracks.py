@@ -33,7 +33,9 @@ class PathOracle(Protocol):
         goal_th: float,
         zones: F64,
     ) -> Any: ...
-    def loiter(self, pose: tuple[float, float, float], r_min: float, zones: F64) -> Any: ...
+    def loiter(
+        self, pose: tuple[float, float, float], r_min: float, zones: F64, turning: float = 0.0
+    ) -> Any: ...
 
 
 class AvoidOracle:
@@ -71,8 +73,10 @@ class AvoidOracle:
             start, r_min, goal_xy, goal_th, self._zones(zones), margin_m=self._margin
         )
 
-    def loiter(self, pose: tuple[float, float, float], r_min: float, zones: F64) -> Any:
-        return self._avoid.safe_loiter(pose, r_min, self._zones(zones))
+    def loiter(
+        self, pose: tuple[float, float, float], r_min: float, zones: F64, turning: float = 0.0
+    ) -> Any:
+        return self._avoid.safe_loiter(pose, r_min, self._zones(zones), turning)
 
 
 @dataclass(frozen=True)
@@ -130,6 +134,18 @@ class _Track:
         if not math.hypot(self.xs[i] - x, self.ys[i] - y) <= tol_m:
             return None
         return self.ths[min(max(round((s + speed_mps * 2.0) / step), 0), last)]
+
+    def course_near(self, x: float, y: float, speed_mps: float, tol_m: float) -> float | None:
+        """The heading 2 s of flight past the path's nearest sample, if within tol_m.
+
+        For a loiter circle, which is a place to be rather than a schedule: a vehicle
+        that lags behind it (a slow course loop, a late link) is still on its way there.
+        """
+        d = np.hypot(np.asarray(self.xs) - x, np.asarray(self.ys) - y)
+        i = int(np.argmin(d))
+        if not float(d[i]) <= tol_m:
+            return None
+        return self.ths[self.index(i * self.step_m + speed_mps * 2.0)]
 
     def course(self, t_s: float, speed_mps: float, lookahead_s: float = 2.0) -> float:
         """The path's heading lookahead_s of flight ahead of where the vehicle should be.

@@ -55,6 +55,9 @@ class Vehicle:
     """False once the vehicle is lost; the planner ignores dead vehicles."""
     turn_radius_m: float | None = None
     """Effective turn radius to plan with; None means R_min from speed and bank."""
+    turn_rate_rps: float = 0.0
+    """Course rate now, rad/s CCW (positive = turning left): which way the vehicle is
+    already turning, which a real airframe takes a roll reversal to undo."""
 
     @property
     def r_min_m(self) -> float:
@@ -157,6 +160,8 @@ class Snapshot:
     """Speeds, m/s."""
     rmin: NDArray[np.float64]
     """Planning turn radii, metres."""
+    w: NDArray[np.float64]
+    """Course rates now, rad/s CCW (`Vehicle.turn_rate_rps`)."""
     tids: tuple[int, ...]
     """Active target ids, in the world's order."""
     tid: NDArray[np.int64]
@@ -217,9 +222,10 @@ class WorldArrays:
     def snapshot(self, world: World) -> Snapshot:
         vs = [v for v in world.vehicles if v.alive]
         va = np.array(
-            [(v.x_m, v.y_m, v.theta_rad, v.speed_mps, v.max_bank_deg) for v in vs],
+            [(v.x_m, v.y_m, v.theta_rad, v.speed_mps, v.max_bank_deg, v.turn_rate_rps)
+             for v in vs],
             dtype=np.float64,
-        ).reshape(-1, 5)
+        ).reshape(-1, 6)  # fmt: skip
         starts = va[:, :3].copy()  # C-contiguous (N, 3)
         vids = tuple([v.id for v in vs])
         if vids != self._vids:
@@ -237,6 +243,7 @@ class WorldArrays:
             th=starts[:, 2],
             v=va[:, 3],
             rmin=self._r_min(va, [v.turn_radius_m for v in vs]),
+            w=va[:, 5],
             tids=self._tids,
             tid=self._tid,
             txy=cols["txy"],

@@ -716,13 +716,27 @@ def safe_path(
     return _as_map(zones).path(start, r_min, goal_xy, goal_th, margin_m)
 
 
-def safe_loiter(start: ArrayLike, r_min: float, zones: ArrayLike | AvoidanceMap) -> SafePath | None:
+PREFER_TURNING_M = 50.0
+"""Clearance at which `safe_loiter` keeps the side a vehicle already turns to, metres."""
+TURNING_DEADBAND_RPS = 0.01
+"""Course rates below this (about 1 degree of bank at 25 m/s) count as level flight."""
+
+
+def safe_loiter(
+    start: ArrayLike, r_min: float, zones: ArrayLike | AvoidanceMap, turning: float = 0.0
+) -> SafePath | None:
     """A safe way to keep flying from `start`: one full turning circle clear of every zone.
 
     Tries the left and the right turning circle (the one with more clearance
     first); failing both, flies straight for a while before circling (up to
     10 r_min). Returns None when none of these is clear (the pose is not
     recoverable by this manoeuvre).
+
+    `turning` is the vehicle's course rate now, rad/s (> 0 left, < 0 right).
+    The circle on that side is taken whenever it is clear by `PREFER_TURNING_M` or by
+    as much as the other: a real airframe flies it at once, while the other side
+    needs a roll reversal first, seconds more on the way it goes now (on the mock at
+    20x over a 1 s-latency link, four; alternating sides then led one straight in).
     """
     z = _as_map(zones).zones
     x, y, th = (float(v) for v in f64(start))
@@ -740,10 +754,14 @@ def safe_loiter(start: ArrayLike, r_min: float, zones: ArrayLike | AvoidanceMap)
             p = SafePath(pieces)
             clear = p.min_clearance_m(z) if z.shape[0] else np.inf
             if clear > TOL_M:
-                options.append((clear, p))
+                options.append((clear, d, p))
         if options:
             options.sort(key=lambda t: -t[0])
-            candidates.append(options[0][1])
+            same = [o for o in options if o[1] * turning > TURNING_DEADBAND_RPS]
+            if same and same[0][0] >= min(PREFER_TURNING_M, options[0][0]):
+                candidates.append(same[0][2])
+            else:
+                candidates.append(options[0][2])
             break
     return candidates[0] if candidates else None
 

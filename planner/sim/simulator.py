@@ -37,7 +37,7 @@ from planner.kinematics import Batch, VehicleModel, make_model
 from planner.scenario import Scenario
 from planner.sim.metrics import MissionMetrics, Visit
 from planner.sim.motion import advance_targets
-from planner.units import min_turn_radius_m, theta_to_compass_deg, wrap_pi
+from planner.units import G_MPS2, min_turn_radius_m, theta_to_compass_deg, wrap_pi
 from planner.world import Target, Vehicle, World
 
 F64 = NDArray[np.float64]
@@ -224,6 +224,8 @@ class _Fleet:
                 theta_rad=float(self.theta[i]),
                 speed_mps=float(self.speed[i]),
                 alive=bool(self.alive[i]),
+                # the models' bank is positive to the left: omega = g tan(bank) / V
+                turn_rate_rps=float(G_MPS2 * np.tan(self.bank[i]) / max(self.speed[i], 1.0)),
             )
             for i, v in enumerate(self.vehicles)
         )

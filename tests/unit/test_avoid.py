@@ -9,6 +9,7 @@ import pytest
 
 from planner.geometry.avoid import (
     ORBIT_SLACK_M,
+    PREFER_TURNING_M,
     AvoidanceMap,
     SafePath,
     pose_is_recoverable,
@@ -176,6 +177,25 @@ def test_safe_loiter_circles_clear_and_recoverability() -> None:
     assert one is not None and one.length_m == pytest.approx(2 * math.pi * R)
     assert np.hypot(*(np.array(one.end_pose[:2]) - (5000.0, 0.0))) < 1e-6
     assert np.isfinite(ex) and np.isfinite(ey)
+
+
+def test_safe_loiter_keeps_the_side_the_vehicle_already_turns_to() -> None:
+    # A zone ahead-left: the right circle has more clearance, the left one 2 R of it.
+    zones = np.array([[1.5 * R, 4.5 * R, R]])
+    pose = (0.0, 0.0, 0.0)
+
+    def side(turning: float) -> float:
+        p = safe_loiter(pose, R, zones, turning)
+        assert p is not None and _sampled_clearance(p, zones).min() > 0.0
+        return math.copysign(1.0, p.pieces[-1].kappa_per_m)
+
+    assert side(0.0) == -1.0  # level: the clearer (right) circle
+    assert side(-0.05) == -1.0
+    assert side(+0.05) == +1.0  # already turning left: the left circle, clear enough
+    # ... but not a side that leaves less than PREFER_TURNING_M while the other has more
+    tight = np.array([[0.0, 2 * R + 0.5 * PREFER_TURNING_M, R]])
+    p = safe_loiter(pose, R, tight, +0.05)
+    assert p is not None and p.pieces[-1].kappa_per_m < 0.0
 
 
 def test_bad_input_is_rejected() -> None:

@@ -80,7 +80,7 @@ class DubinsOracle:
         p = fake_path(start, (*goal_xy, goal_th), r_min)
         return p if self._clear(p, zones, r_min) else None
 
-    def loiter(self, pose, r_min, zones):  # type: ignore[no-untyped-def]
+    def loiter(self, pose, r_min, zones, turning=0.0):  # type: ignore[no-untyped-def]
         p = FakePath(start=pose, r_m=r_min, word="LSL", seg_lengths_m=(2 * math.pi * r_min, 0, 0))
         return p if self._clear(p, zones, 0.0) else None
 
@@ -255,6 +255,25 @@ def test_uav_with_no_feasible_target_loiters_on_a_safe_circle() -> None:
     res = p.step(world([uav(1, 1000, 1000)], [tgt(1, 4000, 1000)]))
     (d,) = res.decisions
     assert d.mode == "loiter" and d.target_id is None and d.path is not None
+
+
+def test_a_loiter_is_kept_while_the_vehicle_lags_behind_its_circle() -> None:
+    # A slow course loop (or a late link) leaves the vehicle half a turn radius behind
+    # where the circle's schedule has it: it is still on its way to that circle, and a
+    # new one each period (on whichever side) would fly it straight on instead.
+    p = planner(oracle=DubinsOracle(blocked={(0, 0)}))
+    (first,) = p.step(world([uav(1, 1000, 1000)], [tgt(1, 4000, 1000)], t=0.0)).decisions
+    assert first.mode == "loiter" and first.path is not None
+    r = uav(1, 0, 0).r_min_m
+    # t = 4 s: the schedule says 100 m along the circle; the vehicle went 80 m straight on
+    # and is 0.5 R_min off to the right
+    late = uav(1, 1080, 1000 - 0.5 * r)
+    (d,) = p.step(world([late], [tgt(1, 4000, 1000)], t=4.0)).decisions
+    assert d.mode == "loiter" and d.path is first.path
+    # more than R_min from every point of it: a new circle from where the vehicle is
+    far = uav(1, 1080, 1000 - 3.0 * r)
+    (d2,) = p.step(world([far], [tgt(1, 4000, 1000)], t=5.0)).decisions
+    assert d2.mode == "loiter" and d2.path is not first.path
 
 
 # --- rules inside the planner ---------------------------------------------------------
