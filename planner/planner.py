@@ -107,6 +107,10 @@ class PlannerConfig:
     current position."""
     margin_m: float | None = None
     """Extra clearance passed to planner.geometry.avoid (None = its default: R_min inflation)."""
+    min_margin_m: float = 100.0
+    """With margin_m None, the least clearance kept however tightly a vehicle turns: the
+    R_min inflation is a turn radius, not a tracking-error budget, and a vehicle that
+    plans with 54 m (PX4 SITL, steered by DO_REPOSITION points) strays more than that."""
     stale_after_tau: float = 1.5
     """'fresh': a visited target earns its staleness bonus once its idle time exceeds this
     many of its tau (planner.reward.staleness_bonus)."""
@@ -150,6 +154,9 @@ class PlannerConfig:
             or self.margin_m < 0
         ):
             raise PlannerError("planner margin_m: must be a number >= 0 or null")
+        m = self.min_margin_m
+        if isinstance(m, bool) or not isinstance(m, int | float) or not 0 <= m < math.inf:
+            raise PlannerError("planner min_margin_m: must be a number >= 0")
         if not isinstance(self.rules, R.RuleSet):
             raise PlannerError("planner rules: must be a RuleSet")
 
@@ -298,7 +305,7 @@ class Planner:
     @property
     def oracle(self) -> PathOracle:
         if self._oracle is None:
-            self._oracle = AvoidOracle(self.config.margin_m)
+            self._oracle = AvoidOracle(self.config.margin_m, self.config.min_margin_m)
         return self._oracle
 
     # -- public -------------------------------------------------------------------------

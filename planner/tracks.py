@@ -41,9 +41,11 @@ class PathOracle(Protocol):
 class AvoidOracle:
     """PathOracle backed by planner.geometry.avoid, with one cached AvoidanceMap per zone layout."""
 
-    def __init__(self, margin_m: float | None = None) -> None:
+    def __init__(self, margin_m: float | None = None, min_margin_m: float = 0.0) -> None:
+        """`margin_m` None: avoid's default margin (R_min), but at least `min_margin_m`."""
         self._avoid = importlib.import_module("planner.geometry.avoid")
         self._margin = margin_m
+        self._floor = float(min_margin_m)
         self._map_key: bytes | None = None
         self._map: Any = None
 
@@ -54,8 +56,19 @@ class AvoidOracle:
             self._map_key = key
         return self._map
 
+    def _margin_for(self, r_min: float) -> float | None:
+        """The margin for one vehicle (None: avoid's default, R_min, which is enough)."""
+        if self._margin is not None:
+            return self._margin
+        return None if r_min >= self._floor else self._floor
+
     def lengths(self, starts: F64, r_min: F64, goals_xy: F64, goal_th: F64, zones: F64) -> F64:
-        margin = None if self._margin is None else np.full(r_min.shape, self._margin)
+        if self._margin is not None:
+            margin = np.full(r_min.shape, self._margin)
+        elif self._floor > 0.0 and bool(np.any(r_min < self._floor)):
+            margin = np.maximum(r_min, self._floor)
+        else:
+            margin = None
         out = self._avoid.safe_path_lengths(
             starts, r_min, goals_xy, goal_th, self._zones(zones), margin_m=margin
         )
@@ -70,7 +83,7 @@ class AvoidOracle:
         zones: F64,
     ) -> Any:
         return self._avoid.safe_path(
-            start, r_min, goal_xy, goal_th, self._zones(zones), margin_m=self._margin
+            start, r_min, goal_xy, goal_th, self._zones(zones), margin_m=self._margin_for(r_min)
         )
 
     def loiter(

@@ -10,7 +10,9 @@ is not frozen here: it is meant to change.
 
 The golden files were written by `scripts/check_identical.py --duration 600
 --write-golden`, which also showed them identical to the revision before the
-planner's modules were moved; change one only on purpose, saying why.
+planner's modules were moved; change one only on purpose, saying why. Changed since:
+scenario-9 paper and gain, when the planner's clearance margin got its 100 m floor
+(`PlannerConfig.min_margin_m`): that scenario's UAV 4 turns at 87 m.
 """
 
 from __future__ import annotations

@@ -246,3 +246,26 @@ def test_graph_detour_is_no_longer_than_sampled_orbit_detours(seed: int) -> None
     bound = _orbit_detours(start, goal, zone, zone[2] + R + ORBIT_SLACK_M)
     assert np.isfinite(bound)
     assert p.length_m <= bound + 1e-6
+
+
+def test_planner_oracle_keeps_its_margin_floor_for_a_tight_turning_vehicle() -> None:
+    # A 50 m turn radius would, by avoid's default (margin = R_min), pass 50 m from the
+    # zone; the planner's floor keeps 100 m, the same path length or longer.
+    from planner.tracks import AvoidOracle
+
+    zones = np.array([[1000.0, 0.0, 300.0]])
+    start, goal = (0.0, 0.0, 0.0), (2000.0, 0.0)
+    plain = AvoidOracle(None, 0.0).path(start, 50.0, goal, 0.0, zones)
+    kept = AvoidOracle(None, 100.0).path(start, 50.0, goal, 0.0, zones)
+    assert plain is not None and kept is not None
+    assert plain.min_clearance_m(zones) < 75.0
+    assert kept.min_clearance_m(zones) >= 100.0 - 1e-6
+    starts = np.array([start])
+    lengths = AvoidOracle(None, 100.0).lengths(
+        starts, np.array([50.0]), np.array([goal]), np.array([0.0]), zones
+    )
+    assert lengths[0, 0] == pytest.approx(kept.length_m)
+    # a vehicle that turns wider than the floor keeps avoid's own default (R_min)
+    wide = AvoidOracle(None, 100.0).path(start, 150.0, goal, 0.0, zones)
+    ref = safe_path(start, 150.0, goal, 0.0, zones)
+    assert wide is not None and ref is not None and wide.length_m == ref.length_m
