@@ -25,7 +25,9 @@ and `FailsafeConfig`), each of which a vehicle may replace with its own
 line naming the file and the field; `uavplan-gcs` prints it and exits 2.
 
 Turn radius for the planner (`VehicleConfig.planner_turn_radius_m`), in order:
-a radius measured by the start-up calibration turn; else `turn_radius_m`; else
+a radius measured by the start-up calibration turn, unless it is below the ideal
+radius at `max_bank_deg` (which no vehicle keeping the bank limit flies, so the
+measurement is wrong); else `turn_radius_m`; else
 the ideal radius at `effective_bank_deg`; else the effective radius of the
 ArduPlane-like model at `max_bank_deg` (`link.turning`) — never the ideal
 Dubins radius at the bank limit, which real ArduPlane cannot fly.
@@ -336,7 +338,14 @@ class VehicleConfig(BaseModel):
 
     def planner_turn_radius_m(self, measured_m: float | None = None) -> float:
         """R_min to plan with, metres (see the module docstring for the order)."""
-        if measured_m is not None and math.isfinite(measured_m) and measured_m > 0:
+        # Below the ideal radius at the bank limit a measurement cannot be true (a loaded
+        # host's telemetry gaps gave 55 m on PX4 SITL where it flies 150 m): planning
+        # tighter turns than the vehicle flies is what takes it into a zone.
+        if (
+            measured_m is not None
+            and math.isfinite(measured_m)
+            and measured_m >= self.ideal_turn_radius_m()
+        ):
             return measured_m
         if self.turn_radius_m is not None:
             return self.turn_radius_m

@@ -509,6 +509,15 @@ class GcsService:
         self._ready[vid] = report
         self._record_settings(vid)
         self._last_failure.pop(vid, None)
+        measured, ideal = strategy.measured_turn_radius_m, self.configs[vid].ideal_turn_radius_m()
+        if measured is not None and measured < ideal:
+            log.warning(
+                "vehicle %d: calibration turn measured %.0f m, below the %.0f m of the bank "
+                "limit: not used (telemetry gaps on a loaded host?)",
+                vid,
+                measured,
+                ideal,
+            )
         self._say(
             f"  vehicle {vid}: guided, planning with turn radius "
             f"{report.planner_turn_radius_m:.0f} m"

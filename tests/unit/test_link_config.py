@@ -94,6 +94,8 @@ def test_planner_turn_radius_prefers_measured_then_configured_then_the_arduplane
     v1, v2, _ = load_fleet(write(tmp_path, GOOD)).vehicles
     assert v2.planner_turn_radius_m(None) == 180.0
     assert v2.planner_turn_radius_m(240.0) == 240.0
+    # a measurement tighter than the bank limit allows is wrong: the next source decides
+    assert v2.planner_turn_radius_m(0.5 * v2.ideal_turn_radius_m()) == 180.0
     model_r = v1.planner_turn_radius_m(None)
     assert model_r == pytest.approx(predicted_turn_radius_m(25.0, 30.0))
     # Never the ideal Dubins radius at the bank limit: real ArduPlane cannot fly it.
