@@ -138,6 +138,8 @@ class Px4PlaneStrategy(AutopilotStrategy):
     point it comes within about 2 NAV_LOITER_RAD of, and guidance is re-sent well before."""
     calibration_turn_deg = 90.0
     calibration_budget_s = 90.0
+    hold_slack_m = 30.0
+    """Clearance a reposition point's Hold circle keeps from every zone, metres."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -210,7 +212,9 @@ class Px4PlaneStrategy(AutopilotStrategy):
             return
         if self._safety is None or self._safety.plan != plan:
             previous = [] if self._safety is None else self._safety.changes
-            self._safety = Px4Safety(self.vehicle, plan, self.missions, self.params)
+            self._safety = Px4Safety(
+                self.vehicle, plan, self.missions, self.params, self.hold_radius_m
+            )
             self._safety.changes = list(previous)
         await self._safety.apply()
         fs = plan.failsafe
@@ -418,20 +422,32 @@ class Px4PlaneStrategy(AutopilotStrategy):
             f"transfer {m.transfer_m:.0f} m -> R_eff {m.effective_radius_m:.0f} m",
         )
 
+    @property
+    def hold_radius_m(self) -> float:
+        """NAV_LOITER_RAD with a Hold failsafe: a quarter wider than the ideal turn at the
+        bank limit (a circle the airframe flies), at least PX4's 25 m."""
+        return max(25.0, round(1.25 * self.config.ideal_turn_radius_m()))
+
     def _clear_point(
         self, x0: float, y0: float, bearing_rad: float, dist: float
     ) -> tuple[float, float]:
-        """A point about `dist` along `bearing` from (x0, y0) whose line from there is clear.
+        """A point about `dist` along `bearing` from (x0, y0) that is safe to fly to and hold.
 
         PX4 flies straight to the point and refuses one inside its geofence (it then keeps
-        the previous point): the line must miss every zone. Nearer (down to
-        `min_point_m`) first, then turned away by 10 degree steps up to 90.
+        the previous point): the line must miss every zone. If the GCS falls silent,
+        the data-link-loss Hold circles the last point at NAV_LOITER_RAD: the point
+        keeps `hold_radius_m` + `hold_slack_m` from every zone (a Hold circle that crossed
+        a zone tripped the geofence on SITL, whose Return then flew home across zones).
+        Nearer (down to `min_point_m`) first, then turned away by 10 degree steps up to 90.
         """
         zones = () if self.safety_plan is None else self.safety_plan.zones_xyr
         if not zones:
             return x0 + dist * math.sin(bearing_rad), y0 + dist * math.cos(bearing_rad)
+        keep = self.hold_radius_m + self.hold_slack_m
 
         def clear(x: float, y: float) -> bool:
+            if any(math.hypot(x - zx, y - zy) <= zr + keep for zx, zy, zr in zones):
+                return False
             for k in range(1, 11):
                 px, py = x0 + (x - x0) * k / 10.0, y0 + (y - y0) * k / 10.0
                 if any(math.hypot(px - zx, py - zy) <= zr for zx, zy, zr in zones):

@@ -107,12 +107,20 @@ class Px4Safety:
     """Applies one vehicle's `SafetyPlan` to PX4, remembering what it changed."""
 
     def __init__(
-        self, vehicle: Vehicle, plan: SafetyPlan, missions: MissionClient, params: Px4Params
+        self,
+        vehicle: Vehicle,
+        plan: SafetyPlan,
+        missions: MissionClient,
+        params: Px4Params,
+        hold_radius_m: float | None = None,
     ) -> None:
+        """`hold_radius_m`: NAV_LOITER_RAD to set with a Hold failsafe and zones to keep
+        (None: left as it is)."""
         self.vehicle = vehicle
         self.plan = plan
         self.missions = missions
         self.params = params
+        self.hold_radius_m = hold_radius_m
         self.changes: list[SettingChange] = []
         self.fence_uploaded = False
 
@@ -124,6 +132,10 @@ class Px4Safety:
             action = NAV_DLL_HOLD if fs.px4_hold else NAV_DLL_ACT_VALUES[fs.long_action]
             await self._set("failsafe", "COM_DL_LOSS_T", max(1, round(fs.long_timeout_s)))
             await self._set("failsafe", "NAV_DLL_ACT", action)
+            if action == NAV_DLL_HOLD and self.plan.zones_xyr and self.hold_radius_m:
+                # Hold circles the last reposition point at NAV_LOITER_RAD: the strategy
+                # sends only points that circle, at this radius, clear of every zone.
+                await self._set("failsafe", "NAV_LOITER_RAD", self.hold_radius_m)
 
     async def _fence(self) -> None:
         sid = self.vehicle.system_id

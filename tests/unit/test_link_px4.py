@@ -103,10 +103,16 @@ def test_reposition_points_keep_the_line_to_them_out_of_every_zone(bearing_deg: 
     from types import SimpleNamespace
 
     zones = [(0.0, 700.0, 300.0), (900.0, 200.0, 200.0)]
+    hold_r = 60.0
     fake = SimpleNamespace(
         safety_plan=SimpleNamespace(zones_xyr=tuple(zones)),
         min_point_m=Px4PlaneStrategy.min_point_m,
+        hold_radius_m=hold_r,
+        hold_slack_m=Px4PlaneStrategy.hold_slack_m,
     )
     x, y = Px4PlaneStrategy._clear_point(fake, 0.0, 0.0, math.radians(bearing_deg), 500.0)  # type: ignore[arg-type]
     assert _segment_clear(0.0, 0.0, x, y, zones), (x, y)
     assert math.hypot(x, y) >= Px4PlaneStrategy.min_point_m - 1e-6
+    # the data-link-loss Hold circles the last point at NAV_LOITER_RAD: clear of every zone
+    for zx, zy, zr in zones:
+        assert math.hypot(x - zx, y - zy) - zr >= hold_r + Px4PlaneStrategy.hold_slack_m, (x, y)
