@@ -6,9 +6,12 @@ work-around, NAV_TAKEOFF, arm, Hold, calibration turn). Missions:
 - A: scenario 1, two PX4 vehicles, 600 mission-s. A MAVSDK client (PX4's own SDK),
   connected to vehicle 1's API link as a companion computer, watches it throughout.
 
-(The killed-instance and killed-GCS mission is not here yet: on SITL it showed a false
-loss before the kill under load, and a Hold failsafe circle near a zone tripping the
-geofence's Return. Both are open work.)
+- B: scenario 2 (two vehicles for the east cluster, one for the west); vehicle 3's
+  instance is SIGKILLed at KILL_AT_S and vehicle 2 takes its targets over; then, once a
+  survivor passes a zone closely, the GCS itself is SIGKILLed and the survivors are
+  watched for 300 vehicle-s: PX4's data-link-loss Hold keeps each circling its last
+  reposition point, which the strategy keeps a Hold circle clear of every zone (a
+  circle that crossed one tripped the geofence, whose Return flew home across zones).
 
 Truth is each instance's HIL_STATE_QUATERNION (the simulator's state) on its own
 clock, put on the GCS's mission clock with the offsets in the mission record
@@ -22,6 +25,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import signal
 import subprocess
 import sys
 import threading
@@ -35,12 +39,12 @@ import numpy as np
 import pytest
 import yaml
 from arduplane_sitl import Home, SitlFleet, clock_offsets, fleet_entry, merge_truth, sitl_binary
-from ground_truth import Truth, derived_scenario, judge, zone_entries
+from ground_truth import Truth, assigned_targets, derived_scenario, judge, zone_entries
 from processes import stop
 from px4_sitl import PX4_ENV, Px4Fleet, Px4Instance, px4_binary, px4_fleet_entry
 
 from link.geo import GeoFrame
-from link.missionlog import DB_NAME, read_missions
+from link.missionlog import DB_NAME, read_events, read_missions
 from planner.scenario import Scenario, load_scenario
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -56,6 +60,15 @@ DL_LOSS_S = 30.0
 """failsafe.long_timeout_s -> COM_DL_LOSS_T (vehicle-s; 6 host-s at 5x)."""
 END_A_S = 600.0
 WALL_LIMIT_S = 900.0
+GCS_KILL_AFTER_S = 400.0
+"""B: the GCS is SIGKILLed after this mission time (time for the survivors to take vehicle
+3's targets over), once a vehicle passes a zone within KILL_NEAR_M (by 700 s whatever the
+distance, which the test then reports)."""
+KILL_NEAR_M = 250.0
+KILL_AT_S = 120.0
+"""B: vehicle 3's instance is SIGKILLed at this mission time."""
+WATCH_S = 270.0
+"""Vehicle-s watched after the data-link-loss failsafe started (B): 300 after the kill."""
 
 
 def _frame(sc: Scenario) -> GeoFrame:
@@ -74,6 +87,10 @@ class Px4Mission:
     out_path: Path | None = None
     raw: dict[int, list[dict[str, Any]]] = field(default_factory=dict)
     observer: MavsdkObserver | None = None
+    killed_at_s: float | None = None
+    """Mission time at which vehicle 3's instance was SIGKILLed (B)."""
+    gcs_killed_boot_s: dict[int, float] = field(default_factory=dict)
+    """Vehicle id -> its own clock (truth) when the GCS was SIGKILLed (B)."""
     _offsets: dict[int, float] | None = None
 
     @property
@@ -261,6 +278,46 @@ def px4_mission_a(
     yield a  # the instances are stopped before the next mission starts
 
 
+@pytest.fixture(scope="module")
+def px4_mission_b(
+    px4_binary_path: Path, tmp_path_factory: pytest.TempPathFactory, px4_mission_a: Px4Mission
+) -> Iterator[Px4Mission]:
+    """Mission B, after A (one PX4 mission at a time): the GCS SIGKILLed mid-mission."""
+    with contextlib.ExitStack() as stack:
+        tmp = tmp_path_factory.mktemp("px4_b")
+        b = _launch(stack, px4_binary_path, tmp, "scenario-2", 3000.0)
+        assert b.gcs is not None
+        survivors = {vid: inst for vid, inst in b.instances.items() if vid != 3}
+        deadline = time.monotonic() + WALL_LIMIT_S
+        watch_until: float | None = None
+        while time.monotonic() < deadline:
+            t = b.elapsed_s()
+            if b.killed_at_s is None and t >= KILL_AT_S:
+                b.killed_at_s = t
+                b.instances[3].kill()
+            latest = [inst.truth.rows()[-1:] for inst in survivors.values()]
+            near = _zone_clearance_m(b.scenario, [r for rows in latest for r in rows])
+            if not b.gcs_killed_boot_s and (
+                (t >= GCS_KILL_AFTER_S and near < KILL_NEAR_M) or t >= GCS_KILL_AFTER_S + 300.0
+            ):
+                b.gcs.send_signal(signal.SIGKILL)
+                b.gcs.wait(10)
+                b.gcs_killed_boot_s = {
+                    vid: inst.truth.rows()[-1]["t"] for vid, inst in survivors.items()
+                }
+                watch_until = max(b.gcs_killed_boot_s.values()) + DL_LOSS_S + WATCH_S
+            if b.gcs.poll() is not None and not b.gcs_killed_boot_s:
+                break  # the GCS ended on its own: the tests say why
+            if watch_until is not None and all(
+                inst.truth.rows()[-1]["t"] >= watch_until for inst in survivors.values()
+            ):
+                break
+            time.sleep(0.2)
+        stop(b.gcs, grace_s=5.0)
+        b.raw = {vid: inst.truth.rows() for vid, inst in b.instances.items()}
+    yield b
+
+
 def _zone_clearance_m(sc: Scenario, rows: list[dict[str, Any]]) -> float:
     """Smallest distance outside any forbidden zone over the rows (negative = inside)."""
     best = math.inf
@@ -358,6 +415,59 @@ def test_mavsdk_observer_sees_the_vehicle_armed_in_hold_where_the_gcs_says(
         assert gap < 100.0, (s, gap)
         near += 1
     assert near > 20
+
+
+# ---- B: an instance killed, then the GCS ---------------------------------------------------
+
+
+def test_killed_px4_instance_is_lost_and_its_targets_reassigned(
+    px4_mission_b: Px4Mission,
+) -> None:
+    b = px4_mission_b
+    assert b.killed_at_s is not None and b.gcs_killed_boot_s, b.out
+    t_last = b.mission_time(3, b.raw[3][-1]["t"])
+    mid = read_missions(b.db)[-1].id
+    events = [e for e in read_events(b.db, mid) if e.vehicle_id == 3]
+    assert events and events[-1].kind == "lost", [(e.t_s, e.kind) for e in events]
+    # The record dates the loss HEARTBEAT_TIMEOUT_S after vehicle 3 was last heard, which
+    # is within a telemetry period or two of its last truth sample.
+    due = t_last + HEARTBEAT_TIMEOUT_S
+    assert due - 1.0 <= events[-1].t_s <= due + 0.5, (events[-1].t_s, due)
+    gone = b.mission_time(1, b.gcs_killed_boot_s[1])
+    before = assigned_targets(b.db, 3, t_last - 200.0, t_last)
+    after = assigned_targets(b.db, 2, due, gone) | assigned_targets(b.db, 1, due, gone)
+    assert before and before <= after, (before, after)
+    assert assigned_targets(b.db, 3, due + 2.0, 1e9) == set()  # a lost vehicle gets nothing
+    assert b.truth(t_to_s=gone).summary["fr_violation_s"] == 0.0
+
+
+def test_gcs_kill_leaves_px4_vehicles_holding_clear_of_zones(px4_mission_b: Px4Mission) -> None:
+    b = px4_mission_b
+    assert b.gcs_killed_boot_s, b.out
+    at_kill = [next(r for r in b.raw[vid] if r["t"] >= t) for vid, t in b.gcs_killed_boot_s.items()]
+    # the case that matters: a vehicle next to a zone when its GCS dies
+    assert _zone_clearance_m(b.scenario, at_kill) < KILL_NEAR_M + 50.0, at_kill
+    gone = b.mission_time(1, b.gcs_killed_boot_s[1])
+    assert b.truth(t_to_s=gone).summary["fr_violation_s"] == 0.0
+    sc = b.scenario
+    for vid, t_kill in b.gcs_killed_boot_s.items():
+        rows = b.raw[vid]
+        after = [r for r in rows if r["t"] >= t_kill]
+        assert after and after[-1]["t"] >= t_kill + DL_LOSS_S + WATCH_S - 5.0, (vid, after[-1:])
+        u0 = after[0]["uavs"][0]
+        for r in after:
+            u = r["uavs"][0]
+            # airborne, in Hold, never far from where the link was lost
+            assert u["alt_m"] > 60.0, (vid, r)
+            assert u["mode"] == "HOLD", (vid, r)
+            assert math.hypot(u["x"] - u0["x"], u["y"] - u0["y"]) < 800.0, (vid, r)
+        # never in a zone, nor near one: the Hold circle keeps hold_slack_m (30 m) of it
+        clearance = _zone_clearance_m(sc, after)
+        assert clearance > 0.0, (vid, zone_entries(sc, after))
+    out = "\n".join(b.instances[vid].output() for vid in b.gcs_killed_boot_s)
+    # PX4's console names the failsafe and its cause (commander's notifications)
+    said = out.lower()
+    assert "connection to ground station lost" in said and "failsafe activated" in said, out[-2000:]
 
 
 # ---- mixed fleet: ArduPlane SITL and PX4 SITL in one mission -----------------------------
