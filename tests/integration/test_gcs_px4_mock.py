@@ -1,0 +1,163 @@
+"""uavplan-gcs flying PX4-like uavplan-mock vehicles (`--autopilot px4`) over UDP on 127.0.0.1.
+
+One mission: scenario 1 (two vehicles, the 'gain' objective so both cycle through
+the targets), 400 mission-s at 10x, steered by the px4-plane strategy (Hold and
+DO_REPOSITION points). Checked on the mock's ground truth and the GCS's record:
+exit 0, every target visited, no zone entered after the start, and the data-link-loss
+Hold set up (NAV_DLL_ACT Hold, the hold radius in NAV_LOITER_RAD) and put back.
+"""
+
+from __future__ import annotations
+
+import socket
+import sqlite3
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+import yaml
+from ground_truth import derived_scenario, ground_truth, judge, zone_entries
+from processes import stop
+
+from link.missionlog import DB_NAME, read_events, read_missions
+from planner.scenario import Scenario, load_scenario
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+SPEEDUP = 10.0
+DURATION_S = 400.0
+HOLD_IN_TRACE = 15
+"""The mock's trace records its flight model's mode: PX4's Hold (AUTO_LOITER) flies as
+that model's guided mode (15; `sitl_mock/px4.py`)."""
+
+
+def _free_udp_base(span: int) -> int:
+    """A base port with `span` consecutive free UDP ports on 127.0.0.1 (just now)."""
+    for _ in range(200):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.bind(("127.0.0.1", 0))
+            base = int(probe.getsockname()[1])
+        if base + span >= 65535:
+            continue
+        socks: list[socket.socket] = []
+        try:
+            for port in range(base, base + span):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", port))
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+        return base
+    raise RuntimeError("no free UDP port range on 127.0.0.1")
+
+
+@dataclass
+class Flown:
+    scenario: Scenario
+    truth: Path
+    log_dir: Path
+    out: str
+    rc: int
+
+    @property
+    def db(self) -> Path:
+        return self.log_dir / DB_NAME
+
+
+@pytest.fixture(scope="module")
+def px4_mock_mission(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flown]:
+    tmp = tmp_path_factory.mktemp("gcs_px4_mock")
+    sc_path = derived_scenario(
+        ROOT / "configs" / "scenarios" / "scenario-1.yaml",
+        tmp / "scenario-1.yaml",
+        planner={"objective": "gain"},
+    )
+    sc = load_scenario(sc_path)
+    base = _free_udp_base(len(sc.uavs))
+    # where the vehicles send before a GCS talks: a port of this test's, not 14550
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    fleet = {
+        "mission": str(sc_path),
+        "gcs": {"system_id": 255, "heartbeat_timeout_s": 3.0},
+        "failsafe": {"long_timeout_s": 60.0},
+        "vehicles": [
+            {"id": u.id, "connection": f"udpout:127.0.0.1:{base + i}", "autopilot": "px4-plane",
+             "speed_mps": 25, "max_bank_deg": 30, "altitude_m": 100, "calibrate_turn": False}
+            for i, u in enumerate(sc.uavs)
+        ],
+    }  # fmt: skip
+    fleet_path = tmp / "fleet.yaml"
+    fleet_path.write_text(yaml.safe_dump(fleet), encoding="utf-8")
+    err = tmp / "mock.stderr"
+    with err.open("wb") as f:
+        mock = subprocess.Popen(
+            [str(BIN / "uavplan-mock"), "--autopilot", "px4", "--scenario", str(sc_path),
+             "--speedup", str(SPEEDUP), "--base-port", str(base),
+             "--udp-out", f"127.0.0.1:{sink.getsockname()[1]}",
+             "--trace", str(tmp / "truth.jsonl")],
+            stdin=subprocess.DEVNULL, stdout=f, stderr=f, cwd=ROOT,
+        )  # fmt: skip
+    gcs: subprocess.Popen[bytes] | None = None
+    try:
+        sink.settimeout(30.0)
+        sink.recv(512)  # the mock is up: its vehicles stream heartbeats
+        out_path = tmp / "gcs.out"
+        with out_path.open("wb") as out:
+            gcs = subprocess.Popen(
+                [str(BIN / "uavplan-gcs"), "--fleet", str(fleet_path), "--duration",
+                 str(DURATION_S), "--log-dir", str(tmp / "gcs"), "--progress", "100",
+                 "--no-figures", "--min-vehicles", str(len(sc.uavs))],
+                stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
+            )  # fmt: skip
+        gcs.wait(240.0)
+        time.sleep(1.0)  # the hand-over's last seconds into the trace
+    finally:
+        if gcs is not None:
+            stop(gcs)
+        stop(mock, grace_s=5.0)
+        sink.close()
+    yield Flown(
+        sc, tmp / "truth.jsonl", tmp / "gcs", out_path.read_text(errors="replace"), gcs.returncode
+    )
+
+
+def test_gcs_flies_px4_mock_vehicles_to_every_target_clear_of_the_zones(
+    px4_mock_mission: Flown,
+) -> None:
+    m = px4_mock_mission
+    assert m.rc == 0, m.out
+    [rec] = read_missions(m.db)
+    assert rec.status == "finished" and rec.elapsed_s >= DURATION_S - 5.0, m.out
+    truth = ground_truth(m)
+    t_start = next(e.t_s for e in read_events(m.db, rec.id) if e.kind == "start")
+    rows = [r for r in truth.rows if t_start <= r["t"] <= DURATION_S]
+    flown = judge(m.scenario, rows)
+    assert flown.summary["fr_violation_s"] == 0.0, zone_entries(m.scenario, rows)
+    assert {v.target_id for v in flown.visits} == {t.id for t in m.scenario.targets}
+    assert {v.uav_id for v in flown.visits} == {u.id for u in m.scenario.uavs}
+    # steered in Hold throughout the mission (PX4 has no GUIDED)
+    assert {u["mode"] for r in rows for u in r["uavs"]} == {HOLD_IN_TRACE}
+
+
+def test_px4_hold_failsafe_set_up_and_put_back(px4_mock_mission: Flown) -> None:
+    m = px4_mock_mission
+    with sqlite3.connect(f"file:{m.db}?mode=ro", uri=True) as conn:
+        rows = conn.execute(
+            "SELECT vehicle_id, name, value, restored_wall_s FROM settings ORDER BY vehicle_id"
+        ).fetchall()
+    got = {(vid, name): (value, restored) for vid, name, value, restored in rows}
+    for u in m.scenario.uavs:
+        assert got[(u.id, "NAV_DLL_ACT")][0] == 1.0  # Hold
+        # 1.25 x the ideal turn at 25 m/s and 30 degrees (110 m), rounded
+        assert got[(u.id, "NAV_LOITER_RAD")][0] == 138.0
+        assert all(got[k][1] is not None for k in got if k[0] == u.id), got  # put back
