@@ -57,8 +57,11 @@ HOST_LAG_S = 3.0
 """Mission-s a loaded host may delay the GCS's loss detection (see the loss test)."""
 END_A_S = 600.0
 KILL_AT_S = 300.0
-END_B_S = 750.0
-"""450 mission-s after the kill: enough for the partner to serve both east targets."""
+END_B_S = 900.0
+"""600 mission-s after the kill. 450 were not always enough under 'gain': in a CI run
+vehicle 2 flew west to target 2, then 6 km east to target 4 (393-616 s), and was on its
+way around zone 2 to target 3 when the mission ended at 750 s. A survivor may serve one
+other target first, and each leg may cross the region (up to ~240 s)."""
 END_C_S = 300.0
 WALL_LIMIT_S = 900.0
 """Host seconds the missions may take in all."""
