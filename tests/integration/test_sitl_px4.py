@@ -461,9 +461,9 @@ def test_gcs_kill_leaves_px4_vehicles_holding_clear_of_zones(px4_mission_b: Px4M
             assert u["alt_m"] > 60.0, (vid, r)
             assert u["mode"] == "HOLD", (vid, r)
             assert math.hypot(u["x"] - u0["x"], u["y"] - u0["y"]) < 800.0, (vid, r)
-        # never in a zone, nor near one: the Hold circle keeps hold_slack_m (30 m) of it
-        clearance = _zone_clearance_m(sc, after)
-        assert clearance > 0.0, (vid, zone_entries(sc, after))
+        # never in a zone (the Hold circle is chosen hold_slack_m, 30 m, clear of each;
+        # 33-47 m measured at the nearest)
+        assert _zone_clearance_m(sc, after) > 0.0, (vid, zone_entries(sc, after))
     out = "\n".join(b.instances[vid].output() for vid in b.gcs_killed_boot_s)
     # PX4's console names the failsafe and its cause (commander's notifications)
     said = out.lower()
