@@ -25,6 +25,7 @@ from processes import stop
 
 from link.missionlog import DB_NAME, read_events, read_missions
 from planner.scenario import Scenario, load_scenario
+from sitl_mock.ports import free_base_port
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -35,29 +36,6 @@ DURATION_S = 400.0
 HOLD_IN_TRACE = 15
 """The mock's trace records its flight model's mode: PX4's Hold (AUTO_LOITER) flies as
 that model's guided mode (15; `sitl_mock/px4.py`)."""
-
-
-def _free_udp_base(span: int) -> int:
-    """A base port with `span` consecutive free UDP ports on 127.0.0.1 (just now)."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            probe.bind(("127.0.0.1", 0))
-            base = int(probe.getsockname()[1])
-        if base + span >= 65535:
-            continue
-        socks: list[socket.socket] = []
-        try:
-            for port in range(base, base + span):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-        return base
-    raise RuntimeError("no free UDP port range on 127.0.0.1")
 
 
 @dataclass
@@ -82,7 +60,7 @@ def px4_mock_mission(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flown
         planner={"objective": "gain"},
     )
     sc = load_scenario(sc_path)
-    base = _free_udp_base(len(sc.uavs))
+    base = free_base_port(len(sc.uavs), stride=1, udp=True)
     # where the vehicles send before a GCS talks: a port of this test's, not 14550
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.bind(("127.0.0.1", 0))

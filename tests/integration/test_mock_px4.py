@@ -26,6 +26,7 @@ from processes import stop
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from planner.geometry.geodesy import LocalFrame, Origin
+from sitl_mock.ports import free_base_port
 
 pytestmark = pytest.mark.integration
 
@@ -52,29 +53,6 @@ UNSUPPORTED_MAV_FRAME = 9
 """MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME (newer than this pymavlink's dialect)."""
 POSITION_ONLY = 0b110111111000
 """SET_POSITION_TARGET type_mask: use lat/lon/alt, ignore velocity, acceleration, yaw."""
-
-
-def _free_udp_base(span: int) -> int:
-    """A base port with `span` consecutive free UDP ports on 127.0.0.1 (just now)."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            probe.bind(("127.0.0.1", 0))
-            base = int(probe.getsockname()[1])
-        if base + span >= 65535:
-            continue
-        socks = []
-        try:
-            for port in range(base, base + span):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-        return base
-    raise RuntimeError("no free UDP port block")
 
 
 def _int_bits(value: float) -> int:
@@ -181,7 +159,7 @@ def px4_mock(tmp_path: Path) -> Iterator[Callable[..., Px4Mock]]:
     def start(args: Sequence[str], vehicles: int = 1) -> Px4Mock:
         gcs_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         gcs_sock.bind(("127.0.0.1", 0))
-        base = _free_udp_base(vehicles)
+        base = free_base_port(vehicles, stride=1, udp=True)
         err = tmp_path / f"px4mock{len(started)}.stderr"
         cmd = [
             str(MOCK_EXE),
@@ -543,7 +521,7 @@ async def test_px4_mock_mavsdk_on_the_api_link_observes_what_the_gcs_link_comman
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
     from mavsdk.plugins.telemetry import FlightMode
 
-    api = _free_udp_base(41)
+    api = free_base_port(41, stride=1, udp=True)
     m = px4_mock(["--speedup", "4", "--api-port", str(api)])
     g = m.gcs
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
