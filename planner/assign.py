@@ -53,7 +53,7 @@ def assign(r: F64, *, validate: bool = True) -> I64:
         return np.full(n, -1, dtype=np.int64)
     lo, hi = float(m.min()), float(m.max())
     if math.isfinite(lo) and math.isfinite(hi):  # every pair feasible: nothing to drop
-        rows, cols = linear_sum_assignment(m, maximize=True)
+        rows, cols = _solve(m)
         if n <= k:  # every row assigned, rows = arange(n) (scipy sorts them)
             return np.asarray(cols, dtype=np.int64)
         out = np.full(n, -1, dtype=np.int64)
@@ -69,10 +69,37 @@ def assign(r: F64, *, validate: bool = True) -> I64:
     # One infeasible pair must cost more than any difference in feasible totals.
     sentinel = lo - spread * (min(n, k) + 1)
     work = np.where(feasible, m, sentinel)
-    rows, cols = linear_sum_assignment(work, maximize=True)
+    rows, cols = _solve(work)
     ok = feasible[rows, cols]
     out[rows[ok]] = cols[ok]
     return out
+
+
+FILTER_MIN_ENTRIES = 256
+"""Smallest wide matrix (N x K entries, K > 2N) that `_solve` filters before solving."""
+
+
+def _solve(m: F64) -> tuple[I64, I64]:
+    """scipy's maximising assignment of finite `m` (N, K), on the columns it can need.
+
+    Where K > N, a column j whose best entry is below the worst entry of N other columns
+    is in no optimal matching: in every row those N columns each pay more than j, and
+    N - 1 other rows cannot take them all, so a row on j could move to a free one and
+    gain. Dropping such columns keeps the optimum. It matters where a few columns carry
+    a bonus every row sees (the 'fresh' staleness term): the rows then agree on the
+    same columns, and the augmenting paths over all K columns are what costs (100 x
+    500: 5.3 ms whole, 1.3 ms on the ~105 columns kept). scipy has no such filter, so it
+    is done here; the solve itself is scipy's. Below FILTER_MIN_ENTRIES (the paper's
+    8 x 20) the filter costs more than it saves.
+    """
+    n, k = m.shape
+    if k > 2 * n and n * k > FILTER_MIN_ENTRIES:
+        floor = np.partition(m.min(axis=0), k - n)[k - n]  # N-th largest column minimum
+        keep = np.flatnonzero(m.max(axis=0) >= floor)
+        if keep.size < k:
+            rows, sub = linear_sum_assignment(m[:, keep], maximize=True)
+            return rows, keep[sub]
+    return linear_sum_assignment(m, maximize=True)
 
 
 BackupReward = Callable[[I64, I64], F64]

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import linear_sum_assignment
 
 from planner.assign import assign, assign_rounds
 from planner.errors import MatrixError
@@ -76,3 +79,54 @@ def test_backup_rounds_stop_when_nothing_is_feasible() -> None:
         return np.full((rows.size, 1), NEVER)
 
     assert assign_rounds(r, backup).tolist() == [0, -1]
+
+
+def _reference(r: np.ndarray) -> tuple[int, float]:
+    """(feasible pairs, their total) of scipy's solve over every column, infeasible priced
+    far below any feasible total: what `assign` must reach."""
+    feasible = np.isfinite(r)
+    if not feasible.any():
+        return 0, 0.0
+    vals = r[feasible]
+    sentinel = vals.min() - (np.ptp(vals) + np.abs(vals).max() + 1.0) * (min(r.shape) + 1)
+    rows, cols = linear_sum_assignment(np.where(feasible, r, sentinel), maximize=True)
+    ok = feasible[rows, cols]
+    return int(ok.sum()), float(r[rows[ok], cols[ok]].sum())
+
+
+def test_rows_that_agree_on_the_columns_each_get_one_of_the_best() -> None:
+    # Every row sees the same column values (a shared bonus with no spread between rows):
+    # exactly the N best columns are needed, and each row must get one of them.
+    n, k = 10, 40
+    r = np.tile(np.arange(k, dtype=np.float64), (n, 1)) + 1e-3 * np.arange(n)[:, None]
+    out = assign(r)
+    assert sorted(out.tolist()) == list(range(k - n, k))
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    n=st.integers(1, 12),
+    extra=st.integers(0, 60),
+    seed=st.integers(0, 2**32 - 1),
+    bonus=st.sampled_from([0.0, 1.0, 30.0]),
+    infeasible=st.sampled_from([0.0, 0.1, 0.5]),
+)
+def test_wide_matrices_reach_the_optimum_of_a_solve_over_every_column(
+    n: int, extra: int, seed: int, bonus: float, infeasible: float
+) -> None:
+    # Wide matrices drop the columns no optimal matching needs before scipy's solve. With
+    # a column bonus every row shares ('fresh''s staleness term) most columns are dropped;
+    # the matching must still be optimal, in feasible pairs first and then in total.
+    # Sizes span both sides of FILTER_MIN_ENTRIES.
+    rng = np.random.default_rng(seed)
+    k = n + extra
+    r = rng.normal(size=(n, k)) + bonus * rng.random(k)[None, :]
+    r = np.round(r, 1)  # ties, where a careless strict/non-strict filter would slip
+    r[rng.random((n, k)) < infeasible] = NEVER
+    out = assign(r)
+    used = out[out >= 0]
+    assert len(set(used.tolist())) == used.size
+    assert all(np.isfinite(r[i, c]) for i, c in enumerate(out.tolist()) if c >= 0)
+    pairs, total = _reference(r)
+    assert used.size == pairs
+    assert sum(r[i, c] for i, c in enumerate(out.tolist()) if c >= 0) == pytest.approx(total)
