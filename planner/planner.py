@@ -26,7 +26,7 @@ The default objective is 'fresh' (planner.reward): 'rate''s information per
 second of flight plus a staleness bonus that grows without bound with a
 target's idle time, so no target is left behind, and, up to 12 targets, the
 patrol guard (`PlannerConfig.patrol_guard`): once a target would go unvisited
-longer than 0.8 x planner.patrol's tours' idle, the fleet flies those tours
+longer than 0.7 x planner.patrol's tours' idle, the fleet flies those tours
 until the fleet or the targets change. 'rate' alone scores the most
 information on the paper's scenarios by camping UAVs on the nearest targets
 and never visiting others; 'gain' is the one that reproduces the paper's
@@ -117,7 +117,7 @@ class PlannerConfig:
     stale_weight: float = 2.0
     """'fresh': the staleness bonus per tau of idle time beyond stale_after_tau, eq-14 units
     (a row spans 2 + switch_penalty, so weight w forces a target within (2.1 / w) tau)."""
-    patrol_guard: float = 0.8
+    patrol_guard: float = 0.7
     """'fresh', up to planner.patrol.DP_MAX_TARGETS targets: the fleet flies the patrol tours
     (planner.patrol, as 'patrol' does) from the step at which a target, even reached by its
     nearest vehicle at once, would go unvisited longer than this many times the tours'

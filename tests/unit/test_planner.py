@@ -409,7 +409,7 @@ def test_timings_come_from_the_injected_clock_for_every_stage() -> None:
 
 
 def test_timings_of_a_step_the_patrol_guard_hands_to_the_tours() -> None:
-    # A lone target 2.8 km off: its ETA exceeds 0.8 x a one-target tour (one loiter
+    # A lone target 2.8 km off: its ETA exceeds 0.7 x a one-target tour (one loiter
     # circle), so the guard fires at once; 'world' also holds the ETAs it was judged on.
     ticks = iter(np.arange(0.0, 1.0, 0.001))
     p = Planner(PlannerConfig(), oracle=DubinsOracle(), clock=lambda: float(next(ticks)))
