@@ -43,7 +43,10 @@ failsafe framework) and what real PX4 SITL answered here:
   TERRAIN_ALT(_INT) above home on the mock's flat ground) is a setpoint and
   refreshes the offboard signal. The switch to OFFBOARD is TEMPORARILY_REJECTED
   unless a setpoint came within COM_OF_LOSS_T. In OFFBOARD the vehicle flies
-  to the latest setpoint and loiters there at NAV_LOITER_RAD. When no setpoint
+  straight at the latest setpoint, course toward it at every physics step (a
+  setpoint kept a few seconds ahead on a path, inside NAV_LOITER_RAD, is followed:
+  measured on SITL, scripts/px4_tracking.py), and loiters there at NAV_LOITER_RAD
+  once within NAV_ACC_RAD of it (a setpoint that stopped moving). When no setpoint
   arrives for COM_OF_LOSS_T (vehicle clock) the failsafe takes COM_OBL_RC_ACT:
   0-2 (Position, Altitude, Stabilized) need manual control, so the failsafe
   framework's fallback chain ends in Hold; 3 RTL; 5 Hold; 7 disarm. Land (4)
@@ -64,9 +67,9 @@ failsafe framework) and what real PX4 SITL answered here:
 - The mission list (type 0) is empty and uploads are refused (out of scope).
 
 Not modelled: DO_CHANGE_SPEED, DO_CHANGE_ALTITUDE, missions and landing; they
-get UNSUPPORTED (3). COM_DL_LOSS_T and COM_OF_LOSS_T are vehicle seconds at
-PX4's defaults; PX4's SITL start script multiplies them by
-PX4_SIM_SPEED_FACTOR, which a GCS can match by setting them.
+get UNSUPPORTED (3). COM_DL_LOSS_T and COM_OF_LOSS_T are vehicle seconds;
+COM_OF_LOSS_T starts at 1 s x the speed-up, as PX4's SITL start script sets it,
+COM_DL_LOSS_T at PX4's 10 s (a GCS's failsafe sets it).
 """
 
 from __future__ import annotations
@@ -79,6 +82,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from planner.geometry.geodesy import LocalFrame
+from planner.units import G_MPS2
 from sitl_mock.enums import (
     REPOSITION_FLAG_CHANGE_MODE,
     Capability,
@@ -213,10 +217,17 @@ _MIRROR: dict[str, str] = {
 """PX4 parameter -> the mock vehicle's parameter with the same meaning."""
 
 
-def px4_params(sysid: int, speed_mps: float, max_bank_deg: float | None) -> ParamTable:
-    """A PX4 parameter table for one vehicle: system id, trim airspeed and roll limit set."""
+def px4_params(
+    sysid: int, speed_mps: float, max_bank_deg: float | None, speedup: float = 1.0
+) -> ParamTable:
+    """A PX4 parameter table for one vehicle: system id, trim airspeed and roll limit set.
+
+    As PX4's SITL start script (rcS) does, COM_OF_LOSS_T is 1 s x the speed-up: one host
+    second of setpoint silence, whatever the speed.
+    """
     table = ParamTable(defs=PX4_PARAMS)
     table.set("MAV_SYS_ID", sysid)
+    table.set("COM_OF_LOSS_T", 1.0 * max(speedup, 1.0))
     table.set("FW_AIRSPD_TRIM", speed_mps)
     if speed_mps > table["FW_AIRSPD_MAX"]:
         table.set("FW_AIRSPD_MAX", speed_mps + 5.0)
@@ -261,6 +272,8 @@ class Px4Link(VehicleLink):
         """The latest offboard position setpoint (x_m, y_m, alt above home m)."""
         self.setpoint_s: float | None = None
         """Vehicle time of the latest setpoint."""
+        self._at_setpoint = False
+        """OFFBOARD: came within NAV_ACC_RAD of the setpoint and loiters round it."""
         self.gcs_last_seen_s: float | None = None
         self.link_lost = False
         self.breached = False
@@ -361,13 +374,31 @@ class Px4Link(VehicleLink):
             v.set_mode(PlaneMode.RTL)
         elif mode == OFFBOARD:
             v.set_mode(PlaneMode.GUIDED)
-            self._fly_setpoint()
+            self._at_setpoint = False
+            if self.setpoint is not None:
+                v.alt_target_rel_m = self.setpoint[2]
+            self._pursue()
 
     def offboard_signal(self) -> bool:
         """True while position setpoints arrive within COM_OF_LOSS_T (vehicle seconds)."""
         if self.setpoint is None or self.setpoint_s is None:
             return False
         return self._now_s() - self.setpoint_s <= float(self.px4_params["COM_OF_LOSS_T"])
+
+    def _pursue(self) -> None:
+        """OFFBOARD: course straight at the setpoint; within NAV_ACC_RAD, loiter round it."""
+        v = self.vehicle
+        if self.setpoint is None or self._at_setpoint or not v.armed:
+            return
+        x, y, _ = self.setpoint
+        if math.hypot(x - v.x_m, y - v.y_m) <= float(self.px4_params["NAV_ACC_RAD"]):
+            self._fly_setpoint()
+            self._at_setpoint = True
+            return
+        bank = math.radians(float(self.px4_params["FW_R_LIM"]))
+        v.change_heading(
+            90.0 - math.degrees(math.atan2(y - v.y_m, x - v.x_m)), G_MPS2 * math.tan(bank)
+        )
 
     def _fly_setpoint(self) -> None:
         if self.setpoint is not None and self.vehicle.armed:
@@ -396,6 +427,8 @@ class Px4Link(VehicleLink):
             v.change_altitude(float(v.params["TKOFF_ALT"]), None)  # Hold at the take-off altitude
             self._say("Takeoff finished, holding")
         flying = v.armed and not v.on_ground
+        if self.mode == OFFBOARD and flying:
+            self._pursue()
         if self.mode == OFFBOARD and not self.offboard_signal():
             self._failsafe_action(
                 _offboard_loss_action(int(self.px4_params["COM_OBL_RC_ACT"])),
@@ -582,10 +615,14 @@ class Px4Link(VehicleLink):
             self.counters["setpoint_bad_value"] += 1
             return
         lx, ly = self.frame.to_local(lat, lon)
+        old = self.setpoint
+        if old is None or math.hypot(lx - old[0], ly - old[1]) > 1.0:
+            self._at_setpoint = False  # a new point: fly to it
         self.setpoint = (float(lx), float(ly), alt)
         self.setpoint_s = self._now_s()
         if self.mode == OFFBOARD:
-            self._fly_setpoint()
+            self.vehicle.alt_target_rel_m = alt
+            self._pursue()
 
     # -- parameters -------------------------------------------------------------------
     def _param_value(self, index: int) -> mav.MAVLink_message:

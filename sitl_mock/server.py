@@ -180,7 +180,9 @@ class MockServer:
         geo = GeoState(0.0, 0.0, 0.0, 0.0, cfg.origin.alt_m, unix_epoch_s=self._epoch_unix_s)
         link: VehicleLink
         if cfg.autopilot == "px4":
-            table = px4_params(v.sysid, v.params["AIRSPEED_CRUISE"], v.params["ROLL_LIMIT_DEG"])
+            table = px4_params(
+                v.sysid, v.params["AIRSPEED_CRUISE"], v.params["ROLL_LIMIT_DEG"], cfg.speedup
+            )
             link = Px4Link(v, self.frame, geo, cfg.faults, lambda: self.fleet.t_s, table)
             link.channels.append(Channel(v.sysid, 0, cfg.signing_key))
             if cfg.api_port is not None:

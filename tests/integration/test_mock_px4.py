@@ -75,6 +75,8 @@ class Gcs:
         self.mav.robust_parsing = True
         self.clock_s: dict[int, float] = {}
         self.sources: dict[int, tuple[str, int]] = {}
+        self.latest: dict[str, Any] = {}
+        """The newest message of each type received (from any system)."""
 
     def send(self, sysid: int, msg: Any) -> None:
         self.sock.sendto(msg.pack(self.mav), ("127.0.0.1", self.base + sysid - 1))
@@ -87,6 +89,7 @@ class Gcs:
         msgs = [m for m in self.mav.parse_buffer(data) or [] if m.get_type() != "BAD_DATA"]
         for m in msgs:
             self.sources[m.get_srcSystem()] = addr
+            self.latest[m.get_type()] = m
             t = getattr(m, "time_boot_ms", None)
             if t is not None:
                 self.clock_s[m.get_srcSystem()] = t / 1000.0
@@ -420,6 +423,43 @@ def test_px4_mock_offboard_needs_streamed_setpoints_and_falls_back_when_they_sto
     assert ack.result == mav.MAV_RESULT_ACCEPTED
     g.wait_mode(OFFBOARD, each=each)
     g.wait_mode(RTL)
+
+
+def test_px4_mock_offboard_follows_a_setpoint_kept_ahead_inside_the_loiter_radius(
+    px4_mock,
+) -> None:
+    # PX4 SITL follows a setpoint kept 66 m ahead on a path to 3 m (scripts/px4_tracking.py)
+    # although NAV_LOITER_RAD is larger: the mock must fly at such a point, not circle it.
+    m = px4_mock(["--speedup", "2", "--airborne"])
+    g = m.gcs
+    g.wait_mode(HOLD)
+    assert g.command_long(1, 511, 33, 50_000) == 0
+    assert g.set_param(1, "COM_OF_LOSS_T", 4.0) == 4.0
+    x0, y0 = _local(g.wait("GLOBAL_POSITION_INT"))
+    ahead_m, last = 70.0, [-1.0]
+    assert ahead_m < 80.0  # inside the default NAV_LOITER_RAD
+
+    def carrot() -> None:  # 70 m east of the vehicle, on the line y = y0
+        now = g.clock_s.get(1, 0.0)
+        if now - last[0] < 0.1:
+            return
+        last[0] = now
+        pos = g.latest.get("GLOBAL_POSITION_INT")
+        x = _local(pos)[0] if pos is not None else x0
+        lat, lon = _geo(x + ahead_m, y0)
+        g.send(1, mav.MAVLink_set_position_target_global_int_message(
+            int(now * 1000), 1, 1, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, POSITION_ONLY,
+            lat, lon, 100.0, 0, 0, 0, 0, 0, 0, 0, 0))  # fmt: skip
+
+    g.until(1, g.now() + 2.0, carrot)
+    g.send(1, mav.MAVLink_command_long_message(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0))
+    g.wait_mode(OFFBOARD, each=carrot)
+    g.until(1, g.now() + 20.0, carrot)  # turn onto the line
+    xa, ya = _local(g.wait("GLOBAL_POSITION_INT", each=carrot))
+    g.until(1, g.now() + 20.0, carrot)
+    xb, yb = _local(g.wait("GLOBAL_POSITION_INT", each=carrot))
+    assert xb - xa > 300.0, (xa, xb)  # 20 s east along the line at about 22 m/s
+    assert abs(yb - y0) < 30.0 and abs(ya - y0) < 60.0, (ya, yb, y0)
 
 
 def test_px4_mock_parameters_have_px4_names_and_bytewise_int32(px4_mock) -> None:
