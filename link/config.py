@@ -12,7 +12,8 @@ vehicles:
 Extensions (all optional, defaults shown in the models): per-vehicle
 `system_id` (defaults to `id`), `signing_key_hex`, `guidance`
 (`heading` = MAV_CMD_GUIDED_CHANGE_HEADING, `reposition` = DO_REPOSITION to a
-look-ahead point), `lookahead_s`, `on_exit` (`loiter` | `rtl`),
+look-ahead point, `offboard` = streamed position setpoints, px4-plane only; the default
+is `heading` on ArduPlane and `offboard` on PX4), `lookahead_s`, `on_exit` (`loiter` | `rtl`),
 `yield_on_mode_change`, `turn_radius_m`, `effective_bank_deg`,
 `calibrate_turn`, `parameters` (set at start-up); gcs `component_id`,
 `allow_unsigned`, `command_timeout_s`, `command_retries`; fleet-level `fence:`
@@ -41,7 +42,15 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from link.codec import signing_key_from_hex
 from link.errors import ConfigError, LinkError
@@ -70,6 +79,24 @@ class GuidanceMode(StrEnum):
     """MAV_CMD_GUIDED_CHANGE_HEADING (43002) with the bank-derived lateral-acceleration limit."""
     REPOSITION = "reposition"
     """MAV_CMD_DO_REPOSITION (192) to a look-ahead point on the planned path."""
+    OFFBOARD = "offboard"
+    """px4-plane only: SET_POSITION_TARGET_GLOBAL_INT setpoints (the look-ahead point)
+    streamed at OFFBOARD_HZ of the vehicle's clock, in PX4's OFFBOARD mode."""
+
+
+DEFAULT_GUIDANCE: dict[str, GuidanceMode] = {
+    "ardupilot-plane": GuidanceMode.HEADING,
+    "px4-plane": GuidanceMode.OFFBOARD,
+}
+"""`guidance` when a vehicle entry gives none, per autopilot (docs/px4.md: on PX4 SITL
+OFFBOARD setpoints track a Dubins path to 3 m (p95) where DO_REPOSITION points stray 59 m)."""
+DEFAULT_LOOKAHEAD_S: dict[GuidanceMode, float] = {
+    GuidanceMode.HEADING: 8.0,
+    GuidanceMode.REPOSITION: 8.0,
+    GuidanceMode.OFFBOARD: 3.0,
+}
+"""`lookahead_s` when a vehicle entry gives none, per guidance (OFFBOARD: measured best of
+3, 5 and 8 s on PX4 SITL, docs/px4.md)."""
 
 
 class OnExit(StrEnum):
@@ -281,9 +308,11 @@ class VehicleConfig(BaseModel):
     signing_key_hex: str | None = None
     """This vehicle's signing key; overrides gcs.signing_key_hex."""
     guidance: GuidanceMode = GuidanceMode.HEADING
-    """Course commands (heading) or look-ahead points (reposition)."""
+    """Course commands (heading), look-ahead points (reposition) or streamed setpoints
+    (offboard, px4-plane); when not given, the autopilot's DEFAULT_GUIDANCE."""
     lookahead_s: float = Field(default=8.0, gt=0)
-    """For `reposition`: the look-ahead point is this many seconds ahead on the path."""
+    """The look-ahead point (reposition, offboard) or the course's feed-forward (heading)
+    is this many seconds ahead on the path; when not given, DEFAULT_LOOKAHEAD_S."""
     on_exit: OnExit = OnExit.LOITER
     """Mode at the end of the mission."""
     yield_on_mode_change: bool = False
@@ -301,6 +330,32 @@ class VehicleConfig(BaseModel):
     parameters: dict[str, float] = Field(default_factory=dict)
     """Autopilot parameters set at start-up, before take-off (px4-plane: e.g. the
     airspeeds of docs/px4.md); left as set at the end (they are the airframe's tuning)."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _defaults_by_autopilot(cls, data: Any) -> Any:
+        """`guidance` and `lookahead_s` not given: the autopilot's and the guidance's own."""
+        if not isinstance(data, dict):
+            return data
+        out = dict(data)
+        autopilot = out.get("autopilot", "ardupilot-plane")
+        if "guidance" not in out and autopilot in DEFAULT_GUIDANCE:
+            out["guidance"] = DEFAULT_GUIDANCE[autopilot].value
+        guidance = out.get("guidance")
+        if "lookahead_s" not in out and guidance in set(GuidanceMode):
+            out["lookahead_s"] = DEFAULT_LOOKAHEAD_S[GuidanceMode(guidance)]
+        return out
+
+    @field_validator("guidance")
+    @classmethod
+    def _offboard_is_px4(cls, value: GuidanceMode, info: ValidationInfo) -> GuidanceMode:
+        autopilot = info.data.get("autopilot")
+        if value is GuidanceMode.OFFBOARD and autopilot not in (None, "px4-plane"):
+            raise ValueError(
+                f"offboard is px4-plane only (autopilot is {autopilot!r}; "
+                "ArduPlane ignores SET_POSITION_TARGET_GLOBAL_INT's position)"
+            )
+        return value
 
     @field_validator("parameters")
     @classmethod

@@ -247,7 +247,7 @@ class AutopilotStrategy(ABC):
         if not (self.in_control and self._guiding):
             return
         self.last_guidance = guidance
-        if self.config.guidance is GuidanceMode.REPOSITION:
+        if self.config.guidance in (GuidanceMode.REPOSITION, GuidanceMode.OFFBOARD):
             point = guidance.lookahead_xy_m or self._project(guidance.course_deg)
             await self.command_point(*point)
         else:

@@ -1,4 +1,4 @@
-"""PX4 fixed-wing in Hold (AUTO_LOITER): start-up from the ground, look-ahead steering, exit.
+"""PX4 fixed-wing in OFFBOARD or Hold: start-up from the ground, look-ahead steering, exit.
 
 Facts measured on the PX4 SITL binary (PX4_SITL, SIH fixed-wing, see docs/px4.md)
 and read in PX4's source (src/modules/navigator/navigator_main.cpp,
@@ -15,6 +15,14 @@ src/modules/commander, src/modules/mavlink):
   point inside the geofence is dropped. So a course becomes a point
   `course_point_m` ahead (well beyond the loiter radius, re-sent as the planner
   steers), moved nearer if it would fall inside a zone.
+- OFFBOARD (main mode 6, `guidance: offboard`, the default): SET_POSITION_TARGET_GLOBAL_INT
+  with only the position bits used (type_mask 0b110111111000), MAV_FRAME_GLOBAL_INT, the
+  altitude AMSL, streamed at OFFBOARD_HZ of the vehicle's clock (PX4 wants more than 2 Hz
+  and refuses the mode switch without a recent setpoint). The aircraft flies toward the
+  latest setpoint; the strategy keeps it `lookahead_s` ahead on the planned path, which
+  on SITL tracks the path to 3 m (p95; DO_REPOSITION points: 59 m, docs/px4.md). With no
+  setpoint for COM_OF_LOSS_T (1 host second in SITL, rcS scales it by the speed factor)
+  PX4 takes COM_OBL_RC_ACT, which the failsafe sets to Hold: it circles where it is.
 - MAV_CMD_DO_ORBIT (34) in fixed-wing: param1 = radius (negative counter-clockwise),
   x, y, z = centre and altitude AMSL: the zone-clear exit circle.
 - Right after boot TECS starts its altitude reference at 0 m AMSL and Hold sinks
@@ -28,7 +36,8 @@ autopilot must be PX4, else `AutopilotMismatch`) -> message intervals -> the fle
 file's `parameters` -> fence and data-link-loss failsafe (`px4_safety`) -> position
 -> on the ground: ready, MANUAL 2 s, NAV_TAKEOFF, arm, climb to Hold -> Hold at
 `altitude_m` and `speed_mps` (DO_CHANGE_SPEED, DO_REPOSITION) -> the calibration
-turn that measures the effective radius (`link.turning`).
+turn that measures the effective radius (`link.turning`) -> with `guidance: offboard`,
+setpoints streamed for OFFBOARD_LEAD_S, then OFFBOARD.
 """
 
 from __future__ import annotations
@@ -37,13 +46,14 @@ import asyncio
 import logging
 import math
 import time
+from functools import partial
 from typing import Any
 
 from link.autopilots.base import AutopilotStrategy, StartupReport
 from link.autopilots.px4_safety import Px4Params, Px4Safety
 from link.codec import dialect
 from link.commands import MavCmd
-from link.config import OnExit
+from link.config import GuidanceMode, OnExit
 from link.errors import AutopilotMismatch, LinkError, ParamError, StartupError
 from link.mission_protocol import MissionClient
 from link.safety import SettingChange
@@ -81,6 +91,10 @@ MODE_NAMES = {
 }
 
 
+def _in_mode(mode: int, s: VehicleState) -> bool:
+    return s.mode == mode
+
+
 def mode_name(mode: int | None) -> str:
     if mode is None:
         return "?"
@@ -90,6 +104,8 @@ def mode_name(mode: int | None) -> str:
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_CMD_DO_ORBIT = 34
 _FRAME_GLOBAL_INT = 5
+_POSITION_ONLY = 0b110111111000
+"""SET_POSITION_TARGET type_mask: the position is used; velocity, acceleration, yaw are not."""
 _LANDED_ON_GROUND = 1
 TELEMETRY_RATES_HZ: dict[int, float] = {
     dialect.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
@@ -117,7 +133,8 @@ SITL start-up script sends several at 50 Hz, thousands of frames a second at a s
 
 
 class Px4PlaneStrategy(AutopilotStrategy):
-    """PX4 fixed-wing (SIH SITL or a real airframe) in Hold, steered by DO_REPOSITION."""
+    """PX4 fixed-wing (SIH SITL or a real airframe) in OFFBOARD (streamed setpoints) or in
+    Hold (DO_REPOSITION points)."""
 
     name = "px4-plane"
 
@@ -140,11 +157,23 @@ class Px4PlaneStrategy(AutopilotStrategy):
     calibration_budget_s = 90.0
     hold_slack_m = 30.0
     """Clearance a reposition point's Hold circle keeps from every zone, metres."""
+    offboard_hz = 20.0
+    """OFFBOARD setpoints per second of the vehicle's clock (PX4: at least 10 for a smooth
+    track, more than 2 to stay in the mode)."""
+    offboard_lead_s = 1.0
+    """Vehicle seconds of setpoints before the switch to OFFBOARD."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._want_hold = False
+        """Keep the vehicle in `_guided_mode` (re-enter it when it leaves)."""
         self._left_hold = asyncio.Event()
+        self.offboard = self.config.guidance is GuidanceMode.OFFBOARD
+        self._guided_mode = HOLD
+        """Hold while starting (take-off, calibration); OFFBOARD after, with offboard."""
+        self._setpoint: tuple[float, float] | None = None
+        """The streamed OFFBOARD setpoint (local x, y), None: no stream."""
+        self.setpoints_sent = 0
         self._ready_text = asyncio.Event()
         self.reentries = 0
         self.autopilot_seen: int | None = None
@@ -166,7 +195,7 @@ class Px4PlaneStrategy(AutopilotStrategy):
         if msg.autopilot in (dialect.MAV_AUTOPILOT_INVALID,) or msg.type == dialect.MAV_TYPE_GCS:
             return
         self.autopilot_seen = int(msg.autopilot)
-        if self._want_hold and int(msg.custom_mode) != HOLD:
+        if self._want_hold and int(msg.custom_mode) != self._guided_mode:
             self._left_hold.set()
 
     def _on_position(self, msg: Any) -> None:
@@ -213,8 +242,9 @@ class Px4PlaneStrategy(AutopilotStrategy):
         if self._safety is None or self._safety.plan != plan:
             previous = [] if self._safety is None else self._safety.changes
             self._safety = Px4Safety(
-                self.vehicle, plan, self.missions, self.params, self.hold_radius_m
-            )
+                self.vehicle, plan, self.missions, self.params, self.hold_radius_m,
+                offboard=self.offboard,
+            )  # fmt: skip
             self._safety.changes = list(previous)
         await self._safety.apply()
         fs = plan.failsafe
@@ -225,6 +255,7 @@ class Px4PlaneStrategy(AutopilotStrategy):
             + (
                 f"data-link loss after {max(1, round(fs.long_timeout_s))} s: "
                 + ("Hold" if fs.px4_hold else fs.long_action.value)
+                + ("; setpoints lost: Hold" if self.offboard else "")
                 if fs.enabled
                 else "failsafe untouched"
             ),
@@ -321,6 +352,8 @@ class Px4PlaneStrategy(AutopilotStrategy):
         self._record("at-altitude")
         if c.calibrate_turn:
             await self._calibrate()
+        if self.offboard:
+            await self._enter_offboard()
         return StartupReport(
             system_id=v.system_id,
             steps=tuple(self._steps),
@@ -465,12 +498,51 @@ class Px4PlaneStrategy(AutopilotStrategy):
                     return x, y
         return x0 + dist * math.sin(bearing_rad), y0 + dist * math.cos(bearing_rad)
 
+    async def _enter_offboard(self) -> None:
+        """Stream a setpoint ahead on the current course, then switch to OFFBOARD."""
+        s = self.vehicle.state
+        c = math.radians(s.course_deg)
+        ahead = self.config.speed_mps * max(self.config.lookahead_s, 10.0)
+        self._setpoint = (s.x_m + ahead * math.sin(c), s.y_m + ahead * math.cos(c))
+        await self._sleep_vehicle(self.offboard_lead_s)
+        self._guided_mode = OFFBOARD
+        self._left_hold.clear()
+        await self._enter(OFFBOARD, "offboard")
+        self._record("offboard", f"setpoints at {self.offboard_hz:g} Hz of the vehicle's clock")
+
+    async def _stream(self) -> None:
+        """Send the OFFBOARD setpoint at offboard_hz of the vehicle's clock while there is one."""
+        v = self.vehicle
+        while True:
+            point = self._setpoint
+            if point is not None and v.state.has_position:
+                lat_e7, lon_e7 = v.frame.to_int_e7(*point)
+                boot_ms = 0 if v.state.time_boot_ms is None else v.state.time_boot_ms
+                v.send(
+                    v.mav.set_position_target_global_int_encode(
+                        boot_ms & 0xFFFFFFFF, v.system_id, v.component_id, _FRAME_GLOBAL_INT,
+                        _POSITION_ONLY, lat_e7, lon_e7, self._amsl(),
+                        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                    )
+                )  # fmt: skip
+                self.setpoints_sent += 1
+            # A period of the vehicle's clock (clock_rate: vehicle s per host s).
+            await asyncio.sleep(1.0 / (self.offboard_hz * max(v.clock_rate, 1e-3)))
+
     async def command_course(self, course_deg: float) -> None:
         s = self.vehicle.state
+        if self.offboard and self._setpoint is not None:
+            d = self.config.speed_mps * self.config.lookahead_s
+            c = math.radians(course_deg)
+            self._setpoint = (s.x_m + d * math.sin(c), s.y_m + d * math.cos(c))
+            return
         x, y = self._clear_point(s.x_m, s.y_m, math.radians(course_deg), self.course_point_m)
         await self._reposition(x, y)
 
     async def command_point(self, x_m: float, y_m: float) -> None:
+        if self.offboard and self._setpoint is not None:
+            self._setpoint = (x_m, y_m)  # the look-ahead point on the zone-clear path
+            return
         s = self.vehicle.state
         dx, dy = x_m - s.x_m, y_m - s.y_m
         d = math.hypot(dx, dy)
@@ -492,39 +564,62 @@ class Px4PlaneStrategy(AutopilotStrategy):
         )
 
     async def supervise(self) -> None:
+        if not self.offboard:
+            await self._keep_mode()
+            return
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(self._stream(), name=f"offboard-{self.vehicle.system_id}")
+            await self._keep_mode()
+
+    async def _keep_mode(self) -> None:
+        """Put the vehicle back in its guided mode (Hold or OFFBOARD) when it leaves it."""
         v = self.vehicle
         while True:
             await self._left_hold.wait()
             self._left_hold.clear()
-            mode = v.state.mode
-            if not self._want_hold or mode == HOLD:
+            mode, want = v.state.mode, self._guided_mode
+            if not self._want_hold or mode == want:
                 continue
             if self.config.yield_on_mode_change:
                 self._want_hold = False
                 self.in_control = False
+                self._setpoint = None
                 log.warning(
-                    "vehicle %d left Hold for %s: yielding control (yield_on_mode_change)",
+                    "vehicle %d left %s for %s: yielding control (yield_on_mode_change)",
                     v.system_id,
+                    mode_name(want),
                     mode_name(mode),
                 )
                 continue
             log.warning(
-                "vehicle %d left Hold for %s: re-entering Hold", v.system_id, mode_name(mode)
-            )
+                "vehicle %d left %s for %s: re-entering %s",
+                v.system_id, mode_name(want), mode_name(mode), mode_name(want),
+            )  # fmt: skip
             try:
-                await self.set_mode(HOLD)
-                await v.wait_until(lambda s: s.mode == HOLD, 10.0)
+                await self.set_mode(want)
+                await v.wait_until(partial(_in_mode, want), 10.0)
                 if self.last_guidance is not None:
                     await self.guide(self.last_guidance)
                 self.reentries += 1
             except (LinkError, TimeoutError) as exc:
-                log.warning("vehicle %d: re-entering Hold failed: %s; will retry", v.system_id, exc)
+                log.warning(
+                    "vehicle %d: re-entering %s failed: %s; will retry",
+                    v.system_id, mode_name(want), exc,
+                )  # fmt: skip
                 await asyncio.sleep(1.0)
-                if v.state.mode != HOLD:
+                if v.state.mode != self._guided_mode:
                     self._left_hold.set()
 
     async def shutdown(self, loiter: LoiterCircle | None = None) -> None:
         self._want_hold = False
+        # The stream stops only once the exit command is in (RTL, an orbit, a Hold point):
+        # without setpoints PX4 would leave OFFBOARD for its own failsafe Hold meanwhile.
+        try:
+            await self._exit(loiter)
+        finally:
+            self._setpoint = None
+
+    async def _exit(self, loiter: LoiterCircle | None) -> None:
         v = self.vehicle
         if not self.in_control:
             log.info(
@@ -537,6 +632,13 @@ class Px4PlaneStrategy(AutopilotStrategy):
             await self.set_mode(RTL)
             log.info("vehicle %d: mission over, RTL", v.system_id)
             return
+        if loiter is not None and v.state.mode == OFFBOARD:
+            # PX4 takes DO_ORBIT in Hold: Hold first (it circles here until the orbit is in).
+            try:
+                await self.set_mode(HOLD)
+                await v.wait_until(partial(_in_mode, HOLD), self.mode_budget_s)
+            except (LinkError, TimeoutError) as exc:
+                log.warning("vehicle %d: Hold before the exit orbit: %s", v.system_id, exc)
         if loiter is not None:
             lat_e7, lon_e7 = v.frame.to_int_e7(loiter.x_m, loiter.y_m)
             radius = -loiter.radius_m if loiter.ccw else loiter.radius_m

@@ -15,6 +15,8 @@ ROMFS of the PX4 SITL binary:
   3 Land, 5 Terminate, 6 Disarm; COM_DL_LOSS_T (integer seconds of the vehicle's
   clock) of silence from every GCS starts it, once a GCS has been heard. The
   SITL start-up script (rcS) sets COM_DL_LOSS_T to 10 x PX4_SIM_SPEED_FACTOR.
+- COM_OBL_RC_ACT is the offboard-loss action (COM_OBL_HOLD), taken COM_OF_LOSS_T after
+  the last setpoint; rcS sets COM_OF_LOSS_T to 1 x PX4_SIM_SPEED_FACTOR.
 - PX4 sends and takes INT32 parameters "bytewise": PARAM_VALUE.param_value
   carries the integer's four bytes, not its value as a float. `Px4Params` reads
   the type from PARAM_VALUE and converts both ways.
@@ -55,6 +57,9 @@ NAV_DLL_ACT_VALUES: dict[LongAction, int] = {
 }
 """`failsafe.long_action` -> NAV_DLL_ACT (see `link.config.FailsafeConfig.px4_hold`)."""
 NAV_DLL_HOLD = 1
+COM_OBL_HOLD = 5
+"""COM_OBL_RC_ACT (offboard-loss action): 0 Position, 1 Altitude, 2 Manual, 3 Return,
+4 Land, 5 Hold, 6 Terminate, 7 Disarm; the first three need a pilot's sticks."""
 
 
 def _int_to_raw(value: int) -> float:
@@ -113,14 +118,17 @@ class Px4Safety:
         missions: MissionClient,
         params: Px4Params,
         hold_radius_m: float | None = None,
+        offboard: bool = False,
     ) -> None:
         """`hold_radius_m`: NAV_LOITER_RAD to set with a Hold failsafe and zones to keep
-        (None: left as it is)."""
+        (None: left as it is). `offboard`: the vehicle is flown in OFFBOARD, so the
+        failsafe also sets what a stopped setpoint stream does (COM_OBL_RC_ACT)."""
         self.vehicle = vehicle
         self.plan = plan
         self.missions = missions
         self.params = params
         self.hold_radius_m = hold_radius_m
+        self.offboard = offboard
         self.changes: list[SettingChange] = []
         self.fence_uploaded = False
 
@@ -136,6 +144,10 @@ class Px4Safety:
                 # Hold circles the last reposition point at NAV_LOITER_RAD: the strategy
                 # sends only points that circle, at this radius, clear of every zone.
                 await self._set("failsafe", "NAV_LOITER_RAD", self.hold_radius_m)
+            if self.offboard:
+                # A GCS that stops streaming is the first thing PX4 sees of a dead GCS,
+                # COM_OF_LOSS_T before the data link is declared lost: Hold there too.
+                await self._set("failsafe", "COM_OBL_RC_ACT", COM_OBL_HOLD)
 
     async def _fence(self) -> None:
         sid = self.vehicle.system_id

@@ -279,7 +279,6 @@ def px4_fleet_entry(inst: Px4Instance, **overrides: Any) -> dict[str, Any]:
         "speed_mps": 22,
         "max_bank_deg": 45,
         "altitude_m": 110,
-        "lookahead_s": 14,
         **overrides,
     }
 

@@ -1,10 +1,12 @@
 """uavplan-gcs flying PX4-like uavplan-mock vehicles (`--autopilot px4`) over UDP on 127.0.0.1.
 
 One mission: scenario 1 (two vehicles, the 'gain' objective so both cycle through
-the targets), 400 mission-s at 10x, steered by the px4-plane strategy (Hold and
-DO_REPOSITION points). Checked on the mock's ground truth and the GCS's record:
-exit 0, every target visited, no zone entered after the start, and the data-link-loss
-Hold set up (NAV_DLL_ACT Hold, the hold radius in NAV_LOITER_RAD) and put back.
+the targets), 400 mission-s at 10x, steered by the px4-plane strategy's default
+guidance (OFFBOARD, streamed position setpoints). Checked on the mock's ground truth, the
+GCS's record and its .tlog: exit 0, every target visited, no zone entered after the
+start, OFFBOARD throughout the mission with setpoints at 10 Hz or more of the vehicle's
+clock, and the failsafes set up (NAV_DLL_ACT Hold, the hold radius in NAV_LOITER_RAD,
+COM_OBL_RC_ACT Hold) and put back.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import pytest
 import yaml
 from ground_truth import derived_scenario, ground_truth, judge, zone_entries
 from processes import stop
+from pymavlink import mavutil
 
 from link.missionlog import DB_NAME, read_events, read_missions
 from planner.scenario import Scenario, load_scenario
@@ -33,9 +36,11 @@ ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 SPEEDUP = 10.0
 DURATION_S = 400.0
-HOLD_IN_TRACE = 15
-"""The mock's trace records its flight model's mode: PX4's Hold (AUTO_LOITER) flies as
-that model's guided mode (15; `sitl_mock/px4.py`)."""
+GUIDED_IN_TRACE = 15
+"""The mock's trace records its flight model's mode: PX4's Hold (AUTO_LOITER) and OFFBOARD
+fly as that model's guided mode (15; `sitl_mock/px4.py`)."""
+OFFBOARD = 6 << 16
+"""HEARTBEAT.custom_mode of PX4's OFFBOARD (main mode 6)."""
 
 
 @dataclass
@@ -123,8 +128,46 @@ def test_gcs_flies_px4_mock_vehicles_to_every_target_clear_of_the_zones(
     assert flown.summary["fr_violation_s"] == 0.0, zone_entries(m.scenario, rows)
     assert {v.target_id for v in flown.visits} == {t.id for t in m.scenario.targets}
     assert {v.uav_id for v in flown.visits} == {u.id for u in m.scenario.uavs}
-    # steered in Hold throughout the mission (PX4 has no GUIDED)
-    assert {u["mode"] for r in rows for u in r["uavs"]} == {HOLD_IN_TRACE}
+    # steered in the flight model's guided mode throughout (PX4 has no GUIDED)
+    assert {u["mode"] for r in rows for u in r["uavs"]} == {GUIDED_IN_TRACE}
+
+
+def _tlog(path: Path) -> tuple[list[tuple[float, int]], list[float]]:
+    """(vehicle s, HEARTBEAT.custom_mode) of the vehicle's heartbeats and the vehicle s at
+    each setpoint the GCS sent (the latest GLOBAL_POSITION_INT's time_boot_ms before it)."""
+    modes: list[tuple[float, int]] = []
+    sent: list[float] = []
+    boot_s = 0.0
+    conn = mavutil.mavlink_connection(str(path))
+    try:
+        while (msg := conn.recv_match()) is not None:
+            kind = msg.get_type()
+            if kind == "GLOBAL_POSITION_INT":
+                boot_s = msg.time_boot_ms / 1000.0
+            elif kind == "HEARTBEAT" and msg.get_srcSystem() != 255:
+                modes.append((boot_s, int(msg.custom_mode)))
+            elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
+                sent.append(boot_s)
+    finally:
+        conn.close()
+    return modes, sent
+
+
+def test_px4_mock_vehicles_fly_the_mission_in_offboard_with_streamed_setpoints(
+    px4_mock_mission: Flown,
+) -> None:
+    m = px4_mock_mission
+    [rec] = read_missions(m.db)
+    t_start = next(e.t_s for e in read_events(m.db, rec.id) if e.kind == "start")
+    for u in m.scenario.uavs:
+        modes, sent = _tlog(m.log_dir / f"vehicle-{u.id}.tlog")
+        # The mission clock starts at the GCS's "start"; the vehicle clock is the same
+        # mock clock, so the window is [start, end] of both (the hand-over after it is Hold).
+        during = [mode for t, mode in modes if t_start + 2.0 <= t <= DURATION_S - 2.0]
+        assert during and set(during) == {OFFBOARD}, sorted(set(during))
+        window = [t for t in sent if t_start <= t <= DURATION_S]
+        rate_hz = len(window) / (DURATION_S - t_start)
+        assert rate_hz >= 10.0, rate_hz
 
 
 def test_px4_hold_failsafe_set_up_and_put_back(px4_mock_mission: Flown) -> None:
@@ -138,4 +181,5 @@ def test_px4_hold_failsafe_set_up_and_put_back(px4_mock_mission: Flown) -> None:
         assert got[(u.id, "NAV_DLL_ACT")][0] == 1.0  # Hold
         # 1.25 x the ideal turn at 25 m/s and 30 degrees (110 m), rounded
         assert got[(u.id, "NAV_LOITER_RAD")][0] == 138.0
+        assert got[(u.id, "COM_OBL_RC_ACT")][0] == 5.0  # setpoints lost: Hold
         assert all(got[k][1] is not None for k in got if k[0] == u.id), got  # put back

@@ -1,7 +1,8 @@
 """uavplan-gcs flying real PX4 SITL (PX4_SITL, SIH fixed-wing), judged on PX4's own state.
 
 Every vehicle takes off from the ground as the px4-plane strategy does it (MANUAL
-work-around, NAV_TAKEOFF, arm, Hold, calibration turn). Missions:
+work-around, NAV_TAKEOFF, arm, Hold, calibration turn) and is then steered in OFFBOARD
+(the px4-plane default guidance). Missions:
 
 - A: scenario 1, two PX4 vehicles, 600 mission-s. A MAVSDK client (PX4's own SDK),
   connected to vehicle 1's API link as a companion computer, watches it throughout.
@@ -9,9 +10,10 @@ work-around, NAV_TAKEOFF, arm, Hold, calibration turn). Missions:
 - B: scenario 2 (two vehicles for the east cluster, one for the west); vehicle 3's
   instance is SIGKILLed at KILL_AT_S and vehicle 2 takes its targets over; then, once a
   survivor passes a zone closely, the GCS itself is SIGKILLed and the survivors are
-  watched for 300 vehicle-s: PX4's data-link-loss Hold keeps each circling its last
-  reposition point, which the strategy keeps a Hold circle clear of every zone (a
-  circle that crossed one tripped the geofence, whose Return flew home across zones).
+  watched for 300 vehicle-s: the setpoints stop, PX4's offboard-loss action
+  (COM_OBL_RC_ACT Hold, COM_OF_LOSS_T later) and then its data-link-loss Hold keep each
+  circling where it was, on a path the planner keeps 100 m or more from every zone (a
+  Hold circle that crossed one tripped the geofence, whose Return flew home across zones).
 
 Truth is each instance's HIL_STATE_QUATERNION (the simulator's state) on its own
 clock, put on the GCS's mission clock with the offsets in the mission record
@@ -56,6 +58,8 @@ SPEEDUP = 5.0
 """PX4_SIM_SPEED_FACTOR (lockstep: PX4's clock runs 5x the host's where the host keeps up;
 each instance then takes about a fifth of a core)."""
 HEARTBEAT_TIMEOUT_S = 5.0
+OF_LOSS_S = 1.0 * SPEEDUP
+"""COM_OF_LOSS_T as PX4's SITL start script sets it: one host second, in vehicle-s."""
 DL_LOSS_S = 30.0
 """failsafe.long_timeout_s -> COM_DL_LOSS_T (vehicle-s; 6 host-s at 5x)."""
 END_A_S = 600.0
@@ -344,7 +348,11 @@ def test_two_px4_vehicles_take_off_and_fly_the_whole_mission(
         flying = [r for r in rows if 0.0 <= a.mission_time(vid, r["t"]) <= m.elapsed_s - 10.0]
         assert flying and a.mission_time(vid, flying[-1]["t"]) >= END_A_S - 12.0
         assert all(r["uavs"][0]["alt_m"] > 60.0 for r in flying), vid
-        assert {r["uavs"][0]["mode"] for r in flying} == {"HOLD"}, vid
+        # Steered in OFFBOARD (the px4-plane default). A GCS stalled for COM_OF_LOSS_T (one
+        # host second) sends PX4 to Hold, and the GCS takes it back: rare, not the rule.
+        modes = [r["uavs"][0]["mode"] for r in flying]
+        assert set(modes) <= {"OFFBOARD", "HOLD"}, (vid, set(modes))
+        assert modes.count("OFFBOARD") >= 0.95 * len(modes), (vid, modes.count("HOLD"))
 
 
 def test_px4_mission_has_zero_zone_seconds(px4_mission_a: Px4Mission) -> None:
@@ -362,7 +370,7 @@ def test_every_target_is_visited_on_px4(px4_mission_a: Px4Mission) -> None:
     assert {v.uav_id for v in truth.visits} == {1, 2}
 
 
-def test_mavsdk_observer_sees_the_vehicle_armed_in_hold_where_the_gcs_says(
+def test_mavsdk_observer_sees_the_vehicle_armed_in_offboard_where_the_gcs_says(
     px4_mission_a: Px4Mission,
 ) -> None:
     """PX4's own SDK, on another link, agrees with the GCS's telemetry (its .tlog)."""
@@ -390,7 +398,9 @@ def test_mavsdk_observer_sees_the_vehicle_armed_in_hold_where_the_gcs_says(
     flying = [
         s
         for s in obs.samples
-        if s["rel_alt_m"] > 60.0 and t_lo <= s["wall_s"] <= t_hi and s["mode"] == FlightMode.HOLD
+        if s["rel_alt_m"] > 60.0
+        and t_lo <= s["wall_s"] <= t_hi
+        and s["mode"] == FlightMode.OFFBOARD
     ]
     assert len(flying) > 50, {s["mode"] for s in obs.samples}
     assert all(s["armed"] for s in flying)
@@ -457,9 +467,11 @@ def test_gcs_kill_leaves_px4_vehicles_holding_clear_of_zones(px4_mission_b: Px4M
         u0 = after[0]["uavs"][0]
         for r in after:
             u = r["uavs"][0]
-            # airborne, in Hold, never far from where the link was lost
+            # airborne, in Hold once the setpoints are lost (COM_OF_LOSS_T, 1 host-s; 5 s
+            # of slack for the last truth rows in flight), never far from where it was
             assert u["alt_m"] > 60.0, (vid, r)
-            assert u["mode"] == "HOLD", (vid, r)
+            if r["t"] >= t_kill + OF_LOSS_S + 5.0:
+                assert u["mode"] == "HOLD", (vid, r)
             assert math.hypot(u["x"] - u0["x"], u["y"] - u0["y"]) < 800.0, (vid, r)
         # never in a zone (the Hold circle is chosen hold_slack_m, 30 m, clear of each;
         # 33-47 m measured at the nearest)
@@ -515,7 +527,7 @@ def test_mixed_fleet_flies_one_mission_with_arduplane_and_px4(mixed_mission: Px4
     [rec] = read_missions(m.db)
     assert rec.status == "finished" and rec.elapsed_s >= 290.0, m.out
     modes = {vid: {r["uavs"][0]["mode"] for r in rows} for vid, rows in m.raw.items()}
-    assert "GUIDED" in modes[1] and "HOLD" in modes[2], modes
+    assert "GUIDED" in modes[1] and "OFFBOARD" in modes[2], modes
     truth = m.truth()
     assert truth.summary["fr_violation_s"] == 0.0, (
         zone_entries(m.scenario, truth.rows),

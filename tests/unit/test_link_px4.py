@@ -15,7 +15,7 @@ from link.autopilots.px4_safety import (
     _int_to_raw,
     _raw_to_int,
 )
-from link.config import FenceAction, LongAction, load_fleet
+from link.config import FenceAction, GuidanceMode, LongAction, load_fleet
 from link.errors import AutopilotMismatch, ConfigError
 
 FLEET = """
@@ -42,6 +42,33 @@ def test_a_mixed_fleet_loads_with_px4_parameters(tmp_path: Path) -> None:
     assert px4.parameters == {"FW_AIRSPD_TRIM": 22.0} and ardu.parameters == {}
     assert STRATEGIES["px4-plane"] is Px4PlaneStrategy
     assert fleet.failsafe.px4_hold is True
+
+
+def test_px4_defaults_to_offboard_with_a_3_s_lookahead_and_ardupilot_to_heading(
+    tmp_path: Path,
+) -> None:
+    px4, ardu = load_fleet(_write(tmp_path, FLEET)).vehicles
+    assert (px4.guidance, px4.lookahead_s) == (GuidanceMode.OFFBOARD, 3.0)
+    assert (ardu.guidance, ardu.lookahead_s) == (GuidanceMode.HEADING, 8.0)
+    # Given values win, and a guidance's own look-ahead default follows the guidance.
+    text = FLEET.replace("autopilot: px4-plane,", "autopilot: px4-plane, guidance: reposition,")
+    px4, _ = load_fleet(_write(tmp_path, text)).vehicles
+    assert (px4.guidance, px4.lookahead_s) == (GuidanceMode.REPOSITION, 8.0)
+    text = FLEET.replace("autopilot: px4-plane,", "autopilot: px4-plane, lookahead_s: 5,")
+    px4, _ = load_fleet(_write(tmp_path, text)).vehicles
+    assert (px4.guidance, px4.lookahead_s) == (GuidanceMode.OFFBOARD, 5.0)
+
+
+def test_offboard_guidance_on_an_ardupilot_vehicle_is_one_line_naming_the_field(
+    tmp_path: Path,
+) -> None:
+    text = FLEET.replace("autopilot: ardupilot-plane,", "autopilot: ardupilot-plane, "
+                         "guidance: offboard,")  # fmt: skip
+    with pytest.raises(ConfigError) as info:
+        load_fleet(_write(tmp_path, text))
+    msg = str(info.value)
+    assert info.value.field == "vehicles[1].guidance"
+    assert "offboard is px4-plane only" in msg and "'ardupilot-plane'" in msg and "\n" not in msg
 
 
 def test_unknown_autopilot_names_the_field_and_the_value_seen(tmp_path: Path) -> None:
