@@ -160,7 +160,9 @@ async def _fly(
 
 
 async def _session(inst: Any, frame: GeoFrame, args: argparse.Namespace) -> list[dict[str, Any]]:
-    entry = px4_fleet_entry(inst)
+    # In Hold after start-up, steered by the strategy's DO_REPOSITION methods; the offboard
+    # legs stream their setpoints here. 14 s: the look-ahead PX4 fleets flew with before.
+    entry = px4_fleet_entry(inst, guidance="reposition", lookahead_s=args.reposition_lookahead_s)
     cfg = VehicleConfig.model_validate(entry)
     out = []
     async with LinkHub(GcsConfig(heartbeat_timeout_s=10.0), frame) as hub:
@@ -189,7 +191,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="setpoint rate, vehicle clock (default 20; PX4 wants >= 10)")  # fmt: skip
     p.add_argument("--offboard-lookahead-s", type=float, nargs="+", default=[14.0],
                    help="OFFBOARD look-ahead(s), seconds of flight; one leg per value and "
-                        "run (default 14, the reposition fleets')")  # fmt: skip
+                        "run (default 14)")  # fmt: skip
+    p.add_argument("--reposition-lookahead-s", type=float, default=14.0,
+                   help="course feed-forward and reposition look-ahead, seconds "
+                        "(default 14)")  # fmt: skip
     p.add_argument("--settle-s", type=float, default=15.0,
                    help="vehicle seconds left out at each leg's start (default 15)")  # fmt: skip
     args = p.parse_args(argv)
