@@ -89,7 +89,7 @@ DEFAULT_GUIDANCE: dict[str, GuidanceMode] = {
     "px4-plane": GuidanceMode.OFFBOARD,
 }
 """`guidance` when a vehicle entry gives none, per autopilot (docs/px4.md: on PX4 SITL
-OFFBOARD setpoints track a Dubins path to 3 m (p95) where DO_REPOSITION points stray 59 m)."""
+OFFBOARD setpoints track a Dubins path to 3.4 m (p95) where DO_REPOSITION points stray 59 m)."""
 DEFAULT_LOOKAHEAD_S: dict[GuidanceMode, float] = {
     GuidanceMode.HEADING: 8.0,
     GuidanceMode.REPOSITION: 8.0,
