@@ -1,9 +1,11 @@
 """Mock versus real ArduPlane SITL: the same fleet and mission on both, side by side.
 
 For each scenario (objective pinned to 'gain', duration --duration) the same fleet
-file drives `uavplan-gcs` twice: against `uavplan-mock --scenario` (vehicles spawned
-airborne at the scenario's positions) and against real ArduPlane SITL instances
-booted on the ground at those positions (the GCS takes them off). Both runs keep
+file drives `uavplan-gcs` twice: against `uavplan-mock --scenario --on-ground` and
+against real ArduPlane SITL instances, both booted on the ground at the scenario's
+positions and headings, so the GCS takes both off and starts the clock once they are
+in GUIDED (`--mock-start airborne` spawns the mock's vehicles flying instead, in
+CRUISE on their headings from mock t 0, as `uavplan-mock --scenario`). Both runs keep
 the GCS's calibration turn, so each plans with the radius it measured. Printed per
 run: mean information from the GCS's own summary and from ground truth (the mock's
 trace; the SITL instances' SERIAL1 truth on the mission clock), zone seconds, and
@@ -11,7 +13,7 @@ the calibrated radii.
 
     ARDUPLANE_SITL=../shared/sitl/arduplane PYTHONPATH=tests/integration \\
         .venv/bin/python scripts/sitl_fidelity.py [1 2] [--duration 900] [--speedup 10]
-        [--runs 1] [--out out/sitl-fidelity]
+        [--runs 1] [--mock-start ground|airborne] [--out out/sitl-fidelity]
     ... scripts/sitl_fidelity.py --turns [--runs 3]
 
 `--turns` instead times GUIDED 90° course changes (MAV_CMD_GUIDED_CHANGE_HEADING at
@@ -138,29 +140,37 @@ def result(
     }
 
 
-def mock_run(sc_path: Path, sc: Scenario, speedup: float, out: Path) -> dict[str, Any]:
+def mock_run(sc_path: Path, sc: Scenario, speedup: float, out: Path, start: str) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     base = free_base_port(10 * len(sc.uavs))
     truth = out / "truth.jsonl"
+    ground = start == "ground"
     with (out / "mock.log").open("wb") as log:
         mock = subprocess.Popen(
             [str(BIN / "uavplan-mock"), "--scenario", str(sc_path), "--speedup", str(speedup),
-             "--base-port", str(base), "--trace", str(truth)],
+             "--base-port", str(base), "--trace", str(truth), *(["--on-ground"] * ground)],
             stdout=subprocess.DEVNULL, stderr=log, cwd=ROOT,
         )  # fmt: skip
     try:
-        wait_listening("127.0.0.1", [base + 10 * i for i in range(len(sc.uavs))], 60.0)
+        wait_listening([base + 10 * i for i in range(len(sc.uavs))], timeout_s=60.0)
         conns = {u.id: f"tcp:127.0.0.1:{base + 10 * i}" for i, u in enumerate(sc.uavs)}
         fleet = write_fleet(out / "fleet.yaml", sc_path, conns)
-        # the mock's mission clock is its boot clock: start-up eats into --duration
-        limit_s = 4 * sc.duration_s / speedup + 300
-        end_s = sc.duration_s + MOCK_STARTUP_S
+        limit_s = 6 * sc.duration_s / speedup + 600
+        # Airborne, the GCS keeps the mock's clock as the mission clock, so start-up eats
+        # into the mission; from the ground its clock starts in GUIDED, as with SITL.
+        end_s = sc.duration_s + (0.0 if ground else MOCK_STARTUP_S)
         console = run_gcs(fleet, out / "gcs", out / "gcs.log", limit_s, len(sc.uavs), end_s)
     finally:
         mock.terminate()
         mock.wait(20)
-    # the mock's clock is the mission clock (its vehicles spawn airborne)
-    return result(sc, out / "gcs", list(read_trace(truth)), console, sc.duration_s)
+    rows = list(read_trace(truth))
+    if ground:  # each vehicle's mock-clock rows onto the mission clock, as for SITL
+        per_uav = {
+            u.id: [{"t": r["t"], "uavs": [x]} for r in rows for x in r["uavs"] if x["id"] == u.id]
+            for u in sc.uavs
+        }
+        rows = merge_truth(per_uav, clock_offsets(out / "gcs" / DB_NAME))
+    return result(sc, out / "gcs", rows, console, sc.duration_s)
 
 
 def sitl_run(
@@ -209,7 +219,7 @@ def mock_turns(out: Path) -> dict[float, float]:
             stdout=subprocess.DEVNULL, stderr=log, cwd=ROOT,
         )  # fmt: skip
     try:
-        wait_listening("127.0.0.1", [base], 60.0)
+        wait_listening([base], timeout_s=60.0)
         client = MavClient(base)
         try:
             client.wait_heartbeat()
@@ -247,6 +257,12 @@ def main() -> int:
     ap.add_argument(
         "--sides", default="mock,sitl", help="which to fly: mock, sitl or both (mock,sitl)"
     )
+    ap.add_argument(
+        "--mock-start",
+        choices=("ground", "airborne"),
+        default="ground",
+        help="the mock's vehicles take off like SITL's (ground) or spawn flying (airborne)",
+    )
     args = ap.parse_args()
     binary = sitl_binary()
     if binary is None or not binary.is_file():
@@ -270,20 +286,29 @@ def main() -> int:
             for side in sides:
                 t = time.monotonic()
                 if side == "mock":
-                    r = mock_run(sc_path, sc, args.speedup, out / f"mock-{k}")
+                    r = mock_run(sc_path, sc, args.speedup, out / f"mock-{k}", args.mock_start)
                 else:
                     r = sitl_run(binary, sc_path, sc, args.speedup, out / f"sitl-{k}")
                 r.update(scenario=sc.name, side=side, run=k, wall_s=round(time.monotonic() - t))
+                if side == "mock":
+                    r.update(mock_start=args.mock_start)
                 print(json.dumps(r), flush=True)
                 runs[side].append(r)
         med = {
-            side: statistics.median(r["truth_mean_information"] for r in rs)
+            (side, key): statistics.median(r[key] for r in rs)
             for side, rs in runs.items()
+            for key in ("truth_mean_information", "truth_mean_information_steady")
         }
-        table.append((sc.name, med.get("mock", math.nan), med.get("sitl", math.nan)))
-    print(f"{'scenario':<12} {'mock':>8} {'sitl':>8} {'sitl/mock':>10}   (median truth)")
-    for name, m, s in table:
-        print(f"{name:<12} {m:>8.3f} {s:>8.3f} {s / m - 1.0:>+10.1%}")
+        table.append((sc.name, med))
+    print(f"median truth of {args.runs} run(s); steady = after {STEADY_FROM_S:.0f} s")
+    print(f"{'scenario':<12} {'mock':>8} {'sitl':>8} {'sitl/mock':>10}"
+          f" {'mock st.':>9} {'sitl st.':>9} {'sitl/mock':>10}")  # fmt: skip
+    for name, med in table:
+        cells = []
+        for key in ("truth_mean_information", "truth_mean_information_steady"):
+            m, s = med.get(("mock", key), math.nan), med.get(("sitl", key), math.nan)
+            cells.append(f"{m:>8.3f} {s:>8.3f} {s / m - 1.0:>+10.1%}")
+        print(f"{name:<12} {cells[0]} {cells[1]}")
     return 0
 
 

@@ -24,6 +24,8 @@ Behaviour choices (closest to a real aircraft waiting for a GCS):
   command arrives). `--vehicles N` spawns on the ground at home, disarmed, in
   MANUAL (ArduPlane's INITIAL_MODE); TAKEOFF mode + arming launches it.
   `--vehicles N --airborne` spawns them flying north, 200 m apart, for tests.
+  `--scenario FILE --on-ground` puts the scenario's UAVs on the ground at their
+  positions and headings instead, each its own home, as SITL instances booted there.
 - Telemetry rates and every scenario time are simulated time; time_boot_ms is
   simulated milliseconds since t = 0. Latency (`--latency`) is real time.
 - The trace adds alt_m, speed_mps, mode and armed to DESIGN §5's fields.

@@ -40,6 +40,10 @@ component 1, and serves TCP at BASE_PORT + 10*i, like SITL's instances.
                       and speeds (100 m above home, armed, in CRUISE: flying straight
                       on the spawn heading until a GCS takes over with GUIDED). The
                       scenario's lose_uav events act as --kill.
+  --scenario FILE --on-ground
+                      the scenario's UAVs on the ground at their positions and
+                      headings, disarmed in MANUAL, as SITL instances booted there:
+                      a GCS takes them off (the same start as a real fleet's).
 
 --autopilot px4 makes PX4-like vehicles instead (HEARTBEAT autopilot 12, PX4 custom
 modes, PX4 parameter names), laid out as PX4 SITL's instances: vehicle i is system
@@ -62,6 +66,7 @@ EPILOG = """\
 examples:
   uavplan-mock --vehicles 3 --speedup 5
   uavplan-mock --scenario configs/scenarios/scenario-1.yaml --speedup 10 --trace truth.jsonl
+  uavplan-mock --scenario configs/scenarios/scenario-2.yaml --on-ground --speedup 10
   uavplan-mock --vehicles 2 --airborne --kill 2@60 --outage 1@20-30 --loss 0.1 --latency 50
   uavplan-mock --vehicles 1 --signing-key $(python -c 'print("ab"*32)')
   uavplan-mock --autopilot px4 --vehicles 2 --speedup 8 --udp-out 127.0.0.1:14550
@@ -129,6 +134,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--airborne",
         action="store_true",
         help="with --vehicles: spawn airborne (CRUISE, heading north, 200 m apart east)",
+    )
+    p.add_argument(
+        "--on-ground",
+        action="store_true",
+        help="with --scenario: spawn on the ground at the UAVs' positions, disarmed (MANUAL)",
     )
     p.add_argument("--speed", type=float, default=22.0, help="--vehicles cruise speed, m/s")
     p.add_argument(
@@ -223,6 +233,8 @@ def config_from_args(args: argparse.Namespace) -> MockConfig:
         args.max_bank = 50.0 if px4 else 45.0
     origin: Origin | None = _parse_home(args.home) if args.home else None
     kills: dict[int, float] = {}
+    if args.on_ground and args.scenario is None:
+        raise BadInput("--on-ground needs --scenario (--vehicles N starts on the ground already)")
     if args.scenario is not None:
         from planner.scenario import load_scenario
 
@@ -236,7 +248,7 @@ def config_from_args(args: argparse.Namespace) -> MockConfig:
                 u.heading_deg,
                 u.speed_mps,
                 u.max_bank_deg,
-                airborne=True,
+                airborne=not args.on_ground,
                 alt_rel_m=args.altitude,
             )
             for u in scenario.uavs

@@ -129,3 +129,44 @@ def test_mission_item_int_current_2_is_a_guided_point_answered_by_mission_ack(
     dist = [math.hypot(u["x"] + 600.0, u["y"] - 900.0) for u in late]
     assert sum(dist) / len(dist) == pytest.approx(60.0, rel=0.15)  # WP_LOITER_RAD
     assert late[-1]["alt_m"] == pytest.approx(80.0, abs=1.0)
+
+
+def test_scenario_on_ground_puts_each_uav_at_its_own_home_and_takes_off_on_its_heading(
+    mock, mav_client
+) -> None:
+    """`--scenario --on-ground` starts a fleet as SITL instances booted at the scenario's
+    positions: on the ground, disarmed, in MANUAL; TAKEOFF + arm launches each one
+    along its spawn heading from its own spot."""
+    from pathlib import Path
+
+    from planner.scenario import load_scenario
+
+    path = Path(__file__).resolve().parents[2] / "configs" / "scenarios" / "scenario-2.yaml"
+    uavs = load_scenario(path).uavs
+    proc = mock(["--scenario", str(path), "--on-ground", "--speedup", "40"])
+    first = proc.trace_until(1.0)[-1]["uavs"]
+    for u, got in zip(uavs, first, strict=True):
+        assert (got["id"], got["armed"], got["alt_m"]) == (u.id, False, 0.0)
+        assert math.hypot(got["x"] - u.x_m, got["y"] - u.y_m) < 0.5
+    c = mav_client(proc.port(1))
+    hb = c.wait_heartbeat()
+    assert (hb.custom_mode, hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED) == (0, 0)  # MANUAL
+    assert c.recv("EXTENDED_SYS_STATE").landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+    assert c.set_mode(13).result == 0
+    assert c.command_long(400, 1).result == 0
+    c.recv("EXTENDED_SYS_STATE", lambda m: m.landed_state == mav.MAV_LANDED_STATE_IN_AIR, 20)
+    t0 = proc.trace()[-1]["t"]
+    lines = [ln for ln in proc.trace_until(t0 + 120) if ln["t"] > t0 + 60]
+    # It circles a point TKOFF_DIST (200 m) ahead of its own launch point on heading 0:
+    # north of its spot (the circle's radius is what 25 m/s at a 30° bank allows).
+    u = uavs[1]
+    xs = [ln["uavs"][1]["x"] for ln in lines]
+    ys = [ln["uavs"][1]["y"] for ln in lines]
+    cx, cy = sum(xs) / len(xs), sum(ys) / len(ys)
+    assert math.hypot(cx - u.x_m, cy - u.y_m - 200.0) < 40.0, (cx, cy)
+    r = [math.hypot(x - cx, y - cy) for x, y in zip(xs, ys, strict=True)]
+    assert max(r) - min(r) < 30.0 and min(r) > 50.0
+    # the others were left where they stand
+    assert all(
+        m["alt_m"] == 0.0 and not m["armed"] for k, m in enumerate(lines[-1]["uavs"]) if k != 1
+    )

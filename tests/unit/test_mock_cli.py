@@ -27,6 +27,7 @@ from sitl_mock.cli import main
         (["--vehicles", "1", "--trace", "/no/such/dir/t.jsonl"], "does not exist"),
         (["--vehicles", "3", "--base-port", "65530"], "--base-port"),
         (["--scenario", "/no/such/file.yaml"], "file.yaml"),
+        (["--vehicles", "2", "--on-ground"], "--on-ground needs --scenario"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(argv: list[str], needle: str, capsys) -> None:
