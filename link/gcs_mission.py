@@ -8,7 +8,8 @@ mission file's motion model (`planner.sim.motion`), lets pop-up targets appear a
 start, so the service can record them. It also writes the telemetry trace (DESIGN
 §5 shape) from which the end-of-mission summary is recomputed.
 
-`MissionClock` maps each vehicle's own clock (time_boot_ms) to mission time.
+`MissionClock` maps each vehicle's own clock (time_boot_ms) to mission time;
+`ClockLag` says how far one vehicle's clock persistently runs behind it.
 """
 
 from __future__ import annotations
@@ -150,6 +151,43 @@ class MissionClock:
             vid: ClockRecord(off, self._last_boot.get(vid, 0.0))
             for vid, off in self._offset.items()
         }
+
+
+class ClockLag:
+    """How far one vehicle's clock runs behind the mission clock, persistently.
+
+    The mission clock is the furthest any vehicle's clock has got. Vehicles of one
+    simulator, or real aircraft, keep the same rate, but two simulators at a speed-up
+    do not: PX4 SITL beside ArduPlane SITL, both at 5x, ran at 4.72x against 5.01x
+    here, so the PX4 vehicle's readings fell behind the mission clock by 6 % of the
+    mission although it was heard all the time (a 5 s heartbeat timeout called it lost
+    after 88 s, for good).
+
+    `update` takes each reading that advanced the vehicle's clock. Its lag is that
+    drift plus the reading's own age, and the age can be long: a vehicle that fell
+    silent while the GCS was busy planning is read last with all the others' clocks
+    gone on. So the estimate may grow by at most `max_drift` per second of the
+    vehicle's own clock between two readings (a clock up to that much slower is
+    followed); anything beyond is silence, not drift. It falls at once.
+    """
+
+    def __init__(self, max_drift: float = 0.25) -> None:
+        self.max_drift = max_drift
+        self._t_s: float | None = None
+        self._lag_s = 0.0
+
+    def update(self, now_s: float, vehicle_t_s: float) -> float:
+        """A reading that maps to `vehicle_t_s`, seen at mission time `now_s`; the lag."""
+        lag = max(0.0, now_s - vehicle_t_s)
+        if self._t_s is not None:
+            grown = self._lag_s + self.max_drift * max(0.0, vehicle_t_s - self._t_s)
+            lag = min(lag, grown)
+        self._t_s, self._lag_s = vehicle_t_s, lag
+        return lag
+
+    @property
+    def lag_s(self) -> float:
+        return self._lag_s
 
 
 class MissionState:

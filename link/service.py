@@ -74,7 +74,7 @@ from link.commands import MavCmd
 from link.config import Fleet, VehicleConfig
 from link.connection import MavConnection
 from link.errors import AutopilotMismatch, LinkError
-from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSample
+from link.gcs_mission import ClockLag, MissionClock, MissionState, TraceWriter, VehicleSample
 from link.geo import GeoFrame
 from link.hub import LinkHub
 from link.missionlog import EventRecord, MissionLog, TlogWriter
@@ -244,7 +244,10 @@ class GcsService:
         self._follow: dict[int, _Follow] = {}
         self._wakeup = asyncio.Event()
         self._heard: dict[int, float] = {}
-        """Mission time of each vehicle's latest timestamped message."""
+        """Mission time each vehicle was last heard: its latest timestamped message's own
+        time, plus its clock's lag behind the mission clock (`ClockLag`)."""
+        self._lag: dict[int, ClockLag] = {}
+        self._last_tb: dict[int, int] = {}
         self._objective = ""
         self.summary: dict[str, Any] | None = None
         self._planner = planner
@@ -614,11 +617,22 @@ class GcsService:
         return late
 
     def _readback_clocks(self, clock: MissionClock) -> None:
-        """Map each joined vehicle's latest clock reading to mission time (when last heard)."""
+        """Map each joined vehicle's latest clock reading to mission time (when last heard).
+
+        A vehicle whose clock runs behind the others' (another simulator at a speed-up) is
+        heard at its reading's time plus that lag, so it is judged alive while it talks,
+        and its position is not extrapolated over the lag.
+        """
+        fresh: dict[int, float] = {}
         for vid in self._joined:
             tb = self._vehicles[vid].state.time_boot_ms
-            if tb is not None:
-                self._heard[vid] = clock.mission_time(vid, tb / 1000.0)
+            if tb is not None and tb != self._last_tb.get(vid):
+                self._last_tb[vid] = tb
+                fresh[vid] = clock.mission_time(vid, tb / 1000.0)
+        now = clock.now_s  # after every vehicle's reading: the lags are against the same now
+        for vid, t in fresh.items():
+            lag = self._lag.setdefault(vid, ClockLag()).update(now, t)
+            self._heard[vid] = t + lag
 
     def _liveness(self, now: float) -> dict[int, bool]:
         """Who is alive, judged on the mission clock the other vehicles keep advancing.

@@ -526,6 +526,10 @@ def test_mixed_fleet_flies_one_mission_with_arduplane_and_px4(mixed_mission: Px4
     assert m.rc == 0, m.out
     [rec] = read_missions(m.db)
     assert rec.status == "finished" and rec.elapsed_s >= 290.0, m.out
+    # PX4 SITL's clock ran at 4.72x beside ArduPlane SITL's 5.01x: 6 % behind, 18 s by
+    # the end, which a 5 s heartbeat timeout once took for silence (lost at 88 s for good)
+    lost = [(e.t_s, e.vehicle_id) for e in read_events(m.db, rec.id) if e.kind == "lost"]
+    assert lost == [], (lost, m.out[-3000:])
     modes = {vid: {r["uavs"][0]["mode"] for r in rows} for vid, rows in m.raw.items()}
     assert "GUIDED" in modes[1] and "OFFBOARD" in modes[2], modes
     truth = m.truth()

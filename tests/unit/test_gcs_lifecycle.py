@@ -90,13 +90,15 @@ class FakeAutopilot:
         """While set, no telemetry goes out (the vehicle is lost to the GCS)."""
         self.last_sent_ms: int | None = None
         """The time_boot_ms of the last telemetry sent."""
+        self.clock_rate = 1.0
+        """Its clock's rate against SPEEDUP (another simulator's, slower or faster)."""
         self._t0 = 0.0
         self._shared_t0 = t0
         self._server: asyncio.Server | None = None
         self._writers: set[asyncio.StreamWriter] = set()
 
     def t_s(self) -> float:
-        return (asyncio.get_running_loop().time() - self._t0) * SPEEDUP
+        return (asyncio.get_running_loop().time() - self._t0) * SPEEDUP * self.clock_rate
 
     def modes_set(self) -> list[int]:
         return [int(p[1]) for c, p in self.commands if c == dialect.MAV_CMD_DO_SET_MODE]
@@ -268,9 +270,12 @@ class FakePlanner:
         self.hook = hook
         self.alive: list[set[int]] = []
         """The live vehicles of every step's World."""
+        self.times: list[float] = []
+        """Every step's mission time."""
 
     def step(self, world: World) -> Any:
         self.alive.append({v.id for v in world.vehicles if v.alive})
+        self.times.append(world.t_s)
         self.hook(world.t_s)
         decisions = [
             SimpleNamespace(
@@ -289,11 +294,11 @@ def _no_follower() -> tuple[Any, Any]:
 # ---- the harness ---------------------------------------------------------------------------
 
 
-def _scenario(tmp: Path, n: int) -> Path:
+def _scenario(tmp: Path, n: int, duration_s: float = DURATION_S) -> Path:
     path = tmp / "scenario.yaml"
     doc = {
         "name": "lifecycle",
-        "duration_s": DURATION_S,
+        "duration_s": duration_s,
         "step_s": 1.0,
         "region": {"x_min": 0, "y_min": 0, "x_max": 10000, "y_max": 6000},
         "origin": {"lat_deg": 39.9, "lon_deg": 32.8, "alt_m": 900},
@@ -379,11 +384,12 @@ async def rig(
     dead: tuple[int, ...] = (),
     sysids: list[int] | None = None,
     answer_as: dict[int, int] | None = None,
+    duration_s: float = DURATION_S,
 ) -> AsyncIterator[Rig]:
     """n vehicles; those in `dead` point at a port nothing listens on. `sysids`: the fleet
     file's system ids (default: the vehicle ids); `answer_as`: vehicle id -> the system id
     its autopilot answers as (default: its own id)."""
-    scenario_path = _scenario(tmp, n)
+    scenario_path = _scenario(tmp, n, duration_s)
     scenario = load_scenario(scenario_path)
     assert scenario.origin is not None
     frame = GeoFrame(scenario.origin)
@@ -480,6 +486,35 @@ async def test_loss_noticed_late_is_recorded_when_it_happened(tmp_path: Path) ->
     assert due - 0.5 <= lost.t_s <= due + 0.01, (lost.t_s, due)
     noticed = float(re.search(r"noticed at t=([\d.]+) s", lost.detail or "")[1])  # type: ignore[index]
     assert noticed >= due + 5.0, lost.detail
+
+
+async def test_a_vehicle_whose_clock_runs_slower_is_not_lost_while_it_talks(
+    tmp_path: Path,
+) -> None:
+    # Vehicle 2's clock runs at 0.92 of vehicle 1's (two simulators at a speed-up, as PX4
+    # SITL at 4.72x beside ArduPlane SITL at 5.01x): by 60 s its readings are 4.8 s behind
+    # the mission clock, more than the 3 s heartbeat timeout, while it sends telemetry all
+    # the time. Then it falls silent: lost once it has been silent for the timeout.
+    silenced: list[float] = []
+
+    def hook(t_s: float) -> None:
+        if t_s >= 60.0 and not silenced:
+            r.autopilots[2].silent = True
+            silenced.append(t_s)
+
+    async with rig(tmp_path, 2, duration_s=80.0) as r:
+        r.autopilots[2].clock_rate = 0.92
+        planner = FakePlanner(hook)
+        async with r.service(tmp_path, planner, min_vehicles=2) as gcs:
+            await gcs.run(asyncio.Event())
+    db = tmp_path / "log" / DB_NAME
+    events = read_events(db, read_missions(db)[-1].id)
+    losses = [(e.t_s, e.vehicle_id) for e in events if e.kind == "lost"]
+    assert len(losses) == 1 and losses[0][1] == 2, losses
+    steps = list(zip(planner.times, planner.alive, strict=True))
+    first_without = next(t for t, alive in steps if 2 not in alive)
+    assert first_without >= 60.0, steps  # planned with until it fell silent
+    assert silenced and 60.0 + 3.0 - 1.0 <= losses[0][0] <= 60.0 + 3.0 + 1.0, (losses, silenced)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from link.gcs_mission import MissionClock, MissionState, TraceWriter, VehicleSample
+from link.gcs_mission import ClockLag, MissionClock, MissionState, TraceWriter, VehicleSample
 from link.missionlog import ClockRecord, TargetRecord
 from planner.scenario import parse_scenario
 
@@ -196,3 +196,19 @@ def test_clock_maps_earlier_readings_without_moving() -> None:
     clock.mission_time(1, 510.0)
     assert clock.earlier_time(1, 505.5) == 35.5 and clock.now_s == 40.0
     assert clock.earlier_time(1, 530.0) is None  # beyond the time reached: before a reboot
+
+
+def test_clock_lag_follows_a_slower_clock_and_not_a_reading_left_behind() -> None:
+    lag = ClockLag(max_drift=0.25)
+    # a clock at 0.94 of the mission clock, read every 0.2 of its own s: followed
+    for k in range(1, 1001):
+        own = 0.2 * k
+        assert lag.update(own / 0.94, own) == pytest.approx(own / 0.94 - own, abs=1e-9)
+    drift = lag.lag_s
+    assert drift == pytest.approx(200 / 0.94 - 200)
+    # its last reading, read 30 s late (the GCS was planning): 0.2 s older, not 30 s
+    assert lag.update(200.2 / 0.94 + 30.0, 200.2) <= drift + 0.25 * 0.2 + 1e-9
+    # the same clock sped up again (its simulator caught up): the lag falls at once
+    assert lag.update(300.0, 299.5) == 0.5
+    # readings that did not advance never reach `update`: nothing moves the lag
+    assert lag.lag_s == 0.5
