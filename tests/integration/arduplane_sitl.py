@@ -43,6 +43,7 @@ from Python without MAVProxy and the source tree; the MAVLink codec is pymavlink
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import fcntl
 import json
@@ -323,6 +324,20 @@ def clock_offsets(db: Path) -> dict[int, float]:
             " WHERE mission_id = (SELECT MAX(id) FROM missions)"
         ).fetchall()
     return {int(v): float(o) for v, o in rows}
+
+
+def mission_clock_at(
+    traces: Mapping[int, Sequence[Mapping[str, Any]]], offsets: Mapping[int, float], wall_s: float
+) -> float:
+    """The GCS's mission clock at host time `wall_s`, from per-instance truth rows with
+    "wall_s" (host monotonic at receipt): the furthest any instance's clock had got. Each
+    instance keeps its own rate on a loaded host, and the GCS's clock is the fastest's."""
+    latest = []
+    for uid, rows in traces.items():
+        k = bisect.bisect_right([r["wall_s"] for r in rows], wall_s)
+        if k and uid in offsets:
+            latest.append(rows[k - 1]["t"] - offsets[uid])
+    return max(latest)
 
 
 def merge_truth(

@@ -216,6 +216,7 @@ class TruthRecorder:
                     }
                 ],
                 "targets": [],
+                "wall_s": round(time.monotonic(), 3),
             }
             out.write(json.dumps(row) + "\n")
             out.flush()

@@ -36,7 +36,15 @@ from typing import Any
 
 import pytest
 import yaml
-from arduplane_sitl import Home, SitlFleet, SitlInstance, clock_offsets, fleet_entry, merge_truth
+from arduplane_sitl import (
+    Home,
+    SitlFleet,
+    SitlInstance,
+    clock_offsets,
+    fleet_entry,
+    merge_truth,
+    mission_clock_at,
+)
 from ground_truth import Truth, assigned_targets, derived_scenario, judge
 from processes import stop
 
@@ -113,6 +121,11 @@ class SitlMission:
         if self._offsets is None:
             self._offsets = clock_offsets(self.db)
         return boot_s - self._offsets[vid]
+
+    def mission_clock_at(self, wall_s: float) -> float:
+        if self._offsets is None:
+            self._offsets = clock_offsets(self.db)
+        return mission_clock_at(self.raw, self._offsets, wall_s)
 
 
 def _frame(sc: Scenario) -> GeoFrame:
@@ -265,15 +278,16 @@ def test_killed_sitl_instance_is_lost_within_the_heartbeat_timeout(
 ) -> None:
     b = missions["B"]
     assert b.killed_at_s is not None, b.out
-    t_last = b.mission_time(3, b.raw[3][-1]["t"])
     mid = read_missions(b.db)[-1].id
     lost = [e.t_s for e in read_events(b.db, mid) if e.kind == "lost" and e.vehicle_id == 3]
     assert lost, b.out
     # The GCS heard vehicle 3 last within one telemetry period after its last truth sample;
-    # "lost" is due HEARTBEAT_TIMEOUT_S of mission time after that, give or take 1 s. Beyond
-    # that only host lag: the GCS checks every 0.1 host-s, but a loaded host stalls it (2.6
-    # mission-s late seen at load 23, where 10x ran at 4x: 0.65 host-s); HOST_LAG_S allows it.
-    due = t_last + HEARTBEAT_TIMEOUT_S
+    # "lost" is due HEARTBEAT_TIMEOUT_S of mission time after that, give or take 1 s: of the
+    # mission clock, the furthest instance's, where it was when that sample came (a starved
+    # instance's own clock falls behind the others'). Beyond that only host lag: the GCS
+    # checks every 0.1 host-s, but a loaded host stalls it (2.6 mission-s late seen at load
+    # 23, where 10x ran at 4x: 0.65 host-s); HOST_LAG_S allows it.
+    due = b.mission_clock_at(b.raw[3][-1]["wall_s"]) + HEARTBEAT_TIMEOUT_S
     assert due - 0.5 <= lost[0] <= due + 1.0 + HOST_LAG_S, (lost[0], due)
 
 

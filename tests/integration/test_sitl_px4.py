@@ -32,7 +32,8 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+import warnings
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,7 +41,15 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from arduplane_sitl import Home, SitlFleet, clock_offsets, fleet_entry, merge_truth, sitl_binary
+from arduplane_sitl import (
+    Home,
+    SitlFleet,
+    clock_offsets,
+    fleet_entry,
+    merge_truth,
+    mission_clock_at,
+    sitl_binary,
+)
 from ground_truth import Truth, assigned_targets, derived_scenario, judge, zone_entries
 from processes import stop
 from px4_sitl import PX4_ENV, Px4Fleet, Px4Instance, px4_binary, px4_fleet_entry
@@ -124,6 +133,11 @@ class Px4Mission:
         if self._offsets is None:
             self._offsets = clock_offsets(self.db)
         return boot_s - self._offsets[vid]
+
+    def mission_clock_at(self, wall_s: float) -> float:
+        if self._offsets is None:
+            self._offsets = clock_offsets(self.db)
+        return mission_clock_at(self.raw, self._offsets, wall_s)
 
 
 class MavsdkObserver:
@@ -251,6 +265,44 @@ def _launch(
     return mission
 
 
+PX4_EXPORT_HANG = "parameter export to parameters.bson failed"
+"""What PX4 SITL logged before it hung (seen once in CI, 18 Dec 2026): its parameter file's
+read-back after a PARAM_SET disagreed with memory ("verify: 'NAV_LOITER_RAD' invalid BSON
+value 100.000 (expected 62.000)"), and from that moment its simulation and every link were
+silent while the process lived on."""
+
+
+def _hung_px4(m: Px4Mission) -> list[str]:
+    """The PX4 instances of `m` that hung after a failed parameter export: their truth
+    stopped 30 vehicle-s or more before the mission's furthest truth."""
+    t_end = max((rows[-1]["t"] for rows in m.raw.values() if rows), default=0.0)
+    hung = []
+    for vid, inst in m.instances.items():
+        rows = m.raw.get(vid) or []
+        t_last = rows[-1]["t"] if rows else 0.0
+        if PX4_EXPORT_HANG in inst.output() and t_last < t_end - 30.0:
+            hung.append(f"vehicle {vid} (PX4 instance {inst.instance}) at vehicle-t {t_last} s")
+    return hung
+
+
+def _fly_once_more_if_px4_hung(
+    fly: Callable[[Path], Px4Mission], tmp_path_factory: pytest.TempPathFactory, name: str
+) -> Px4Mission:
+    """`fly(tmp)`, and once more, from new instances, if a PX4 instance hung after a failed
+    parameter export (a PX4 SITL defect, not the GCS's: it stops answering anyone). The
+    retry is reported as a warning in the test summary."""
+    m = fly(tmp_path_factory.mktemp(name))
+    hung = _hung_px4(m)
+    if hung:
+        warnings.warn(
+            f"{name}: PX4 SITL hung after '{PX4_EXPORT_HANG}' ({'; '.join(hung)}); "
+            f"mission flown again on new instances (first try: {m.log_dir})",
+            stacklevel=1,
+        )
+        m = fly(tmp_path_factory.mktemp(name))
+    return m
+
+
 @pytest.fixture(scope="module")
 def px4_binary_path() -> Path:
     path = px4_binary()
@@ -269,17 +321,21 @@ def px4_mission_a(
     px4_binary_path: Path, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[Px4Mission]:
     """Mission A with the MAVSDK observer; instances stopped by PID at the end."""
-    with contextlib.ExitStack() as stack:
-        a = _launch(stack, px4_binary_path, tmp_path_factory.mktemp("px4_a"), "scenario-1", END_A_S)
-        a.observer = MavsdkObserver(a.instances[1].api_port).start()
-        stack.callback(a.observer.stop)
-        assert a.gcs is not None
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            a.gcs.wait(WALL_LIMIT_S)
-        stop(a.gcs, grace_s=20.0)
-        a.raw = {vid: inst.truth.rows() for vid, inst in a.instances.items()}
-        a.observer.stop()
-    yield a  # the instances are stopped before the next mission starts
+
+    def fly(tmp: Path) -> Px4Mission:
+        with contextlib.ExitStack() as stack:
+            a = _launch(stack, px4_binary_path, tmp, "scenario-1", END_A_S)
+            a.observer = MavsdkObserver(a.instances[1].api_port).start()
+            stack.callback(a.observer.stop)
+            assert a.gcs is not None
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                a.gcs.wait(WALL_LIMIT_S)
+            stop(a.gcs, grace_s=20.0)
+            a.raw = {vid: inst.truth.rows() for vid, inst in a.instances.items()}
+            a.observer.stop()
+        return a  # the instances are stopped before the next mission starts
+
+    yield _fly_once_more_if_px4_hung(fly, tmp_path_factory, "px4_a")
 
 
 @pytest.fixture(scope="module")
@@ -287,39 +343,42 @@ def px4_mission_b(
     px4_binary_path: Path, tmp_path_factory: pytest.TempPathFactory, px4_mission_a: Px4Mission
 ) -> Iterator[Px4Mission]:
     """Mission B, after A (one PX4 mission at a time): the GCS SIGKILLed mid-mission."""
-    with contextlib.ExitStack() as stack:
-        tmp = tmp_path_factory.mktemp("px4_b")
-        b = _launch(stack, px4_binary_path, tmp, "scenario-2", 3000.0)
-        assert b.gcs is not None
-        survivors = {vid: inst for vid, inst in b.instances.items() if vid != 3}
-        deadline = time.monotonic() + WALL_LIMIT_S
-        watch_until: float | None = None
-        while time.monotonic() < deadline:
-            t = b.elapsed_s()
-            if b.killed_at_s is None and t >= KILL_AT_S:
-                b.killed_at_s = t
-                b.instances[3].kill()
-            latest = [inst.truth.rows()[-1:] for inst in survivors.values()]
-            near = _zone_clearance_m(b.scenario, [r for rows in latest for r in rows])
-            if not b.gcs_killed_boot_s and (
-                (t >= GCS_KILL_AFTER_S and near < KILL_NEAR_M) or t >= GCS_KILL_AFTER_S + 300.0
-            ):
-                b.gcs.send_signal(signal.SIGKILL)
-                b.gcs.wait(10)
-                b.gcs_killed_boot_s = {
-                    vid: inst.truth.rows()[-1]["t"] for vid, inst in survivors.items()
-                }
-                watch_until = max(b.gcs_killed_boot_s.values()) + DL_LOSS_S + WATCH_S
-            if b.gcs.poll() is not None and not b.gcs_killed_boot_s:
-                break  # the GCS ended on its own: the tests say why
-            if watch_until is not None and all(
-                inst.truth.rows()[-1]["t"] >= watch_until for inst in survivors.values()
-            ):
-                break
-            time.sleep(0.2)
-        stop(b.gcs, grace_s=5.0)
-        b.raw = {vid: inst.truth.rows() for vid, inst in b.instances.items()}
-    yield b
+
+    def fly(tmp: Path) -> Px4Mission:
+        with contextlib.ExitStack() as stack:
+            b = _launch(stack, px4_binary_path, tmp, "scenario-2", 3000.0)
+            assert b.gcs is not None
+            survivors = {vid: inst for vid, inst in b.instances.items() if vid != 3}
+            deadline = time.monotonic() + WALL_LIMIT_S
+            watch_until: float | None = None
+            while time.monotonic() < deadline:
+                t = b.elapsed_s()
+                if b.killed_at_s is None and t >= KILL_AT_S:
+                    b.killed_at_s = t
+                    b.instances[3].kill()
+                latest = [inst.truth.rows()[-1:] for inst in survivors.values()]
+                near = _zone_clearance_m(b.scenario, [r for rows in latest for r in rows])
+                if not b.gcs_killed_boot_s and (
+                    (t >= GCS_KILL_AFTER_S and near < KILL_NEAR_M) or t >= GCS_KILL_AFTER_S + 300.0
+                ):
+                    b.gcs.send_signal(signal.SIGKILL)
+                    b.gcs.wait(10)
+                    b.gcs_killed_boot_s = {
+                        vid: inst.truth.rows()[-1]["t"] for vid, inst in survivors.items()
+                    }
+                    watch_until = max(b.gcs_killed_boot_s.values()) + DL_LOSS_S + WATCH_S
+                if b.gcs.poll() is not None and not b.gcs_killed_boot_s:
+                    break  # the GCS ended on its own: the tests say why
+                if watch_until is not None and all(
+                    inst.truth.rows()[-1]["t"] >= watch_until for inst in survivors.values()
+                ):
+                    break
+                time.sleep(0.2)
+            stop(b.gcs, grace_s=5.0)
+            b.raw = {vid: inst.truth.rows() for vid, inst in b.instances.items()}
+        return b
+
+    yield _fly_once_more_if_px4_hung(fly, tmp_path_factory, "px4_b")
 
 
 def _zone_clearance_m(sc: Scenario, rows: list[dict[str, Any]]) -> float:
@@ -439,9 +498,11 @@ def test_killed_px4_instance_is_lost_and_its_targets_reassigned(
     mid = read_missions(b.db)[-1].id
     events = [e for e in read_events(b.db, mid) if e.vehicle_id == 3]
     assert events and events[-1].kind == "lost", [(e.t_s, e.kind) for e in events]
-    # The record dates the loss HEARTBEAT_TIMEOUT_S after vehicle 3 was last heard, which
-    # is within a telemetry period or two of its last truth sample.
-    due = t_last + HEARTBEAT_TIMEOUT_S
+    # The record dates the loss HEARTBEAT_TIMEOUT_S of mission clock after vehicle 3 was
+    # last heard, which is within a telemetry period or two of its last truth sample. The
+    # mission clock is the furthest instance's, so vehicle 3's moment is where that clock
+    # was when its last sample came (its own clock may have fallen behind the others').
+    due = b.mission_clock_at(b.raw[3][-1]["wall_s"]) + HEARTBEAT_TIMEOUT_S
     assert due - 1.0 <= events[-1].t_s <= due + 0.5, (events[-1].t_s, due)
     gone = b.mission_time(1, b.gcs_killed_boot_s[1])
     before = assigned_targets(b.db, 3, t_last - 200.0, t_last)
@@ -492,33 +553,36 @@ def mixed_mission(
     ardu = sitl_binary()
     if ardu is None:
         pytest.skip("ARDUPLANE_SITL is not set: the mixed fleet needs ArduPlane SITL too")
-    tmp = tmp_path_factory.mktemp("px4_mixed")
-    sc_path = derived_scenario(
-        SCENARIOS / "scenario-1.yaml", tmp / "scenario-1.yaml", planner={"objective": "gain"}
-    )
-    sc = load_scenario(sc_path)
-    frame = _frame(sc)
-    u1, u2 = sc.uavs
-    with contextlib.ExitStack() as stack:
-        pfleet = stack.enter_context(Px4Fleet(px4_binary_path, tmp / "px4", frame, SPEEDUP))
-        [px] = pfleet.start([(u2.x_m, u2.y_m)], [u2.id])
-        # PX4's system id is its instance + 1: the ArduPlane instance takes another one
-        afleet = stack.enter_context(SitlFleet(ardu, tmp / "sitl", frame, speedup=SPEEDUP))
-        home = Home.local(frame, u1.x_m, u1.y_m, u1.heading_deg)
-        [ap] = afleet.start([home], sysids=[px.sysid + 1])
-        vehicles = [
-            {**fleet_entry(ap), "id": u1.id, "system_id": ap.sysid},
-            px4_fleet_entry(px, system_id=px.sysid),
-        ]
-        fleet_path = _write_fleet(tmp, sc_path, vehicles)
-        mission = Px4Mission(sc, tmp / "gcs", {u2.id: px}, out_path=tmp / "gcs.out")
-        _start_gcs(stack, mission, fleet_path, 300.0, 2)
-        assert mission.gcs is not None
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            mission.gcs.wait(WALL_LIMIT_S)
-        stop(mission.gcs, grace_s=20.0)
-        mission.raw = {u1.id: ap.truth.rows(), u2.id: px.truth.rows()}
-    yield mission
+
+    def fly(tmp: Path) -> Px4Mission:
+        sc_path = derived_scenario(
+            SCENARIOS / "scenario-1.yaml", tmp / "scenario-1.yaml", planner={"objective": "gain"}
+        )
+        sc = load_scenario(sc_path)
+        frame = _frame(sc)
+        u1, u2 = sc.uavs
+        with contextlib.ExitStack() as stack:
+            pfleet = stack.enter_context(Px4Fleet(px4_binary_path, tmp / "px4", frame, SPEEDUP))
+            [px] = pfleet.start([(u2.x_m, u2.y_m)], [u2.id])
+            # PX4's system id is its instance + 1: the ArduPlane instance takes another one
+            afleet = stack.enter_context(SitlFleet(ardu, tmp / "sitl", frame, speedup=SPEEDUP))
+            home = Home.local(frame, u1.x_m, u1.y_m, u1.heading_deg)
+            [ap] = afleet.start([home], sysids=[px.sysid + 1])
+            vehicles = [
+                {**fleet_entry(ap), "id": u1.id, "system_id": ap.sysid},
+                px4_fleet_entry(px, system_id=px.sysid),
+            ]
+            fleet_path = _write_fleet(tmp, sc_path, vehicles)
+            mission = Px4Mission(sc, tmp / "gcs", {u2.id: px}, out_path=tmp / "gcs.out")
+            _start_gcs(stack, mission, fleet_path, 300.0, 2)
+            assert mission.gcs is not None
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                mission.gcs.wait(WALL_LIMIT_S)
+            stop(mission.gcs, grace_s=20.0)
+            mission.raw = {u1.id: ap.truth.rows(), u2.id: px.truth.rows()}
+        return mission
+
+    yield _fly_once_more_if_px4_hung(fly, tmp_path_factory, "px4_mixed")
 
 
 def test_mixed_fleet_flies_one_mission_with_arduplane_and_px4(mixed_mission: Px4Mission) -> None:
