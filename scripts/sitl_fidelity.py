@@ -264,6 +264,7 @@ def main() -> int:
         help="the mock's vehicles take off like SITL's (ground) or spawn flying (airborne)",
     )
     args = ap.parse_args()
+    args.out = args.out.resolve()  # the fleet files name their mission from their own folder
     binary = sitl_binary()
     if binary is None or not binary.is_file():
         print("sitl_fidelity: set ARDUPLANE_SITL to the arduplane SITL binary", file=sys.stderr)
