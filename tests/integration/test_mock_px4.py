@@ -338,15 +338,18 @@ def test_px4_mock_takes_off_to_mis_takeoff_alt_holds_and_flies_to_a_reposition_p
     assert g.mode() == HOLD
 
 
-def _stream_setpoints(g: Gcs, target: tuple[float, float], alt_rel_m: float) -> Callable[[], None]:
-    """A callback that sends a position setpoint every 0.1 s of the vehicle's clock."""
-    x, y = _geo(*target)
+def _stream_setpoints(
+    g: Gcs, target: tuple[float, float] | Callable[[], tuple[float, float]], alt_rel_m: float
+) -> Callable[[], None]:
+    """A callback that sends a position setpoint every 0.1 s of the vehicle's clock: at
+    `target` (local x, y), or where `target()` says at each send (a moving point)."""
     last = [-1.0]
 
     def each() -> None:
         now = g.clock_s.get(1, 0.0)
         if now - last[0] >= 0.1:
             last[0] = now
+            lat, lon = _geo(*(target() if callable(target) else target))
             g.send(
                 1,
                 mav.MAVLink_set_position_target_global_int_message(
@@ -355,8 +358,8 @@ def _stream_setpoints(g: Gcs, target: tuple[float, float], alt_rel_m: float) -> 
                     1,
                     mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                     POSITION_ONLY,
-                    x,
-                    y,
+                    lat,
+                    lon,
                     alt_rel_m,
                     0,
                     0,
@@ -436,21 +439,14 @@ def test_px4_mock_offboard_follows_a_setpoint_kept_ahead_inside_the_loiter_radiu
     assert g.command_long(1, 511, 33, 50_000) == 0
     assert g.set_param(1, "COM_OF_LOSS_T", 4.0) == 4.0
     x0, y0 = _local(g.wait("GLOBAL_POSITION_INT"))
-    ahead_m, last = 70.0, [-1.0]
+    ahead_m = 70.0
     assert ahead_m < 80.0  # inside the default NAV_LOITER_RAD
 
-    def carrot() -> None:  # 70 m east of the vehicle, on the line y = y0
-        now = g.clock_s.get(1, 0.0)
-        if now - last[0] < 0.1:
-            return
-        last[0] = now
+    def ahead() -> tuple[float, float]:  # 70 m east of the vehicle, on the line y = y0
         pos = g.latest.get("GLOBAL_POSITION_INT")
-        x = _local(pos)[0] if pos is not None else x0
-        lat, lon = _geo(x + ahead_m, y0)
-        g.send(1, mav.MAVLink_set_position_target_global_int_message(
-            int(now * 1000), 1, 1, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, POSITION_ONLY,
-            lat, lon, 100.0, 0, 0, 0, 0, 0, 0, 0, 0))  # fmt: skip
+        return (_local(pos)[0] if pos is not None else x0) + ahead_m, y0
 
+    carrot = _stream_setpoints(g, ahead, 100.0)
     g.until(1, g.now() + 2.0, carrot)
     g.send(1, mav.MAVLink_command_long_message(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0))
     g.wait_mode(OFFBOARD, each=carrot)
