@@ -126,6 +126,60 @@ def failsafe_rally_point(
     return circle.x_m, circle.y_m
 
 
+HOLD_TURN_STEPS_DEG = (0.0, 20.0, -20.0, 40.0, -40.0, 60.0, -60.0, 90.0, -90.0)
+"""Bearings tried for a way out, relative to straight away from the nearest zone."""
+HOLD_REACH_FACTORS = (1.0, 1.5, 2.0)
+"""How far past the zone's edge the way-out point may go, in (2 r_turn + margin)."""
+
+
+def hold_point(
+    x_m: float, y_m: float, course_deg: float, r_turn_m: float, zones_xyr: np.ndarray
+) -> tuple[float, float] | None:
+    """Where a vehicle the GCS takes over here should circle until it is given a path.
+
+    Outside the zones: `failsafe_rally_point` with no drift (its own position far from
+    them, else the centre of the zone-clear loiter circle tangent to its path). A
+    vehicle found inside a zone (flying its own mode there before the GCS took it), or
+    one with no clear circle, gets the nearest way out instead: a point on the ray from
+    the nearest zone's centre through the vehicle, 2 r_turn + margin past that zone's
+    edge, where loitering is clear of every zone and the straight line there crosses no
+    other zone. The ray is turned by up to 90 degrees either way, and the point moved
+    further out, until one is clear. None when nothing is.
+
+    Hand-written: a geometric rule of this project's, not a solved problem a library has.
+    """
+    zones = np.asarray(zones_xyr, dtype=np.float64).reshape(-1, 3)
+    if not zones.shape[0]:
+        return x_m, y_m
+    point = failsafe_rally_point(x_m, y_m, course_deg, r_turn_m, zones, 0.0)
+    if point is not None:
+        return point
+    margin = RALLY_MARGIN_FRACTION * r_turn_m
+    gap = np.hypot(zones[:, 0] - x_m, zones[:, 1] - y_m) - zones[:, 2]
+    j = int(np.argmin(gap))
+    zx, zy, zr = zones[j]
+    if math.hypot(x_m - zx, y_m - zy) > 1e-6:
+        away = math.atan2(y_m - zy, x_m - zx)
+    else:  # at the very centre: straight on
+        away = float(compass_deg_to_theta(course_deg)) if math.isfinite(course_deg) else 0.0
+    others = np.delete(zones, j, axis=0)
+    for factor in HOLD_REACH_FACTORS:
+        for turn in HOLD_TURN_STEPS_DEG:
+            b = away + math.radians(turn)
+            # along b from the vehicle to past zone j's edge, then the loiter reach
+            dx, dy = x_m - zx, y_m - zy
+            along = dx * math.cos(b) + dy * math.sin(b)
+            exit_s = -along + math.sqrt(max(zr * zr - (dx * dx + dy * dy) + along * along, 0.0))
+            reach = max(exit_s, 0.0) + factor * (2.0 * r_turn_m + margin) + 1.0
+            px, py = x_m + reach * math.cos(b), y_m + reach * math.sin(b)
+            if not loiter_mode_is_clear(px, py, r_turn_m, zones, margin):
+                continue
+            if segment_clearance_m(x_m, y_m, px, py, others) <= 0.0:
+                continue
+            return float(px), float(py)
+    return None
+
+
 @dataclass(frozen=True)
 class SettingChange:
     """One autopilot parameter the GCS set: what it was, and what it is now."""

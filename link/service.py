@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import importlib
 import json
 import logging
@@ -79,7 +80,7 @@ from link.geo import GeoFrame
 from link.hub import LinkHub
 from link.missionlog import EventRecord, MissionLog, TlogWriter
 from link.observer import MissionObserver, PeriodView
-from link.safety import SafetyPlan
+from link.safety import SafetyPlan, hold_point
 from link.sysid import autopilot_heartbeat, describe_mismatch
 from link.tasks import TaskScope
 from link.vehicle import EventKind, Vehicle, VehicleEvent
@@ -307,6 +308,7 @@ class GcsService:
                     self._make_strategy(vc, v)
                 )
                 self._strategies[vc.id].configure_safety(self._safety_plan(vc))
+                self._strategies[vc.id].hold_point = functools.partial(self._hold_point, vc.id)
         except BaseException:
             await self._stack.aclose()
             raise
@@ -535,14 +537,11 @@ class GcsService:
         """Until the mission starts, circle a zone-clear point instead of flying on.
 
         A vehicle ready before `min_vehicles` are would otherwise hold its last course
-        in GUIDED for as long as the others take; it circles where it is (or, where that
-        would come too close to a zone, the exit loiter circle's centre), by a guided
+        in GUIDED for as long as the others take; it circles `_hold_point` by a guided
         reposition that the planner's first course command replaces.
         """
-        circle = self._exit_circle(vid)
-        s = self._vehicles[vid].state
-        point = (s.x_m, s.y_m) if circle is None else (circle.x_m, circle.y_m)
-        if not all(math.isfinite(c) for c in point):
+        point = self._hold_point(vid)
+        if point is None:
             return
         try:
             await self._strategies[vid].command_point(*point)
@@ -550,6 +549,28 @@ class GcsService:
             log.warning("vehicle %d: hold while waiting for the others refused: %s", vid, exc)
         else:
             log.info("vehicle %d: circling (%.0f, %.0f) until the mission starts", vid, *point)
+
+    def _hold_point(self, vid: int) -> tuple[float, float] | None:
+        """Where `vid` should circle now (`link.safety.hold_point`), or None (no position).
+
+        Where it is, far from the zones; near one, the centre of a zone-clear circle
+        tangent to its path; inside one, the nearest way out.
+        """
+        s = self._vehicles[vid].state
+        if not all(math.isfinite(c) for c in (s.x_m, s.y_m, s.course_deg)):
+            return None
+        return hold_point(
+            s.x_m,
+            s.y_m,
+            s.course_deg,
+            self._strategies[vid].planner_turn_radius_m,
+            self._zones_xyr(),
+        )
+
+    def _zones_xyr(self) -> np.ndarray:
+        return np.array(
+            [(z.x_m, z.y_m, z.radius_m) for z in self.scenario.forbidden], dtype=np.float64
+        ).reshape(-1, 3)
 
     async def _heard_or_reason(self, vid: int, wait_s: float) -> str | None:
         """None once the vehicle's heartbeat is heard; else, after `wait_s`, why not."""
@@ -981,9 +1002,7 @@ class GcsService:
         s = self._vehicles[vid].state
         if not (math.isfinite(s.x_m) and math.isfinite(s.course_deg)):
             return None
-        zones = np.array(
-            [(z.x_m, z.y_m, z.radius_m) for z in self.scenario.forbidden], dtype=np.float64
-        ).reshape(-1, 3)
+        zones = self._zones_xyr()
         r = self._strategies[vid].planner_turn_radius_m
         margin = EXIT_LOITER_MARGIN_FRACTION * r
         if loiter_mode_is_clear(s.x_m, s.y_m, r, zones, margin):

@@ -419,7 +419,8 @@ class VehicleLink:
             mode = PlaneMode(number)
         except ValueError:
             return MavResult.FAILED
-        self.vehicle.set_mode(mode)
+        if mode != self.vehicle.mode:  # Plane::set_mode: the mode it is in is not re-entered
+            self.vehicle.set_mode(mode)
         return MavResult.ACCEPTED
 
     def _guided_slew(self, cmd: int, p: tuple[float, ...], frame: int, z: float) -> MavResult:

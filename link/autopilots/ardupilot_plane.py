@@ -96,6 +96,7 @@ _FRAME_GLOBAL_RELATIVE_ALT = 3
 _HEADING_TYPE_COG = 0.0
 _SPEED_TYPE_AIRSPEED = 0.0
 _LANDED_ON_GROUND = 1
+_LANDED_IN_AIR = 2
 
 TELEMETRY_RATES_HZ: dict[int, float] = {
     dialect.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
@@ -307,6 +308,12 @@ class ArduPlaneStrategy(AutopilotStrategy):
             return s.landed_state == _LANDED_ON_GROUND
         return not s.armed and (math.isnan(s.alt_m) or s.alt_m < 5.0)
 
+    @staticmethod
+    def _flying_now(s: VehicleState) -> bool:
+        """In the air for sure: armed, well above home, and not on the ground by its word."""
+        in_air = s.armed and (s.landed_state is None or s.landed_state == _LANDED_IN_AIR)
+        return in_air and math.isfinite(s.alt_m) and s.alt_m > 10.0
+
     # ---- the interface ------------------------------------------------------------
 
     async def start(self) -> StartupReport:
@@ -328,13 +335,24 @@ class ArduPlaneStrategy(AutopilotStrategy):
         self._record(
             "intervals", ", ".join(f"{m}@{hz:g}Hz" for m, hz in TELEMETRY_RATES_HZ.items())
         )
+        if v.state.armed:
+            await self._wait("position", lambda s: s.has_position, 30.0)
+        held = self._flying_now(v.state)
+        if held:
+            # Found flying its own mode (CRUISE, AUTO, RTL...): into a zone-clear guided
+            # hold first. The fence and parameters take minutes over a bad link, and
+            # meanwhile that mode would fly on, into a zone or away (the fence is not on yet).
+            self._record("airborne", f"found in {mode_name(v.state.mode)}")
+            self.guided_by_us = True
+            await self._set_mode(PlaneMode.GUIDED, "guided-hold")
+            await self._hold_clear("hold")
         await self._apply_safety()
         await self._wait("position", lambda s: s.has_position, 30.0)
         self._record("position", f"x={v.state.x_m:.0f} y={v.state.y_m:.0f}")
 
         if self._on_ground(v.state):
             await self._takeoff()
-        else:
+        elif not held:
             self._record("airborne", f"found in {mode_name(v.state.mode)}")
 
         for attempt in range(GUIDED_ATTEMPTS):

@@ -43,6 +43,7 @@ import logging
 import math
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Any, ClassVar, Self
@@ -139,6 +140,10 @@ class AutopilotStrategy(ABC):
         self._guiding = True
         self.safety_plan: SafetyPlan | None = None
         """Fence and failsafe to set at start-up (None: leave the autopilot's alone)."""
+        self.hold_point: Callable[[], tuple[float, float] | None] | None = None
+        """Where the vehicle should circle now, zone-clear (set by the service; None:
+        no zones known). Start-up takes a vehicle found flying into such a hold before
+        its slow steps, so it does not fly on in its own mode meanwhile."""
         self._steps: list[StartupStep] = []
         """The start-up transcript so far (`_record`)."""
         self._t0 = time.monotonic()
@@ -191,6 +196,20 @@ class AutopilotStrategy(ABC):
             return await v.wait_until(check, host_budget)
         except TimeoutError as exc:
             raise StartupError(v.system_id, step, "timed out (vehicle silent?)") from exc
+
+    async def _hold_clear(self, step: str) -> None:
+        """Circle `hold_point` (a guided reposition); logged, never raises LinkError."""
+        point = None if self.hold_point is None else self.hold_point()
+        if point is None:
+            self._record(step, "no zone-clear point known: circling where it is")
+            return
+        try:
+            await self.command_point(*point)
+        except LinkError as exc:
+            log.warning("vehicle %d: hold refused: %s", self.vehicle.system_id, exc)
+            self._record(step, f"refused: {exc}")
+        else:
+            self._record(step, f"circling ({point[0]:.0f}, {point[1]:.0f})")
 
     def configure_safety(self, plan: SafetyPlan) -> None:
         """Give the autopilot these zones and failsafe when `start()` runs."""

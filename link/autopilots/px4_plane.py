@@ -331,11 +331,20 @@ class Px4PlaneStrategy(AutopilotStrategy):
         self._record("intervals")
         await self._wait("position", lambda s: s.has_position, 60.0)
         self._record("position", f"x={v.state.x_m:.0f} y={v.state.y_m:.0f}")
+        held = not self._on_ground(v.state) and v.state.alt_m > 10.0
+        if held:
+            # Found flying its own mode: into a zone-clear Hold before the parameters and
+            # the fence, which take long over a bad link (as for ArduPlane).
+            self._record("airborne", f"found in {mode_name(v.state.mode)}")
+            self.guided_by_us = True
+            if v.state.mode != HOLD:
+                await self._enter(HOLD, "hold")
+            await self._hold_clear("hold-point")
         await self._apply_parameters()
         await self._apply_safety()
         if self._on_ground(v.state):
             await self._takeoff()
-        else:
+        elif not held:
             self._record("airborne", f"found in {mode_name(v.state.mode)}")
         self.guided_by_us = True
         if v.state.mode != HOLD:

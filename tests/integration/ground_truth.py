@@ -127,3 +127,26 @@ def derived_scenario(src: Path, dst: Path, **changes: Any) -> Path:
     raw.update(changes)
     dst.write_text(yaml.safe_dump(raw), encoding="utf-8")
     return dst
+
+
+def gcs_sends(tlog: Path, gcs_system_id: int = 255) -> list[Any]:
+    """Every message the GCS sent to the vehicle, in order, from a GCS .tlog."""
+    from pymavlink import mavutil
+
+    out = []
+    conn = mavutil.mavlink_connection(str(tlog))
+    try:
+        while (msg := conn.recv_match()) is not None:
+            if msg.get_srcSystem() == gcs_system_id and msg.get_type() != "HEARTBEAT":
+                out.append(msg)
+    finally:
+        conn.close()
+    return out
+
+
+def first_index(msgs: list[Any], kind: str, **fields: Any) -> int:
+    """Index of the first message of type `kind` whose fields equal `fields` (or -1)."""
+    for i, m in enumerate(msgs):
+        if m.get_type() == kind and all(getattr(m, k) == v for k, v in fields.items()):
+            return i
+    return -1

@@ -43,8 +43,9 @@ import yaml
 from ground_truth import (
     assigned_targets,
     derived_scenario,
+    first_index,
+    gcs_sends,
     ground_truth,
-    judge,
     lost_events,
     zone_entries,
 )
@@ -53,6 +54,7 @@ from processes import stop, wait_listening
 from link.missionlog import DB_NAME, read_events, read_missions, read_targets, read_visits
 from planner.scenario import Scenario, load_scenario
 from planner.sim.metrics import summary_from_trace
+from sitl_mock.enums import PlaneMode
 from sitl_mock.ports import free_base_port
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -308,17 +310,36 @@ def test_bad_link_mission_has_zero_zone_entries(mission_b: Mission) -> None:
     assert mission_b.gcs_rc == 0, mission_b.gcs_out
     truth = ground_truth(mission_b)
     assert truth.t_end_s >= 640.0
-    # From the mission's start, when every vehicle is the GCS's: before it, each autopilot
-    # flies its own mode (the mock spawns them in CRUISE, and scenario 8's UAV 2 holds a
-    # course into zone 3 by t = 121 s while this link's start-up is still going on).
-    t_start = _event(mission_b.db, "start").t_s
-    rows = [r for r in truth.rows if r["t"] >= t_start]
-    flown = judge(mission_b.scenario, rows)
-    assert flown.summary["fr_violation_s"] == 0.0, (
-        t_start,
-        zone_entries(mission_b.scenario, rows),
-        mission_b.gcs_out[-3000:],
-    )
+    # Each vehicle from the moment the GCS has it in GUIDED: before that it flies its own
+    # mode (the mock spawns them in CRUISE; scenario 8's UAV 2 holds a course into zone 3
+    # by t = 121 s). Over this link the fence and the parameters take 100-250 mission-s,
+    # so start-up takes each vehicle into a zone-clear guided hold first: a start-up that
+    # took GUIDED only after them found UAV 2 inside zone 2 (its fence RTL had crossed it)
+    # and circled it there.
+    taken: dict[int, float] = {}
+    rows = []
+    for row in truth.rows:
+        for u in row["uavs"]:
+            if u["mode"] == PlaneMode.GUIDED:
+                taken.setdefault(int(u["id"]), float(row["t"]))
+        ours = [u for u in row["uavs"] if int(u["id"]) in taken]
+        rows.append({**row, "uavs": ours})
+    assert set(taken) == {u.id for u in mission_b.scenario.uavs}, taken
+    entries = zone_entries(mission_b.scenario, rows)
+    assert entries == [], (taken, entries, mission_b.gcs_out[-3000:])
+
+
+def test_vehicles_found_flying_are_held_before_the_fence_and_parameters(
+    mission_b: Mission,
+) -> None:
+    for u in mission_b.scenario.uavs:
+        sent = gcs_sends(mission_b.log_dir / f"vehicle-{u.id}.tlog")
+        guided = first_index(sent, "COMMAND_LONG", command=176)  # DO_SET_MODE
+        hold = first_index(sent, "COMMAND_INT", command=192)  # DO_REPOSITION
+        assert 0 <= guided < hold, (u.id, guided, hold)
+        for kind in ("PARAM_SET", "MISSION_COUNT"):
+            later = first_index(sent, kind)
+            assert later >= 0 and hold < later, (u.id, kind, hold, later)
 
 
 def test_popup_target_is_visited_soon_after_it_appears(mission_b: Mission) -> None:

@@ -22,7 +22,14 @@ from pathlib import Path
 
 import pytest
 import yaml
-from ground_truth import derived_scenario, ground_truth, judge, zone_entries
+from ground_truth import (
+    derived_scenario,
+    first_index,
+    gcs_sends,
+    ground_truth,
+    judge,
+    zone_entries,
+)
 from processes import stop
 from pymavlink import mavutil
 
@@ -183,3 +190,16 @@ def test_px4_hold_failsafe_set_up_and_put_back(px4_mock_mission: Flown) -> None:
         assert got[(u.id, "NAV_LOITER_RAD")][0] == 138.0
         assert got[(u.id, "COM_OBL_RC_ACT")][0] == 5.0  # setpoints lost: Hold
         assert all(got[k][1] is not None for k in got if k[0] == u.id), got  # put back
+
+
+def test_px4_vehicles_found_flying_are_held_before_parameters_and_fence(
+    px4_mock_mission: Flown,
+) -> None:
+    # The scenario's vehicles spawn flying: the hold point goes out before the slow steps.
+    for u in px4_mock_mission.scenario.uavs:
+        sent = gcs_sends(px4_mock_mission.log_dir / f"vehicle-{u.id}.tlog")
+        hold = first_index(sent, "COMMAND_INT", command=192)  # DO_REPOSITION
+        assert hold >= 0
+        for kind in ("PARAM_SET", "MISSION_COUNT"):
+            later = first_index(sent, kind)
+            assert later >= 0 and hold < later, (u.id, kind, hold, later)

@@ -19,10 +19,11 @@ import pytest
 
 from link.autopilots import ArduPlaneStrategy, AutopilotStrategy, Guidance, make_strategy
 from link.autopilots.ardupilot_plane import PlaneMode
-from link.config import GcsConfig, VehicleConfig
+from link.config import FailsafeConfig, FenceConfig, GcsConfig, VehicleConfig
 from link.errors import CommandTimeout
 from link.geo import GeoFrame, Origin
 from link.hub import LinkHub
+from link.safety import FenceCircle, SafetyPlan
 from link.vehicle import EventKind, Vehicle, VehicleEvent, VehicleState
 
 pytestmark = pytest.mark.integration
@@ -124,6 +125,42 @@ async def test_startup_from_airborne_in_another_mode_takes_over_without_takeoff(
     last = truth(m, 1)[-1]
     assert last["mode"] == PlaneMode.GUIDED
     assert abs(last["alt_m"] - 160.0) <= 6.0 and abs(last["speed_mps"] - 19.0) <= 1.5
+
+
+async def test_a_vehicle_found_flying_is_held_clear_before_the_slow_fence_upload(
+    mock: Any,
+) -> None:
+    # Over a bad link the fence and the parameters take minutes of flight; a vehicle found
+    # in CRUISE must not fly on meanwhile (into a zone, as one did in a bad-link mission).
+    m = mock(["--vehicles", "1", "--airborne", "--speedup", "20", "--home", HOME_ARG])
+    conn = m.connection(0)
+    cfg = vcfg(1, conn)
+    async with hub_with([(1, conn)]) as hub:
+        v = hub.vehicle(1)
+        await v.wait_until(lambda s: s.has_position, 10.0)
+        x0, y0 = v.state.x_m, v.state.y_m
+        zone = (x0, y0 + 2500.0, 500.0)  # dead ahead of the spawn course (north)
+        lat_e7, lon_e7 = v.frame.to_int_e7(zone[0], zone[1])
+        plan = SafetyPlan(
+            FenceConfig(), FailsafeConfig(), (FenceCircle(1, lat_e7, lon_e7, zone[2]),), 255,
+            (zone,),
+        )  # fmt: skip
+        hold = (x0 - 800.0, y0)
+        async with make_strategy(cfg, v) as ap:
+            ap.configure_safety(plan)
+            ap.hold_point = lambda: hold
+            report = await asyncio.wait_for(ap.start(), 60.0)
+            await asyncio.sleep(5.0)  # 100 s of flight after start-up
+    steps = [s.step for s in report.steps]
+    assert steps.index("airborne") < steps.index("hold") < steps.index("safety")
+    assert report.steps[steps.index("hold")].mode == PlaneMode.GUIDED
+    assert "circling" in report.steps[steps.index("hold")].detail
+    rows = [r for r in truth(m, 1) if r["mode"] == PlaneMode.GUIDED]
+    assert rows
+    # from the hold on it circles the point given, far from the zone it was heading for
+    late = [r for r in rows if r["t"] >= rows[-1]["t"] - 30.0]
+    assert max(math.hypot(r["x"] - hold[0], r["y"] - hold[1]) for r in late) < 300.0
+    assert min(math.hypot(r["x"] - zone[0], r["y"] - zone[1]) for r in rows) > zone[2] + 500.0
 
 
 async def test_calibration_turn_measures_a_radius_wider_than_ideal_and_a_course_is_reached(

@@ -29,6 +29,7 @@ from link.safety import (
     SafetyPlan,
     SettingChange,
     failsafe_rally_point,
+    hold_point,
     segment_clearance_m,
 )
 from planner.world import ForbiddenZone
@@ -446,3 +447,50 @@ def test_rally_point_near_a_zone_is_a_clear_loiter_centre_reached_without_crossi
     assert segment_clearance_m(900.0, 0.0, x, y, ZONE) >= 0.3 * r - 1e-6
     # the straight line home from there would cut the zone: what RTL would fly without it
     assert segment_clearance_m(900.0, 0.0, -1500.0, 0.0, ZONE) < 0
+
+
+def test_hold_far_from_the_zones_circles_where_the_vehicle_is() -> None:
+    assert hold_point(3000.0, 0.0, 0.0, 150.0, ZONE) == (3000.0, 0.0)
+
+
+def test_hold_near_a_zone_is_the_rally_points_clear_loiter_centre() -> None:
+    assert hold_point(900.0, 0.0, 0.0, 150.0, ZONE) == failsafe_rally_point(
+        900.0, 0.0, 0.0, 150.0, ZONE, drift_m=0.0
+    )
+
+
+def _loiter_clearance(x: float, y: float, zones: np.ndarray) -> float:
+    return float((np.hypot(zones[:, 0] - x, zones[:, 1] - y) - zones[:, 2]).min())
+
+
+def test_hold_found_inside_a_zone_is_the_nearest_way_out() -> None:
+    # A vehicle that flew its own mode into the zone before the GCS took it (seen in a
+    # bad-link mission: 290 m deep when GUIDED came, and the hold circled it there).
+    r = 180.0
+    x0, y0 = -77.0, 197.0  # 488 m inside the 700 m zone, heading south-east (deeper in)
+    point = hold_point(x0, y0, 152.0, r, ZONE)
+    assert point is not None
+    x, y = point
+    assert _loiter_clearance(x, y, ZONE) >= 2.0 * r + 0.3 * r - 1e-6  # LOITER there is clear
+    # the way out, not across the zone: on the vehicle's side, about the loiter reach past the edge
+    assert (x * x0 + y * y0) > 0.0
+    assert math.hypot(x - x0, y - y0) <= (700.0 - math.hypot(x0, y0)) + 2.0 * r + 0.3 * r + 2.0
+
+
+def test_hold_inside_a_zone_turns_away_from_a_zone_next_to_it() -> None:
+    r = 150.0
+    zones = np.array([[0.0, 0.0, 700.0], [0.0, 1400.0, 500.0]])
+    # straight out of zone 1 (north) leads into zone 2
+    point = hold_point(0.0, 600.0, 0.0, r, zones)
+    assert point is not None
+    x, y = point
+    assert _loiter_clearance(x, y, zones) >= 2.0 * r + 0.3 * r - 1e-6
+    assert segment_clearance_m(0.0, 600.0, x, y, zones[1:]) > 0.0
+    assert abs(x) > 0.0  # turned off the straight-north ray
+
+
+def test_hold_is_none_when_no_way_out_is_clear() -> None:
+    # walled in: zone 1 inside a ring of zones closer than a loiter's reach
+    ring = [[1100.0 * math.cos(a), 1100.0 * math.sin(a), 500.0] for a in np.linspace(0, 6.2, 12)]
+    zones = np.array([[0.0, 0.0, 700.0], *ring])
+    assert hold_point(0.0, 300.0, 0.0, 150.0, zones) is None
