@@ -36,6 +36,11 @@ that itself lies inside the margin. A goal inside a true zone, a start inside
 a true zone, or a goal pose with no clear loiter circle makes the pair
 infeasible (length inf, the reward's "never").
 
+Orbit starts: a start a little inside a zone's orbit (up to ORBIT_SNAP_FRACTION of
+min(r_min, margin): a vehicle flying the orbit with tracking error) is planned from the
+orbit point straight out from the zone's centre (`AvoidanceMap.onto_orbits`); from inside
+the orbit no tangent joins it, and the shortest path was a loop the other way round.
+
 Loiter invariant: a goal pose is accepted only if its left or right turning
 circle of radius r_min is clear of every true zone, so a vehicle that arrives
 can keep circling safely; `safe_loiter` gives that circle (or a short escape)
@@ -234,7 +239,41 @@ class AvoidanceMap:
         margin_m: ArrayLike | None = None,
     ) -> F64:
         """(N, K) safe path lengths in metres, inf where no safe path exists."""
-        return self._solve(starts, r_min, goals_xy, goal_th, margin_m, False)[0]
+        st = f64(starts).reshape(-1, 3)
+        r = np.broadcast_to(f64(r_min), (st.shape[0],))
+        m = r if margin_m is None else np.broadcast_to(f64(margin_m), (st.shape[0],))
+        st = self.onto_orbits(st, r, m)
+        return self._solve(st, r_min, goals_xy, goal_th, margin_m, False)[0]
+
+    def onto_orbits(self, starts: ArrayLike, r_min: ArrayLike, margin_m: ArrayLike) -> F64:
+        """Starts a little inside a zone's orbit, moved out onto it (the rest unchanged).
+
+        A vehicle flying an orbit with the smallest tracking error is inside it half the
+        time, and from inside no tangent joins its own turning circle to the orbit: the
+        shortest path became a loop the other way round the zone (5.9 km instead of 2.6 km
+        for a vehicle 0.6 m inside, on ArduPlane SITL, which then never reached its
+        target). A start at most ORBIT_SNAP_FRACTION * min(r_min, margin) inside the
+        orbit is planned from the orbit point straight out from the zone's centre; the
+        vehicle still keeps (1 - ORBIT_SNAP_FRACTION) of the margin while it joins.
+        """
+        s = f64(starts).reshape(-1, 3).copy()
+        z = self.zones
+        if not z.shape[0] or not s.shape[0]:
+            return s
+        r = np.broadcast_to(f64(r_min), (s.shape[0],))
+        m = np.broadcast_to(f64(margin_m), (s.shape[0],))
+        rho = np.maximum(z[None, :, 2] + m[:, None], r[:, None]) + ORBIT_SLACK_M  # (N, M)
+        dx, dy = s[:, 0, None] - z[None, :, 0], s[:, 1, None] - z[None, :, 1]
+        d = np.hypot(dx, dy)
+        band = ORBIT_SNAP_FRACTION * np.minimum(r, m)[:, None]
+        inside = (d < rho) & (d >= rho - band) & (d > 0.0)
+        for i in np.flatnonzero(inside.any(axis=1)):
+            j = int(np.argmax(np.where(inside[i], rho[i] - d[i], -np.inf)))
+            k = (rho[i, j] + ORBIT_SNAP_OUT_M) / d[i, j]
+            x, y = z[j, 0] + dx[i, j] * k, z[j, 1] + dy[i, j] * k
+            if point_clearance(np.array([x]), np.array([y]), z).min() > 0.0:
+                s[i, 0], s[i, 1] = x, y
+        return s
 
     def path(
         self,
@@ -244,7 +283,13 @@ class AvoidanceMap:
         goal_th: float,
         margin_m: float | None = None,
     ) -> SafePath | None:
-        """The safe path for one pair (same length as `lengths`), or None if infeasible."""
+        """The safe path for one pair (same length as `lengths`), or None if infeasible.
+
+        A start a little inside an orbit is planned from the orbit (`onto_orbits`): the
+        path then starts there, up to ORBIT_SNAP_FRACTION * min(r_min, margin) away.
+        """
+        m_start = r_min if margin_m is None else margin_m
+        start = self.onto_orbits(start, [r_min], [m_start])[0]
         if _compiled.ENABLED and self.zones.shape[0]:
             direct = self._direct_path(start, r_min, goal_xy, goal_th, margin_m)
             if direct is not None:
@@ -715,6 +760,11 @@ def safe_path(
     """The safe path for one pair, consistent with `safe_path_lengths`; None if infeasible."""
     return _as_map(zones).path(start, r_min, goal_xy, goal_th, margin_m)
 
+
+ORBIT_SNAP_FRACTION = 0.25
+"""How far inside a zone's orbit a start is moved out onto it, in min(r_min, margin)."""
+ORBIT_SNAP_OUT_M = 1.0
+"""A moved start lies this far outside the orbit (the same slack as the orbit's own)."""
 
 PREFER_TURNING_M = 50.0
 """Clearance at which `safe_loiter` keeps the side a vehicle already turns to, metres."""

@@ -12,7 +12,11 @@ The golden files were written by `scripts/check_identical.py --duration 600
 --write-golden`, which also showed them identical to the revision before the
 planner's modules were moved; change one only on purpose, saying why. Changed since:
 scenario-9 paper and gain, when the planner's clearance margin got its 100 m floor
-(`PlannerConfig.min_margin_m`): that scenario's UAV 4 turns at 87 m.
+(`PlannerConfig.min_margin_m`): that scenario's UAV 4 turns at 87 m. And 17 of the 44
+(paper in 8 files, gain in 7, rate and greedy in 1 each) when a start a little inside a
+zone's orbit came to be planned from the orbit (`AvoidanceMap.onto_orbits`): from inside
+it no tangent joins the orbit, and a vehicle 0.6 m inside flew a loop the other way
+round the zone (on ArduPlane SITL it then never reached its target).
 """
 
 from __future__ import annotations

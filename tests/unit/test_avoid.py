@@ -9,6 +9,7 @@ import pytest
 
 from planner.geometry.avoid import (
     ORBIT_SLACK_M,
+    ORBIT_SNAP_FRACTION,
     PREFER_TURNING_M,
     AvoidanceMap,
     SafePath,
@@ -269,3 +270,43 @@ def test_planner_oracle_keeps_its_margin_floor_for_a_tight_turning_vehicle() -> 
     wide = AvoidOracle(None, 100.0).path(start, 150.0, goal, 0.0, zones)
     ref = safe_path(start, 150.0, goal, 0.0, zones)
     assert wide is not None and ref is not None and wide.length_m == ref.length_m
+
+
+SITL_ZONES = np.array([[2000.0, 3000.0, 700.0], [8000.0, 3000.0, 700.0]])
+"""Scenario 1's zones; with R_MIN_SITL the orbit of zone 2 has radius 700 + 281 + 1 m."""
+R_MIN_SITL = 281.0
+TARGET_3 = (8000.0, 4800.0)
+
+
+def _best_to_target_3(pose: tuple[float, float, float]) -> SafePath:
+    heads = [math.radians(a) for a in range(0, 360, 15)]
+    paths = [safe_path(pose, R_MIN_SITL, TARGET_3, h, SITL_ZONES) for h in heads]
+    return min((p for p in paths if p is not None), key=lambda p: p.length_m)
+
+
+def test_a_start_just_inside_an_orbit_joins_it_instead_of_looping_round_the_zone() -> None:
+    # Flying zone 2's orbit north on ArduPlane SITL, 0.6 m inside it (t = 147 s of a CI
+    # run): the shortest path was a 237 degree loop the other way round, 5.9 km, and the
+    # vehicle never reached target 3. 15 m outside it, the path follows the orbit.
+    theta = math.radians(60.0)  # compass 30
+    inside = _best_to_target_3((8835.0, 2484.0, theta))
+    outside = _best_to_target_3((8845.0, 2467.0, theta))
+    assert inside.length_m < 1.05 * outside.length_m < 3000.0
+    assert _sampled_clearance(inside, SITL_ZONES).min() >= R_MIN_SITL - 1.0  # the margin
+    x0, y0, _ = inside.start_pose
+    d = math.hypot(x0 - 8000.0, y0 - 3000.0)
+    assert d == pytest.approx(700.0 + R_MIN_SITL + ORBIT_SLACK_M + 1.0)  # moved out onto it
+
+
+def test_only_starts_near_an_orbit_are_moved_and_lengths_agree_with_paths() -> None:
+    amap = AvoidanceMap(SITL_ZONES)
+    rho = 700.0 + R_MIN_SITL + ORBIT_SLACK_M
+    band = ORBIT_SNAP_FRACTION * R_MIN_SITL
+    for gap, moved in ((0.5, True), (band - 1.0, True), (band + 1.0, False), (-5.0, False)):
+        start = np.array([[8000.0 + rho - gap, 3000.0, math.pi / 2]])
+        out = amap.onto_orbits(start, [R_MIN_SITL], [R_MIN_SITL])
+        assert (out[0, 0] != start[0, 0]) == moved, gap
+        assert out[0, 1] == start[0, 1] and out[0, 2] == start[0, 2]
+        length = amap.lengths(start, [R_MIN_SITL], [TARGET_3], [[math.pi / 2]])[0, 0]
+        path = amap.path(start[0], R_MIN_SITL, TARGET_3, math.pi / 2)
+        assert path is not None and path.length_m == pytest.approx(length, abs=1e-6)

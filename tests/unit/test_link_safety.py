@@ -465,7 +465,7 @@ def _loiter_clearance(x: float, y: float, zones: np.ndarray) -> float:
 
 def test_hold_found_inside_a_zone_is_the_nearest_way_out() -> None:
     # A vehicle that flew its own mode into the zone before the GCS took it (seen in a
-    # bad-link mission: 290 m deep when GUIDED came, and the hold circled it there).
+    # bad-link mission: about 300 m deep when GUIDED came, and the hold circled it there).
     r = 180.0
     x0, y0 = -77.0, 197.0  # 488 m inside the 700 m zone, heading south-east (deeper in)
     point = hold_point(x0, y0, 152.0, r, ZONE)
@@ -486,7 +486,7 @@ def test_hold_inside_a_zone_turns_away_from_a_zone_next_to_it() -> None:
     x, y = point
     assert _loiter_clearance(x, y, zones) >= 2.0 * r + 0.3 * r - 1e-6
     assert segment_clearance_m(0.0, 600.0, x, y, zones[1:]) > 0.0
-    assert abs(x) > 0.0  # turned off the straight-north ray
+    assert abs(x) > 100.0  # turned off the straight-north ray
 
 
 def test_hold_is_none_when_no_way_out_is_clear() -> None:
