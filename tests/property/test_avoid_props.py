@@ -4,8 +4,9 @@ Fields have several zones, overlapping clusters, and targets and starts placed
 close to zone edges (inside the inflation margin). For every pair: the batch
 length is finite exactly when a path is returned, and equals its length; the
 path, sampled every metre, never enters a true zone and keeps the required
-clearance; it ends at the goal pose with a clear loiter circle; and no safe
-path is shorter than the unconstrained Dubins optimum.
+clearance; it starts at the start pose (or, a little inside an orbit, at the orbit
+point straight out from it); it ends at the goal pose with a clear loiter circle; and no safe
+path is shorter than the unconstrained Dubins optimum from where it starts.
 """
 
 from __future__ import annotations
@@ -16,7 +17,13 @@ import numpy as np
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from planner.geometry.avoid import AvoidanceMap, relaxed_margin, safe_loiter
+from planner.geometry.avoid import (
+    ORBIT_SNAP_FRACTION,
+    ORBIT_SNAP_OUT_M,
+    AvoidanceMap,
+    relaxed_margin,
+    safe_loiter,
+)
 from planner.geometry.dubins import dubins_lengths
 from planner.geometry.primitives import point_clearance, turning_centres
 
@@ -96,9 +103,11 @@ def test_safe_paths_never_enter_zones_and_match_batch_lengths(
     zones, starts, goals, th = world
     amap = AvoidanceMap(zones)
     lengths = amap.lengths(starts, np.full(2, R), goals, th)
+    planned = amap.onto_orbits(starts, np.full(2, R), np.full(2, R))  # where paths start
     free = dubins_lengths(
-        starts[:, None, 0], starts[:, None, 1], starts[:, None, 2], goals[:, 0], goals[:, 1], th, R
-    )
+        planned[:, None, 0], planned[:, None, 1], planned[:, None, 2], goals[:, 0], goals[:, 1],
+        th, R,
+    )  # fmt: skip
     assert (lengths >= free - 1e-6).all()  # never shorter than the unconstrained optimum
     for i in range(2):
         for k in range(3):
@@ -119,8 +128,14 @@ def test_safe_paths_never_enter_zones_and_match_batch_lengths(
             ex, ey, eth = path.end_pose
             assert math.hypot(ex - goals[k, 0], ey - goals[k, 1]) < 1e-6
             assert abs(math.remainder(eth - th[i, k], 2 * math.pi)) < 1e-6
-            sx, sy, _ = path.start_pose
-            assert math.hypot(sx - starts[i, 0], sy - starts[i, 1]) < 1e-9
+            # It starts at the start pose, or, for a start a little inside an orbit, at the
+            # orbit point straight out from it (`onto_orbits`), with the same heading.
+            sx, sy, sth = path.start_pose
+            fx, fy, fth = amap.onto_orbits(starts[i], [R], [R])[0]
+            assert math.hypot(sx - fx, sy - fy) < 1e-9 and fth == starts[i, 2]
+            assert abs(math.remainder(sth - fth, 2 * math.pi)) < 1e-9
+            moved = math.hypot(fx - starts[i, 0], fy - starts[i, 1])
+            assert moved <= ORBIT_SNAP_FRACTION * R + ORBIT_SNAP_OUT_M + 1e-9
             # Loiter invariant at the end pose: a turning circle clear of every zone.
             gaps = [
                 (np.hypot(cx - zones[:, 0], cy - zones[:, 1]) - zones[:, 2] - R).min()
