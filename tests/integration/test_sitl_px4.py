@@ -503,7 +503,10 @@ def test_killed_px4_instance_is_lost_and_its_targets_reassigned(
     # mission clock is the furthest instance's, so vehicle 3's moment is where that clock
     # was when its last sample came (its own clock may have fallen behind the others').
     due = b.mission_clock_at(b.raw[3][-1]["wall_s"]) + HEARTBEAT_TIMEOUT_S
-    assert due - 1.0 <= events[-1].t_s <= due + 0.5, (events[-1].t_s, due)
+    # Within 1 s either way, as the ArduPlane test (the issue's "timeout + 1 s"): the truth
+    # recorder's wall time of that sample is itself a host-load estimate (a CI run dated
+    # the loss 0.53 s after it: 136.375 against 135.844, noticed at 136.4 s).
+    assert due - 1.0 <= events[-1].t_s <= due + 1.0, (events[-1].t_s, due)
     gone = b.mission_time(1, b.gcs_killed_boot_s[1])
     before = assigned_targets(b.db, 3, t_last - 200.0, t_last)
     after = assigned_targets(b.db, 2, due, gone) | assigned_targets(b.db, 1, due, gone)
