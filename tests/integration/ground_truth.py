@@ -150,3 +150,15 @@ def first_index(msgs: list[Any], kind: str, **fields: Any) -> int:
         if m.get_type() == kind and all(getattr(m, k) == v for k, v in fields.items()):
             return i
     return -1
+
+
+def hold_sent_before_slow_steps(tlog: Path) -> int:
+    """Index of the GCS's first DO_REPOSITION (the start-up hold) in `tlog`, asserting it
+    precedes the first PARAM_SET and the first MISSION_COUNT (the fence upload)."""
+    sent = gcs_sends(tlog)
+    hold = first_index(sent, "COMMAND_INT", command=192)  # DO_REPOSITION
+    assert hold >= 0, tlog
+    for kind in ("PARAM_SET", "MISSION_COUNT"):
+        later = first_index(sent, kind)
+        assert later >= 0 and hold < later, (tlog.name, kind, hold, later)
+    return hold

@@ -46,6 +46,7 @@ from ground_truth import (
     first_index,
     gcs_sends,
     ground_truth,
+    hold_sent_before_slow_steps,
     lost_events,
     zone_entries,
 )
@@ -333,13 +334,10 @@ def test_vehicles_found_flying_are_held_before_the_fence_and_parameters(
     mission_b: Mission,
 ) -> None:
     for u in mission_b.scenario.uavs:
-        sent = gcs_sends(mission_b.log_dir / f"vehicle-{u.id}.tlog")
-        guided = first_index(sent, "COMMAND_LONG", command=176)  # DO_SET_MODE
-        hold = first_index(sent, "COMMAND_INT", command=192)  # DO_REPOSITION
+        tlog = mission_b.log_dir / f"vehicle-{u.id}.tlog"
+        hold = hold_sent_before_slow_steps(tlog)
+        guided = first_index(gcs_sends(tlog), "COMMAND_LONG", command=176)  # DO_SET_MODE
         assert 0 <= guided < hold, (u.id, guided, hold)
-        for kind in ("PARAM_SET", "MISSION_COUNT"):
-            later = first_index(sent, kind)
-            assert later >= 0 and hold < later, (u.id, kind, hold, later)
 
 
 def test_popup_target_is_visited_soon_after_it_appears(mission_b: Mission) -> None:

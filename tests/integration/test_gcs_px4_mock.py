@@ -24,9 +24,8 @@ import pytest
 import yaml
 from ground_truth import (
     derived_scenario,
-    first_index,
-    gcs_sends,
     ground_truth,
+    hold_sent_before_slow_steps,
     judge,
     zone_entries,
 )
@@ -197,9 +196,4 @@ def test_px4_vehicles_found_flying_are_held_before_parameters_and_fence(
 ) -> None:
     # The scenario's vehicles spawn flying: the hold point goes out before the slow steps.
     for u in px4_mock_mission.scenario.uavs:
-        sent = gcs_sends(px4_mock_mission.log_dir / f"vehicle-{u.id}.tlog")
-        hold = first_index(sent, "COMMAND_INT", command=192)  # DO_REPOSITION
-        assert hold >= 0
-        for kind in ("PARAM_SET", "MISSION_COUNT"):
-            later = first_index(sent, kind)
-            assert later >= 0 and hold < later, (u.id, kind, hold, later)
+        hold_sent_before_slow_steps(px4_mock_mission.log_dir / f"vehicle-{u.id}.tlog")
