@@ -85,7 +85,7 @@ from link.sysid import autopilot_heartbeat, describe_mismatch
 from link.tasks import TaskScope
 from link.vehicle import EventKind, Vehicle, VehicleEvent
 from planner.geometry.loiter import LoiterCircle, exit_loiter_circle, loiter_mode_is_clear
-from planner.kinematics import ArduPlaneLike
+from planner.kinematics import COURSE_RESPONSE_S
 from planner.scenario import Scenario
 from planner.sim.metrics import summary_from_trace
 from planner.units import G_MPS2, compass_deg_to_theta, theta_to_compass_deg
@@ -184,7 +184,7 @@ class GcsOptions:
     """Host seconds for the hand-over (exit commands to every vehicle, concurrently), and
     again for restoring their settings."""
     figures: bool = True
-    course_response_s: float = ArduPlaneLike.course_time_constant_s
+    course_response_s: float = COURSE_RESPONSE_S
     """Feed-forward of the path follower: the autopilot's course response time, seconds
     (ArduPlane's course loop, as `planner.kinematics.ArduPlaneLike` models it)."""
 

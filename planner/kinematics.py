@@ -5,12 +5,15 @@ Two models fly the same interface, `model.step(state, command, dt_s) -> state`:
 - `IdealDubins`: the paper's vehicle (eqs 9-13). Constant speed, turn rate
   bounded by V / R_min, and it turns at the bound until the commanded course is
   reached, with no roll-in and no overshoot.
-- `ArduPlaneLike`: what a real ArduPlane does with a course command. A course
-  controller asks for a bank angle (proportional to the course error, limited
-  by the bank limit); the bank follows with a first-order response and a
-  roll-rate limit; the turn rate is g tan(bank) / V. Real ArduPlane SITL needs
-  1.6-5x the ideal time for a 90 degree course change; this model is tuned to
-  those measured times (see tests/unit/test_kinematics.py).
+- `ArduPlaneLike`: what ArduPlane SITL does with a GUIDED course command
+  (MAV_CMD_GUIDED_CHANGE_HEADING), fitted to its measured response. ArduPlane's
+  heading loop asks for a bank proportional to the course error (its GUIDED_P,
+  5000 centidegrees per radian, limited by the bank limit); the bank follows in
+  a fifth of a second; and SITL's airframe turns at only 0.74 of the coordinated
+  rate g tan(bank) / V for that bank. There is no dead time: SITL banks within
+  0.5 s of the command. The slow part of a 90 degree change is the exponential
+  tail once the error is below the saturation (a time constant of
+  V / (0.74 g 0.87), 3.9 s at 25 m/s). docs/sitl.md has the measurements.
 
 Both are batched: `step_arrays` advances many vehicles at once with numpy, and
 the dataclass `step` is a scalar convenience around it. Angles are radians in
@@ -155,6 +158,10 @@ class IdealDubins:
     accel_mps2: float = 1.0
     """Speed change rate when the commanded speed differs, m/s^2."""
 
+    def steady_turn_radius_m(self, speed_mps: float) -> float:
+        """The tightest circle flown at `speed_mps`: V^2 / (g tan(max_bank))."""
+        return speed_mps**2 / (G_MPS2 * math.tan(self.max_bank_rad))
+
     def step_arrays(
         self, batch: Batch, course_cmd_rad: F64, speed_cmd_mps: F64, dt_s: float
     ) -> Batch:
@@ -238,22 +245,54 @@ def _ideal_small(
     )
 
 
+GUIDED_HEADING_GAIN = math.radians(50.0)
+"""ArduPlane's guided heading loop: bank demanded per radian of course error (the default
+GUIDED_P of 5000 centidegrees per radian, ArduPlane's Parameters.h)."""
+SITL_TURN_EFFICIENCY = 0.74
+"""Course rate over the coordinated rate g tan(bank) / V, measured on ArduPlane SITL's plane
+model: 8.9 deg/s at 30 deg of bank and 5.7 deg/s at 20 deg, at 26.6 m/s over ground."""
+NOMINAL_SPEED_MPS = 25.0
+"""The cruise speed at which `ArduPlaneLike.course_time_constant_s` is quoted."""
+COURSE_RESPONSE_S = NOMINAL_SPEED_MPS / (SITL_TURN_EFFICIENCY * G_MPS2 * GUIDED_HEADING_GAIN)
+"""ArduPlane's small-error course time constant at the nominal speed, 3.9 s."""
+
+
 @dataclass(frozen=True)
 class ArduPlaneLike:
-    """Course controller + bank dynamics, tuned to ArduPlane SITL's measured turn times."""
+    """ArduPlane SITL's response to a course command: P heading loop, quick bank, slow turn.
+
+    Fitted to ArduPlane SITL (V4.7.0-dev) in GUIDED with MAV_CMD_GUIDED_CHANGE_HEADING,
+    on the vehicle clock: the time to within 5 deg of a 90 deg change and the advance and
+    transfer of that turn agree within 0.1 s and 6 m at 20 and 30 deg of bank, within 3 m
+    at 45 deg, and a course ramp of 5 deg/s is followed 20 deg behind (SITL: 22 deg).
+    """
 
     max_bank_rad: float
-    """Bank limit (ArduPlane ROLL_LIMIT_DEG), radians."""
-    course_time_constant_s: float = 4.0
-    """Course loop: demanded turn rate = course error / this, before the bank limit."""
-    roll_tau_s: float = 1.0
+    """Bank limit (ROLL_LIMIT_DEG, or the command's lateral-acceleration limit), radians."""
+    course_gain: float = GUIDED_HEADING_GAIN
+    """Bank demanded per radian of course error, before the bank limit."""
+    turn_efficiency: float = SITL_TURN_EFFICIENCY
+    """Turn rate = this x g tan(bank) / V."""
+    roll_tau_s: float = 0.2
     """First-order time constant of the bank response, seconds."""
-    roll_rate_max_rad_s: float = float(np.radians(20.0))
+    roll_rate_max_rad_s: float = float(np.radians(60.0))
     """Roll-rate limit, rad/s."""
     accel_mps2: float = 1.0
     """Speed change rate, m/s^2."""
     substep_s: float = 0.02
     """Internal integration step, seconds (the bank dynamics need it finer than 0.1 s)."""
+
+    @property
+    def course_time_constant_s(self) -> float:
+        """Small-error course response time at `NOMINAL_SPEED_MPS`: V / (efficiency g gain).
+
+        The path followers lead the vehicle by this much (planner.guidance).
+        """
+        return NOMINAL_SPEED_MPS / (self.turn_efficiency * G_MPS2 * self.course_gain)
+
+    def steady_turn_radius_m(self, speed_mps: float) -> float:
+        """The tightest circle flown at `speed_mps`: V^2 / (efficiency g tan(max_bank))."""
+        return speed_mps**2 / (self.turn_efficiency * G_MPS2 * math.tan(self.max_bank_rad))
 
     def step_arrays(
         self, batch: Batch, course_cmd_rad: F64, speed_cmd_mps: F64, dt_s: float
@@ -262,21 +301,19 @@ class ArduPlaneLike:
         h = dt_s / n_sub
         x, y, theta, bank = batch.x_m, batch.y_m, batch.theta_rad, batch.bank_rad
         speed = batch.speed_mps
+        turn_g = self.turn_efficiency * G_MPS2
         for _ in range(n_sub):
             speed = _approach_speed(speed, speed_cmd_mps, self.accel_mps2, h)
             v = np.maximum(speed, 1e-6)
             err = _wrap(course_cmd_rad - theta)
-            omega_demand = err / self.course_time_constant_s
-            bank_cmd = _uclip(
-                np.arctan(omega_demand * v / G_MPS2), -self.max_bank_rad, self.max_bank_rad
-            )
+            bank_cmd = _uclip(self.course_gain * err, -self.max_bank_rad, self.max_bank_rad)
             rate = _uclip(
                 (bank_cmd - bank) / self.roll_tau_s,
                 -self.roll_rate_max_rad_s,
                 self.roll_rate_max_rad_s,
             )
             bank = _uclip(bank + rate * h, -self.max_bank_rad, self.max_bank_rad)
-            omega = G_MPS2 * np.tan(bank) / v
+            omega = turn_g * np.tan(bank) / v
             x, y, theta = _advance_arc(x, y, theta, speed, omega, h)
         return Batch(x, y, theta, speed, bank)
 

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from link.turning import predicted_turn_radius_m
 from planner.geometry.avoid import AvoidanceMap, SafePath
 from planner.geometry.dubins import Piece, shortest_path
 from planner.guidance import (
@@ -21,18 +22,21 @@ from planner.units import min_turn_radius_m
 SPEED = 25.0
 BANK = math.radians(30.0)
 R_MIN = float(min_turn_radius_m(SPEED, 30.0))
-ARDUPLANE_BOUND_M = 45.0
-"""Measured: ArduPlaneLike following r_min paths deviates up to ~32 m (roll-in lag at
-max-bank arcs the ideal vehicle enters instantly); the bound leaves margin."""
+R_ARDUPLANE = predicted_turn_radius_m(SPEED, 30.0)
+"""The radius the GCS plans an ArduPlane with before its calibration turn."""
+ARDUPLANE_BOUND_M = 20.0
+"""Measured: ArduPlaneLike following paths planned with R_ARDUPLANE deviates up to 11 m
+(roll-in lag at arcs the ideal vehicle enters instantly); the bound leaves margin. With
+paths planned at R_MIN it leaves them by 66-80 m: it cannot fly R_MIN."""
 
 
-def _random_paths(seed: int, count: int) -> list[SafePath]:
+def _random_paths(seed: int, count: int, r_m: float = R_MIN) -> list[SafePath]:
     rng = np.random.default_rng(seed)
     out: list[SafePath] = []
     while len(out) < count:
         zones = np.c_[rng.uniform(500, 2500, (3, 2)), rng.uniform(100, 300, 3)]
         start = np.r_[rng.uniform(0, 3000, 2), rng.uniform(-np.pi, np.pi)]
-        p = AvoidanceMap(zones).path(start, R_MIN, rng.uniform(0, 3000, 2), rng.uniform(-3, 3))
+        p = AvoidanceMap(zones).path(start, r_m, rng.uniform(0, 3000, 2), rng.uniform(-3, 3))
         if p is not None:
             out.append(p)
     return out
@@ -71,7 +75,7 @@ def test_ideal_vehicle_with_finer_physics_step_still_within_a_metre() -> None:
 
 def test_arduplane_like_vehicle_tracks_within_measured_bound() -> None:
     model = ArduPlaneLike(BANK)
-    for path in _random_paths(3, 2):
+    for path in _random_paths(3, 2, R_ARDUPLANE):
         assert _fly(path, model, 0.1, recommended_lookahead_s(model, 0.1)) < ARDUPLANE_BOUND_M
 
 

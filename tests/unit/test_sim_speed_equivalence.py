@@ -60,13 +60,12 @@ def _reference_ardu(m: ArduPlaneLike, b: Batch, cmd: F64, spd: F64, dt: float) -
     for _ in range(n_sub):
         speed = speed + np.clip(spd - speed, -m.accel_mps2 * h, m.accel_mps2 * h)
         v = np.maximum(speed, 1e-6)
-        demand = wrap_pi(cmd - th) / m.course_time_constant_s
-        bank_cmd = np.clip(np.arctan(demand * v / G_MPS2), -lim, lim)
+        bank_cmd = np.clip(m.course_gain * wrap_pi(cmd - th), -lim, lim)
         rate = np.clip(
             (bank_cmd - bank) / m.roll_tau_s, -m.roll_rate_max_rad_s, m.roll_rate_max_rad_s
         )
         bank = np.clip(bank + rate * h, -lim, lim)
-        x, y, th = _arc(x, y, th, speed, G_MPS2 * np.tan(bank) / v, h)
+        x, y, th = _arc(x, y, th, speed, m.turn_efficiency * G_MPS2 * np.tan(bank) / v, h)
     return Batch(x, y, th, speed, bank)
 
 
