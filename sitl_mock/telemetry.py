@@ -161,7 +161,7 @@ def attitude(v: MockVehicle, g: GeoState, t_s: float) -> mav.MAVLink_message:
     yaw = math.radians(v.heading_deg)
     if yaw > math.pi:
         yaw -= 2.0 * math.pi
-    turn_rate = 9.80665 * math.tan(v.bank_rad) / max(v.speed_mps, 1.0) if not v.on_ground else 0.0
+    turn_rate = 0.0 if v.on_ground else v.turn_rate_rad_s
     pitch = math.atan2(v.climb_mps, max(v.speed_mps, 1.0))
     # ArduPilot roll is positive right-wing-down (a right, clockwise, turn); our bank is CCW.
     return mav.MAVLink_attitude_message(
@@ -172,7 +172,7 @@ def attitude(v: MockVehicle, g: GeoState, t_s: float) -> mav.MAVLink_message:
 def vfr_hud(v: MockVehicle, g: GeoState, t_s: float) -> mav.MAVLink_message:
     throttle = 0 if not v.armed or (v.on_ground and v.speed_mps == 0.0) else 55
     return mav.MAVLink_vfr_hud_message(
-        v.speed_mps,
+        v.airspeed_mps,
         v.speed_mps,
         round(v.heading_deg) % 360,
         throttle,

@@ -7,7 +7,9 @@ asks every airborne vehicle for a course, speed and bank limit
 (`MockVehicle.guidance`) and advances all of them at once with one
 `planner.kinematics` model, so the mock and the offline simulator fly the same
 physics. Altitude, the takeoff roll and the on-ground state are handled here,
-at bounded rates (TECS_CLMB_MAX / TECS_SINK_MAX).
+at bounded rates (TECS_CLMB_MAX / TECS_SINK_MAX). With the ArduPlane-like model the
+ArduPlane personality flies GROUND_PER_AIRSPEED times its airspeed demand over ground,
+as ArduPlane SITL does (docs/sitl.md); the ideal vehicle flies the demand.
 
 Mode semantics follow ArduPlane:
 - GUIDED, LOITER, CIRCLE: loiter at the point where the mode was entered
@@ -38,6 +40,16 @@ from sitl_mock.params import ParamTable
 
 LOITER_GAIN = 2.0
 """Radial gain of the loiter vector field: course bends toward the circle by atan(k e / r)."""
+GROUND_PER_AIRSPEED = 1.06
+"""ArduPlane SITL's ground speed over its airspeed demand in still air. ArduPlane's airspeed
+(AIRSPEED_CRUISE, the GUIDED speed command, VFR_HUD.airspeed) is equivalent airspeed, and
+ground speed is true airspeed. Measured on the SITL binary at the test site (584 m AMSL,
+40 m up, no wind): 24.9 m/s over ground at 23.5 demanded, 26.5 at 25, on every course (the
+standard atmosphere alone would give 1.03 there). The ArduPlane personality with the
+ArduPlane-like model flies so."""
+LOITER_SLACK = 1.15
+"""A loiter tighter than the vehicle can fly is flown at this times its tightest circle,
+leaving bank for the radial correction."""
 GROUND_ACCEL_MPS2 = 3.0
 """Takeoff-roll acceleration, m/s^2 (full throttle on the runway)."""
 
@@ -72,19 +84,23 @@ class _Loiter:
 class MockVehicle:
     """One ArduPlane-like vehicle: mode, arming, guidance targets and true state."""
 
-    def __init__(self, index: int, spawn: Spawn, params: ParamTable) -> None:
+    def __init__(
+        self, index: int, spawn: Spawn, params: ParamTable, ground_per_airspeed: float = 1.0
+    ) -> None:
         self.index = index
+        self.ground_per_airspeed = ground_per_airspeed  # GROUND_PER_AIRSPEED, or 1
         self.uav_id = spawn.uav_id
         self.params = params
         self.x_m = spawn.x_m
         self.y_m = spawn.y_m
         self.theta_rad = float(compass_deg_to_theta(spawn.heading_deg))
         self.bank_rad = 0.0
+        self.turn_rate_rad_s = 0.0  # course rate of the last physics step, CCW (ATTITUDE)
         self.alt_rel_m = spawn.alt_rel_m if spawn.airborne else 0.0
         self.climb_mps = 0.0
         self.alive = True
         self.on_ground = not spawn.airborne
-        self.speed_mps = spawn.speed_mps if spawn.airborne else 0.0
+        self.speed_mps = spawn.speed_mps * ground_per_airspeed if spawn.airborne else 0.0
         self.armed = spawn.airborne
         self.mode = PlaneMode.CRUISE if spawn.airborne else PlaneMode.MANUAL
         self.home_x_m, self.home_y_m = (0.0, 0.0) if spawn.airborne else (spawn.x_m, spawn.y_m)
@@ -132,6 +148,15 @@ class MockVehicle:
         else:
             speed = float(self.params["AIRSPEED_CRUISE"])
         return min(max(speed, 3.0), 100.0)
+
+    def true_speed_target_mps(self) -> float:
+        """The speed over ground that the airspeed demand flies at (still air)."""
+        return self.cruise_speed_mps() * self.ground_per_airspeed
+
+    @property
+    def airspeed_mps(self) -> float:
+        """What the airspeed sensor reads (VFR_HUD): the ground speed over GROUND_PER_AIRSPEED."""
+        return self.speed_mps / self.ground_per_airspeed
 
     def loiter_radius_m(self) -> tuple[float, bool]:
         """WP_LOITER_RAD as (radius, counter-clockwise): a negative value loiters CCW."""
@@ -231,14 +256,16 @@ class MockVehicle:
             x_m + dist * math.cos(course_rad), y_m + dist * math.sin(course_rad), radius, ccw
         )
 
-    def guidance(self, lead_s: float) -> tuple[float, float]:
+    def guidance(self, lead_s: float, tightest_m: float) -> tuple[float, float]:
         """(course command, speed command) for the next physics step.
 
         `lead_s` is the model's course-loop time constant: the loiter's turn-rate
         feed-forward is added as a course lead of omega * lead_s, so that both
-        models settle on the requested radius.
+        models settle on the requested radius. `tightest_m` is the smallest circle the
+        model can fly at this speed and bank limit: a loiter asked for less is flown at
+        LOITER_SLACK times that, so that it settles on a steady circle.
         """
-        speed = self.cruise_speed_mps()
+        speed = self.true_speed_target_mps()
         if self.mode == PlaneMode.GUIDED and self.heading_override_rad is not None:
             return self.heading_override_rad, speed
         if self.loiter is not None and not (
@@ -249,7 +276,7 @@ class MockVehicle:
                 self.y_m,
                 self.loiter.x_m,
                 self.loiter.y_m,
-                self.loiter.radius_m,
+                max(self.loiter.radius_m, LOITER_SLACK * tightest_m),
                 self.loiter.ccw,
                 max(self.speed_mps, 1.0),
             )
@@ -274,6 +301,7 @@ class MockVehicle:
         self.alt_rel_m += rate * dt_s
         if self.alt_rel_m <= 0.0 and not self.armed:
             self.alt_rel_m, self.on_ground, self.speed_mps, self.bank_rad = 0.0, True, 0.0, 0.0
+            self.turn_rate_rad_s = 0.0
 
     def ground_step(self, dt_s: float) -> None:
         """On the ground: sit still, or roll for takeoff when armed in TAKEOFF mode."""
@@ -283,11 +311,12 @@ class MockVehicle:
         if self.takeoff_start is None:
             self.takeoff_start = (self.x_m, self.y_m, self.theta_rad)
             self.hold_course_rad = self.theta_rad
-        self.speed_mps = min(self.speed_mps + GROUND_ACCEL_MPS2 * dt_s, self.cruise_speed_mps())
+        top = self.true_speed_target_mps()
+        self.speed_mps = min(self.speed_mps + GROUND_ACCEL_MPS2 * dt_s, top)
         self.x_m += self.speed_mps * math.cos(self.theta_rad) * dt_s
         self.y_m += self.speed_mps * math.sin(self.theta_rad) * dt_s
         rotate_mps = min(float(self.params["AIRSPEED_MIN"]) + 2.0, self.cruise_speed_mps())
-        if self.speed_mps >= rotate_mps:
+        if self.airspeed_mps >= rotate_mps:
             self.on_ground = False
             x0, y0, c0 = self.takeoff_start
             self._takeoff_loiter(x0, y0, c0)
@@ -367,7 +396,9 @@ class Fleet:
         for bank, members in groups.items():
             model = self._model(bank)
             lead = self._lead_s(model)
-            cmds = [v.guidance(lead) for v in members]
+            cmds = [
+                v.guidance(lead, model.steady_turn_radius_m(max(v.speed_mps, 1.0))) for v in members
+            ]
             batch = Batch(
                 np.array([v.x_m for v in members]),
                 np.array([v.y_m for v in members]),
@@ -381,6 +412,7 @@ class Fleet:
             for i, v in enumerate(members):
                 v.x_m = float(out.x_m[i])
                 v.y_m = float(out.y_m[i])
+                v.turn_rate_rad_s = float(wrap_pi(float(out.theta_rad[i]) - v.theta_rad)) / dt
                 v.theta_rad = float(out.theta_rad[i])
                 v.speed_mps = float(out.speed_mps[i])
                 v.bank_rad = float(out.bank_rad[i])

@@ -5,10 +5,13 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from planner.geometry.geodesy import LocalFrame, Origin
+from planner.kinematics import ArduPlaneLike
+from sitl_mock.vehicle import GROUND_PER_AIRSPEED, LOITER_SLACK
 
 pytestmark = pytest.mark.integration
 
@@ -33,7 +36,7 @@ def test_takeoff_mode_climbs_to_tkoff_alt_then_loiters_ahead(mock, mav_client) -
     # Loiter around the point TKOFF_DIST (200 m) north of the launch point (heading 0).
     pts = [(u["x"], u["y"]) for ln in lines if ln["t"] > t0 + 60 for u in ln["uavs"]]
     dist = [math.hypot(x - 0.0, y - 200.0) for x, y in pts]
-    assert sum(dist) / len(dist) == pytest.approx(60.0, rel=0.25)  # WP_LOITER_RAD at 45 deg
+    assert sum(dist) / len(dist) == pytest.approx(_loiter_flown_m(22.0, 45.0), rel=0.15)
     assert max(abs(u["alt_m"] - 50.0) for ln in lines[-20:] for u in ln["uavs"]) < 1.0
     assert c.recv("HEARTBEAT").custom_mode == 13  # ArduPlane stays in TAKEOFF, loitering
 
@@ -127,7 +130,7 @@ def test_mission_item_int_current_2_is_a_guided_point_answered_by_mission_ack(
     lines = proc.trace_until(t0 + 120)
     late = [u for ln in lines if ln["t"] > t0 + 80 for u in ln["uavs"]]
     dist = [math.hypot(u["x"] + 600.0, u["y"] - 900.0) for u in late]
-    assert sum(dist) / len(dist) == pytest.approx(60.0, rel=0.15)  # WP_LOITER_RAD
+    assert sum(dist) / len(dist) == pytest.approx(_loiter_flown_m(22.0, 45.0), rel=0.15)
     assert late[-1]["alt_m"] == pytest.approx(80.0, abs=1.0)
 
 
@@ -158,16 +161,33 @@ def test_scenario_on_ground_puts_each_uav_at_its_own_home_and_takes_off_on_its_h
     t0 = proc.trace()[-1]["t"]
     lines = [ln for ln in proc.trace_until(t0 + 120) if ln["t"] > t0 + 60]
     # It circles about TKOFF_DIST (200 m) ahead of its own launch point on heading 0:
-    # north of its spot, 2 km from the next UAV's (the circle's radius is what 25 m/s at
-    # a 30° bank allows; its centre came 235 m north, 24 m east in the runs here).
+    # north of its spot, 2 km from the next UAV's. The circle is the tightest that 25 m/s
+    # at a 30° bank allows (WP_LOITER_RAD's 60 m is tighter), times the mock's slack.
     u = uavs[1]
-    xs = [ln["uavs"][1]["x"] for ln in lines]
-    ys = [ln["uavs"][1]["y"] for ln in lines]
-    cx, cy = sum(xs) / len(xs), sum(ys) / len(ys)
+    pts = np.array([(ln["uavs"][1]["x"], ln["uavs"][1]["y"]) for ln in lines])
+    cx, cy, radius = _fit_circle(pts)
     assert math.hypot(cx - u.x_m, cy - u.y_m - 200.0) < 100.0, (cx, cy)
-    r = [math.hypot(x - cx, y - cy) for x, y in zip(xs, ys, strict=True)]
-    assert max(r) - min(r) < 30.0 and min(r) > 50.0
+    assert radius == pytest.approx(_loiter_flown_m(25.0, 30.0), rel=0.05)
+    r = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy)
+    assert r.max() - r.min() < 10.0
     # the others were left where they stand
     assert all(
         m["alt_m"] == 0.0 and not m["armed"] for k, m in enumerate(lines[-1]["uavs"]) if k != 1
     )
+
+
+def _loiter_flown_m(airspeed_mps: float, bank_deg: float) -> float:
+    """The mock's loiter for WP_LOITER_RAD = 60 m: tighter than it can fly at its ground speed
+    (GROUND_PER_AIRSPEED x the airspeed) and bank limit, so its tightest circle with slack."""
+    speed = airspeed_mps * GROUND_PER_AIRSPEED
+    tightest = ArduPlaneLike(math.radians(bank_deg)).steady_turn_radius_m(speed)
+    assert tightest > 60.0
+    return LOITER_SLACK * tightest
+
+
+def _fit_circle(pts: np.ndarray) -> tuple[float, float, float]:
+    """Least-squares circle through points (the algebraic fit): centre x, y and radius."""
+    a = np.c_[2.0 * pts, np.ones(len(pts))]
+    b = (pts**2).sum(axis=1)
+    (cx, cy, c), *_ = np.linalg.lstsq(a, b, rcond=None)
+    return float(cx), float(cy), float(math.sqrt(c + cx * cx + cy * cy))

@@ -1,8 +1,9 @@
 """Turning and loitering as a client sees them: GUIDED course changes and DO_REPOSITION loiters.
 
-The measured reference (real ArduPlane SITL, plane model, ~23.5 m/s, MAV_CMD_GUIDED_CHANGE_HEADING
-with param3 = g tan(bank), time to within 5 deg of the new course): 20 deg 16 s, 30 deg 13 s,
-45 deg 11 s, 65 deg 8-9 s. Times here are simulated (time_boot_ms), so load does not matter.
+The measured reference (real ArduPlane SITL, plane model, 23.5 m/s demanded,
+MAV_CMD_GUIDED_CHANGE_HEADING with param3 = g tan(bank), time to within 5 deg of the new
+course, median of 3 runs on 18 Dec 2026): 20 deg 17.0 s, 30 deg 13.1 s, 45 deg 11.1 s,
+65 deg 9.1 s. Times here are simulated (time_boot_ms), so load does not matter.
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ from planner.units import G_MPS2
 pytestmark = pytest.mark.integration
 
 SPEED = 23.5
-MEASURED_S = {20.0: 16.0, 30.0: 13.0, 45.0: 11.0, 65.0: 8.5}
+MEASURED_S = {20.0: 17.0, 30.0: 13.1, 45.0: 11.1, 65.0: 9.1}
+TOLERANCE = {20.0: 0.05, 30.0: 0.05, 45.0: 0.05, 65.0: 0.15}
+"""The mock's model is fitted at 20-45 deg (docs/sitl.md); at 65 deg it turns 1.2 s slower."""
 SITL_HOME = Origin(-35.363261, 149.165230, 584.0)
 GPI = 33  # GLOBAL_POSITION_INT
 
@@ -46,7 +49,7 @@ def test_guided_90_degree_turn_takes_the_ideal_time_under_ideal_kinematics(
 def test_guided_90_degree_turn_takes_arduplane_sitl_times_by_default(mock, mav_client) -> None:
     times = _turn_times(mock, mav_client, [])
     for bank, t in times.items():
-        assert t == pytest.approx(MEASURED_S[bank], rel=0.30), (bank, times)
+        assert t == pytest.approx(MEASURED_S[bank], rel=TOLERANCE[bank]), (bank, times)
     # and it is clearly slower than an ideal Dubins turn, as real aircraft are
     ideal_45 = math.radians(85.0) / (G_MPS2 * math.tan(math.radians(45.0)) / SPEED)
     assert times[45.0] > 1.5 * ideal_45

@@ -20,8 +20,9 @@ from link.geo import GeoFrame, Origin
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
-MEASURED_S = {20.0: 16.0, 30.0: 13.0, 45.0: 11.0, 65.0: 8.5}
-"""90° turn times at 23.5 m/s by bank limit (../shared/sitl/README.md; test_mock_turning)."""
+MEASURED_S = {20.0: 17.0, 30.0: 13.1, 45.0: 11.1, 65.0: 9.1}
+"""90° turn times at 23.5 m/s demanded by bank limit (docs/sitl.md; test_mock_turning): three
+runs on this binary agreed within 0.2 s."""
 SPEED_MPS = 23.5
 FRAME = GeoFrame(Origin(-35.363261, 149.165230, 584.0))
 STREAM_HZ = 10.0
@@ -37,7 +38,7 @@ def test_sitl_90_degree_turn_times_match_the_reference(
     hold_course(c, 0.0, settle_s=20.0)  # level, at speed, before the first turn
     times = turn_times(c, list(MEASURED_S), STREAM_HZ)
     for bank, t in times.items():
-        assert t == pytest.approx(MEASURED_S[bank], rel=0.25), (bank, times)
+        assert t == pytest.approx(MEASURED_S[bank], rel=0.10), (bank, times)
     banks = sorted(times)
     assert all(times[a] > times[b] for a, b in itertools.pairwise(banks)), times
     # and far slower than the ideal Dubins turn the paper assumes
