@@ -32,7 +32,13 @@ from sitl_mock.protocol import Channel, VehicleLink, make_parser
 from sitl_mock.px4 import API_LOCAL_OFFSET, GCS_PORT, Px4Link, px4_params
 from sitl_mock.telemetry import GeoState
 from sitl_mock.trace import TraceWriter
-from sitl_mock.vehicle import GROUND_PER_AIRSPEED, Fleet, MockVehicle, Spawn
+from sitl_mock.vehicle import (
+    ARDUPLANE_SITL_AIRFRAME,
+    IDEAL_AIRFRAME,
+    Fleet,
+    MockVehicle,
+    Spawn,
+)
 
 log = logging.getLogger("sitl_mock")
 
@@ -145,11 +151,12 @@ class MockServer:
         self.frame = LocalFrame(config.origin)
         self._rng = random.Random(config.seed)
         self._epoch_unix_s = time.time()
-        # ArduPlane SITL's ground speed exceeds its (equivalent) airspeed; the ideal vehicle
-        # and the PX4 personality fly the demanded speed.
-        ratio = 1.0 if config.ideal_kinematics or config.autopilot == "px4" else GROUND_PER_AIRSPEED
+        # ArduPlane SITL's airframe (ground speed over airspeed, climb rates); the ideal
+        # vehicle and the PX4 personality fly the demanded speed at TECS_CLMB_MAX.
+        ideal = config.ideal_kinematics or config.autopilot == "px4"
+        airframe = IDEAL_AIRFRAME if ideal else ARDUPLANE_SITL_AIRFRAME
         self.vehicles = [
-            MockVehicle(i, s, self._params_for(i, s), ratio) for i, s in enumerate(config.spawns)
+            MockVehicle(i, s, self._params_for(i, s), airframe) for i, s in enumerate(config.spawns)
         ]
         self.fleet = Fleet(self.vehicles, config.ideal_kinematics, config.physics_step_s)
         self.links = [self._make_link(v) for v in self.vehicles]

@@ -8,8 +8,8 @@ asks every airborne vehicle for a course, speed and bank limit
 `planner.kinematics` model, so the mock and the offline simulator fly the same
 physics. Altitude, the takeoff roll and the on-ground state are handled here,
 at bounded rates (TECS_CLMB_MAX / TECS_SINK_MAX). With the ArduPlane-like model the
-ArduPlane personality flies GROUND_PER_AIRSPEED times its airspeed demand over ground,
-as ArduPlane SITL does (docs/sitl.md); the ideal vehicle flies the demand.
+ArduPlane personality flies ARDUPLANE_SITL_AIRFRAME: SITL's ground speed over its airspeed
+demand and its climb rates (docs/sitl.md); the ideal vehicle flies the demand.
 
 Mode semantics follow ArduPlane:
 - GUIDED, LOITER, CIRCLE: loiter at the point where the mode was entered
@@ -40,13 +40,38 @@ from sitl_mock.params import ParamTable
 
 LOITER_GAIN = 2.0
 """Radial gain of the loiter vector field: course bends toward the circle by atan(k e / r)."""
-GROUND_PER_AIRSPEED = 1.06
-"""ArduPlane SITL's ground speed over its airspeed demand in still air. ArduPlane's airspeed
-(AIRSPEED_CRUISE, the GUIDED speed command, VFR_HUD.airspeed) is equivalent airspeed, and
-ground speed is true airspeed. Measured on the SITL binary at the test site (584 m AMSL,
-40 m up, no wind): 24.9 m/s over ground at 23.5 demanded, 26.5 at 25, on every course (the
-standard atmosphere alone would give 1.03 there). The ArduPlane personality with the
-ArduPlane-like model flies so."""
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """What the simulated airframe can do beyond its autopilot's parameters."""
+
+    ground_per_airspeed: float = 1.0
+    """Ground speed over the airspeed demand in still air."""
+    takeoff_climb_mps: float | None = None
+    """Climb rate in TAKEOFF mode; None: TECS_CLMB_MAX, as in any other mode."""
+    climb_limit_mps: float | None = None
+    """The airframe's best climb at cruise, below TECS_CLMB_MAX; None: no limit."""
+
+
+ARDUPLANE_SITL_AIRFRAME = Airframe(
+    ground_per_airspeed=1.06, takeoff_climb_mps=9.8, climb_limit_mps=3.6
+)
+"""ArduPlane SITL's plane model, measured (docs/sitl.md):
+- ground speed 1.06 times the airspeed demand: ArduPlane's airspeed (AIRSPEED_CRUISE, the
+  GUIDED speed command, VFR_HUD.airspeed) is equivalent airspeed, ground speed is true
+  airspeed; 24.9 m/s over ground at 23.5 demanded, 26.5 at 25, on every course, no wind,
+  584 m AMSL and 40 m up (the standard atmosphere alone would give 1.03 there);
+- TAKEOFF climbs at 9.8 m/s (full throttle, pitch up to plane.parm's PTCH_LIM_MAX_DEG 25);
+- GUIDED climbs at 3.5-3.6 m/s at 25 m/s with TECS_CLMB_MAX at its default 5: the
+  airframe's limit, not the parameter's.
+Each in every mission run of docs/sitl.md's fidelity table."""
+IDEAL_AIRFRAME = Airframe()
+"""The demanded speed, and TECS_CLMB_MAX in every mode (the ideal vehicle, PX4's personality)."""
+CAPTURE_RADII = 3.0
+"""A guided point further than this many loiter radii away is flown straight at, until it
+is first reached (ArduPlane's `Plane::update_loiter`: waypoint navigation while more than
+3 x the radius from a point never reached, then the loiter)."""
 LOITER_SLACK = 1.15
 """A loiter tighter than the vehicle can fly is flown at this times its tightest circle,
 leaving bank for the radial correction."""
@@ -79,16 +104,18 @@ class _Loiter:
     y_m: float
     radius_m: float
     ccw: bool
+    reached: bool = False
+    """Came within CAPTURE_RADII radii of the point: loitering from then on."""
 
 
 class MockVehicle:
     """One ArduPlane-like vehicle: mode, arming, guidance targets and true state."""
 
     def __init__(
-        self, index: int, spawn: Spawn, params: ParamTable, ground_per_airspeed: float = 1.0
+        self, index: int, spawn: Spawn, params: ParamTable, airframe: Airframe = IDEAL_AIRFRAME
     ) -> None:
         self.index = index
-        self.ground_per_airspeed = ground_per_airspeed  # GROUND_PER_AIRSPEED, or 1
+        self.airframe = airframe
         self.uav_id = spawn.uav_id
         self.params = params
         self.x_m = spawn.x_m
@@ -100,7 +127,7 @@ class MockVehicle:
         self.climb_mps = 0.0
         self.alive = True
         self.on_ground = not spawn.airborne
-        self.speed_mps = spawn.speed_mps * ground_per_airspeed if spawn.airborne else 0.0
+        self.speed_mps = spawn.speed_mps * airframe.ground_per_airspeed if spawn.airborne else 0.0
         self.armed = spawn.airborne
         self.mode = PlaneMode.CRUISE if spawn.airborne else PlaneMode.MANUAL
         self.home_x_m, self.home_y_m = (0.0, 0.0) if spawn.airborne else (spawn.x_m, spawn.y_m)
@@ -151,12 +178,12 @@ class MockVehicle:
 
     def true_speed_target_mps(self) -> float:
         """The speed over ground that the airspeed demand flies at (still air)."""
-        return self.cruise_speed_mps() * self.ground_per_airspeed
+        return self.cruise_speed_mps() * self.airframe.ground_per_airspeed
 
     @property
     def airspeed_mps(self) -> float:
-        """What the airspeed sensor reads (VFR_HUD): the ground speed over GROUND_PER_AIRSPEED."""
-        return self.speed_mps / self.ground_per_airspeed
+        """What the airspeed sensor reads (VFR_HUD): the ground speed over ground_per_airspeed."""
+        return self.speed_mps / self.airframe.ground_per_airspeed
 
     def loiter_radius_m(self) -> tuple[float, bool]:
         """WP_LOITER_RAD as (radius, counter-clockwise): a negative value loiters CCW."""
@@ -268,16 +295,21 @@ class MockVehicle:
         speed = self.true_speed_target_mps()
         if self.mode == PlaneMode.GUIDED and self.heading_override_rad is not None:
             return self.heading_override_rad, speed
-        if self.loiter is not None and not (
+        lo = self.loiter
+        if lo is not None and not (
             self.mode == PlaneMode.TAKEOFF and self.alt_rel_m < self.alt_target_rel_m - 2.0
         ):
+            dx, dy = lo.x_m - self.x_m, lo.y_m - self.y_m
+            if not lo.reached and math.hypot(dx, dy) > CAPTURE_RADII * lo.radius_m:
+                return math.atan2(dy, dx), speed
+            lo.reached = True
             course, omega_ff = loiter_course(
                 self.x_m,
                 self.y_m,
-                self.loiter.x_m,
-                self.loiter.y_m,
-                max(self.loiter.radius_m, LOITER_SLACK * tightest_m),
-                self.loiter.ccw,
+                lo.x_m,
+                lo.y_m,
+                max(lo.radius_m, LOITER_SLACK * tightest_m),
+                lo.ccw,
                 max(self.speed_mps, 1.0),
             )
             return course + omega_ff * lead_s, speed
@@ -291,6 +323,11 @@ class MockVehicle:
         target = self.alt_target_rel_m if self.armed else -1.0
         climb_max = max(float(self.params["TECS_CLMB_MAX"]), 0.1)
         sink_max = max(float(self.params["TECS_SINK_MAX"]), 0.1)
+        af = self.airframe
+        if self.mode == PlaneMode.TAKEOFF and af.takeoff_climb_mps is not None:
+            climb_max = af.takeoff_climb_mps
+        elif af.climb_limit_mps is not None:
+            climb_max = min(climb_max, af.climb_limit_mps)
         if self.alt_rate_mps is not None:
             climb_max = min(climb_max, self.alt_rate_mps)
             sink_max = min(sink_max, self.alt_rate_mps)

@@ -101,8 +101,9 @@ def write_fleet(
                 "altitude_m": 100,
                 "calibrate_turn": False,
                 "guidance": "reposition" if i + 1 in reposition else "heading",
-                # a look-ahead point well beyond the autopilot's loiter radius, or it orbits it
-                "lookahead_s": 20.0,
+                # a look-ahead point beyond 3 x the autopilot's loiter radius (WP_LOITER_RAD
+                # 60 m), which it flies straight at; nearer, it would loiter round it
+                "lookahead_s": 10.0,
             }
             for i in range(n)
         ],

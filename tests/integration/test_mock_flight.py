@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from planner.geometry.geodesy import LocalFrame, Origin
 from planner.kinematics import ArduPlaneLike
-from sitl_mock.vehicle import GROUND_PER_AIRSPEED, LOITER_SLACK
+from sitl_mock.vehicle import ARDUPLANE_SITL_AIRFRAME, LOITER_SLACK
 
 pytestmark = pytest.mark.integration
 
@@ -178,8 +178,8 @@ def test_scenario_on_ground_puts_each_uav_at_its_own_home_and_takes_off_on_its_h
 
 def _loiter_flown_m(airspeed_mps: float, bank_deg: float) -> float:
     """The mock's loiter for WP_LOITER_RAD = 60 m: tighter than it can fly at its ground speed
-    (GROUND_PER_AIRSPEED x the airspeed) and bank limit, so its tightest circle with slack."""
-    speed = airspeed_mps * GROUND_PER_AIRSPEED
+    (ground_per_airspeed x the airspeed) and bank limit, so its tightest circle with slack."""
+    speed = airspeed_mps * ARDUPLANE_SITL_AIRFRAME.ground_per_airspeed
     tightest = ArduPlaneLike(math.radians(bank_deg)).steady_turn_radius_m(speed)
     assert tightest > 60.0
     return LOITER_SLACK * tightest

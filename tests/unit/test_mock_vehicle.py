@@ -11,12 +11,22 @@ from sitl_mock.clock import SimClock
 from sitl_mock.enums import DISARM_FORCE_MAGIC, LandedState, MavResult, ParamType, PlaneMode
 from sitl_mock.faults import FaultPlan, FaultSpecError, Outage, parse_kill, parse_outage
 from sitl_mock.params import ParamTable
-from sitl_mock.vehicle import Fleet, MockVehicle, Spawn, loiter_course
+from sitl_mock.vehicle import (
+    ARDUPLANE_SITL_AIRFRAME,
+    IDEAL_AIRFRAME,
+    Airframe,
+    Fleet,
+    MockVehicle,
+    Spawn,
+    loiter_course,
+)
 
 
-def _vehicle(airborne: bool = True, **params: float) -> MockVehicle:
+def _vehicle(
+    airborne: bool = True, airframe: Airframe = IDEAL_AIRFRAME, **params: float
+) -> MockVehicle:
     spawn = Spawn(1, 0.0, 0.0, 0.0, 22.0, 45.0, airborne=airborne)
-    return MockVehicle(0, spawn, ParamTable(params))
+    return MockVehicle(0, spawn, ParamTable(params), airframe)
 
 
 def test_param_table_indices_are_dense_and_integers_saturate() -> None:
@@ -92,6 +102,52 @@ def test_takeoff_needs_takeoff_mode_and_arming() -> None:
         states.add(v.landed_state)
     assert states == {LandedState.ON_GROUND, LandedState.TAKEOFF, LandedState.IN_AIR}
     assert v.alt_rel_m == pytest.approx(50.0, abs=1.0)
+
+
+@pytest.mark.parametrize(
+    ("airframe", "takeoff_mps", "guided_mps", "speed_mps"),
+    [(IDEAL_AIRFRAME, 5.0, 5.0, 22.0), (ARDUPLANE_SITL_AIRFRAME, 9.8, 3.6, 22.0 * 1.06)],
+)
+def test_airframe_sets_the_climb_rates_and_the_ground_speed(
+    airframe: Airframe, takeoff_mps: float, guided_mps: float, speed_mps: float
+) -> None:
+    """TECS_CLMB_MAX 5 (the default) either way; ArduPlane SITL's airframe climbs faster in
+    TAKEOFF, slower in GUIDED, and flies 1.06 times its airspeed over ground."""
+    v = _vehicle(airborne=False, airframe=airframe, TKOFF_ALT=100.0)
+    fleet = Fleet([v], ideal=False, dt_s=0.05)
+    v.arm(True, 0)
+    v.set_mode(PlaneMode.TAKEOFF)
+    top = 0.0
+    for _ in range(int(60 / 0.05)):
+        fleet.step()
+        top = max(top, v.climb_mps)
+    assert top == pytest.approx(takeoff_mps, abs=0.01)
+    assert v.speed_mps == pytest.approx(speed_mps, rel=0.01)
+    assert v.airspeed_mps == pytest.approx(22.0, rel=0.01)
+    v.set_mode(PlaneMode.GUIDED)
+    v.guided_point(0.0, 0.0, 300.0, 300.0, ccw=True)
+    top = 0.0
+    for _ in range(int(20 / 0.05)):
+        fleet.step()
+        top = max(top, v.climb_mps)
+    assert top == pytest.approx(guided_mps, abs=0.01)
+
+
+def test_far_guided_point_is_flown_at_directly_then_loitered_round() -> None:
+    """ArduPlane's update_loiter: a point never reached and over 3 loiter radii away is a
+    waypoint (fly straight at it); from the first time within that, a loiter."""
+    v = _vehicle()  # heading north at (0, 0)
+    fleet = Fleet([v], ideal=False, dt_s=0.05)
+    v.set_mode(PlaneMode.GUIDED)
+    v.guided_point(0.0, 2000.0, 100.0, 100.0, ccw=True)
+    xs = []
+    while math.hypot(v.x_m, v.y_m - 2000.0) > 300.0:
+        fleet.step()
+        xs.append(v.x_m)
+    assert max(abs(x) for x in xs) < 1.0  # straight at it, no bend toward a circle
+    for _ in range(int(200 / 0.05)):
+        fleet.step()
+    assert math.hypot(v.x_m, v.y_m - 2000.0) == pytest.approx(100.0, rel=0.1)
 
 
 def test_guided_heading_accel_limit_sets_the_bank_limit() -> None:
