@@ -253,8 +253,6 @@ SITL_TURN_EFFICIENCY = 0.74
 model: 8.9 deg/s at 30 deg of bank and 5.7 deg/s at 20 deg, at 26.6 m/s over ground."""
 NOMINAL_SPEED_MPS = 25.0
 """The cruise speed at which `ArduPlaneLike.course_time_constant_s` is quoted."""
-COURSE_RESPONSE_S = NOMINAL_SPEED_MPS / (SITL_TURN_EFFICIENCY * G_MPS2 * GUIDED_HEADING_GAIN)
-"""ArduPlane's small-error course time constant at the nominal speed, 3.9 s."""
 
 
 @dataclass(frozen=True)
@@ -319,6 +317,10 @@ class ArduPlaneLike:
 
     def step(self, state: AirState, command: Command, dt_s: float) -> AirState:
         return _step_one(self, state, command, dt_s)
+
+
+COURSE_RESPONSE_S = ArduPlaneLike(max_bank_rad=0.0).course_time_constant_s
+"""ArduPlane's small-error course time constant at the nominal speed, 3.9 s."""
 
 
 def _step_one(model: VehicleModel, state: AirState, command: Command, dt_s: float) -> AirState:

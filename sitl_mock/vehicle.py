@@ -283,14 +283,14 @@ class MockVehicle:
             x_m + dist * math.cos(course_rad), y_m + dist * math.sin(course_rad), radius, ccw
         )
 
-    def guidance(self, lead_s: float, tightest_m: float) -> tuple[float, float]:
+    def guidance(self, lead_s: float, model: IdealDubins | ArduPlaneLike) -> tuple[float, float]:
         """(course command, speed command) for the next physics step.
 
         `lead_s` is the model's course-loop time constant: the loiter's turn-rate
         feed-forward is added as a course lead of omega * lead_s, so that both
-        models settle on the requested radius. `tightest_m` is the smallest circle the
-        model can fly at this speed and bank limit: a loiter asked for less is flown at
-        LOITER_SLACK times that, so that it settles on a steady circle.
+        models settle on the requested radius. A loiter tighter than the smallest circle
+        `model` can fly at this speed and bank limit is flown at LOITER_SLACK times that
+        circle, so that it settles on a steady circle.
         """
         speed = self.true_speed_target_mps()
         if self.mode == PlaneMode.GUIDED and self.heading_override_rad is not None:
@@ -303,14 +303,15 @@ class MockVehicle:
             if not lo.reached and math.hypot(dx, dy) > CAPTURE_RADII * lo.radius_m:
                 return math.atan2(dy, dx), speed
             lo.reached = True
+            speed_now = max(self.speed_mps, 1.0)
             course, omega_ff = loiter_course(
                 self.x_m,
                 self.y_m,
                 lo.x_m,
                 lo.y_m,
-                max(lo.radius_m, LOITER_SLACK * tightest_m),
+                max(lo.radius_m, LOITER_SLACK * model.steady_turn_radius_m(speed_now)),
                 lo.ccw,
-                max(self.speed_mps, 1.0),
+                speed_now,
             )
             return course + omega_ff * lead_s, speed
         return self.hold_course_rad, speed
@@ -433,9 +434,7 @@ class Fleet:
         for bank, members in groups.items():
             model = self._model(bank)
             lead = self._lead_s(model)
-            cmds = [
-                v.guidance(lead, model.steady_turn_radius_m(max(v.speed_mps, 1.0))) for v in members
-            ]
+            cmds = [v.guidance(lead, model) for v in members]
             batch = Batch(
                 np.array([v.x_m for v in members]),
                 np.array([v.y_m for v in members]),

@@ -131,7 +131,7 @@ def test_safe_paths_never_enter_zones_and_match_batch_lengths(
             # It starts at the start pose, or, for a start a little inside an orbit, at the
             # orbit point straight out from it (`onto_orbits`), with the same heading.
             sx, sy, sth = path.start_pose
-            fx, fy, fth = amap.onto_orbits(starts[i], [R], [R])[0]
+            fx, fy, fth = planned[i]
             assert math.hypot(sx - fx, sy - fy) < 1e-9 and fth == starts[i, 2]
             assert abs(math.remainder(sth - fth, 2 * math.pi)) < 1e-9
             moved = math.hypot(fx - starts[i, 0], fy - starts[i, 1])

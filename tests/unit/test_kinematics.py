@@ -11,13 +11,20 @@ from planner.units import G_MPS2, min_turn_radius_m
 SPEED = 23.5
 
 
-def time_to_course(model, target_rad: float, dt: float = 0.05) -> float:
-    state, t = AirState(0.0, 0.0, 0.0, SPEED), 0.0
+def fly_to_course(
+    model, target_rad: float, theta0: float = 0.0, speed: float = SPEED, dt: float = 0.05
+) -> tuple[float, AirState]:
+    """Seconds to within 5 deg of `target_rad` from straight flight at `theta0`, and the state."""
+    state, t = AirState(0.0, 0.0, theta0, speed), 0.0
     while abs(np.degrees(target_rad - state.theta_rad)) > 5.0:
         state = model.step(state, Command(target_rad), dt)
         t += dt
         assert t < 120.0, "never reached the commanded course"
-    return t
+    return t, state
+
+
+def time_to_course(model, target_rad: float) -> float:
+    return fly_to_course(model, target_rad)[0]
 
 
 def test_ideal_straight_line_keeps_speed_and_course() -> None:
@@ -56,21 +63,14 @@ ArduPlane SITL (V4.7.0-dev, vehicle clock, to within 5 deg of the new course), 1
 At 65 deg SITL took 9.7 s where the model takes 10.9 s; missions fly at 30 deg."""
 
 
-def _turn_90(model: ArduPlaneLike, speed: float, dt: float = 0.05) -> tuple[float, float, float]:
-    """(seconds, advance, transfer) of a right turn from north to east, to within 5 deg."""
-    state, t = AirState(0.0, 0.0, np.pi / 2, speed), 0.0
-    while abs(np.degrees(state.theta_rad)) > 5.0:
-        state = model.step(state, Command(0.0), dt)
-        t += dt
-        assert t < 120.0, "never reached the commanded course"
-    return t, state.y_m, state.x_m
-
-
 @pytest.mark.parametrize(("bank_deg", "measured"), SITL_TURNS.items())
 def test_arduplane_like_90_degree_turn_matches_sitl(
     bank_deg: float, measured: tuple[float, float, float]
 ) -> None:
-    t, advance, transfer = _turn_90(ArduPlaneLike(np.radians(bank_deg)), SITL_SPEED_MPS)
+    # a right turn from north to east: advance is northing, transfer easting
+    model = ArduPlaneLike(np.radians(bank_deg))
+    t, end = fly_to_course(model, 0.0, theta0=np.pi / 2, speed=SITL_SPEED_MPS)
+    advance, transfer = end.y_m, end.x_m
     assert t == pytest.approx(measured[0], abs=0.5)
     assert advance == pytest.approx(measured[1], abs=10.0)
     assert transfer == pytest.approx(measured[2], abs=10.0)
