@@ -2,24 +2,27 @@
 
 Every vehicle takes off from the ground as the px4-plane strategy does it (MANUAL
 work-around, NAV_TAKEOFF, arm, Hold, calibration turn) and is then steered in OFFBOARD
-(the px4-plane default guidance). Missions:
+(the px4-plane default guidance). Two missions, one at a time:
 
-- A: scenario 1, two PX4 vehicles, 600 mission-s. A MAVSDK client (PX4's own SDK),
+- The PX4 mission: scenario 2, three PX4 vehicles. A MAVSDK client (PX4's own SDK),
   connected to vehicle 1's API link as a companion computer, watches it throughout.
-
-- B: scenario 2 (two vehicles for the east cluster, one for the west); vehicle 3's
-  instance is SIGKILLed at KILL_AT_S and vehicle 2 takes its targets over; then, once a
-  survivor passes a zone closely, the GCS itself is SIGKILLed and the survivors are
-  watched for 300 vehicle-s: the setpoints stop, PX4's offboard-loss action
+  Vehicle 3's instance is SIGKILLed at KILL_AT_S, and the two others take its targets
+  over; they fly the mission to END_S (600 s: every target visited, 0 zone seconds).
+  Then, once a survivor passes a zone closely, the GCS itself is SIGKILLed, and the
+  survivors are watched for 300 vehicle-s: the setpoints stop, PX4's offboard-loss action
   (COM_OBL_RC_ACT Hold, COM_OF_LOSS_T later) and then its data-link-loss Hold keep each
   circling where it was, on a path the planner keeps 100 m or more from every zone (a
   Hold circle that crossed one tripped the geofence, whose Return flew home across zones).
+  One mission checks all of that: flown as two (a whole mission, then a kill), it took
+  350 s of CI time where the issue allows about 300 for every PX4 test.
+
+- The mixed mission: one ArduPlane and one PX4 vehicle in one fleet (also
+  ARDUPLANE_SITL), to a clean end.
 
 Truth is each instance's HIL_STATE_QUATERNION (the simulator's state) on its own
 clock, put on the GCS's mission clock with the offsets in the mission record
 (`merge_truth`) and judged by planner.sim.metrics (`ground_truth.judge`). All pin the
-'gain' objective. `test_mixed_fleet_*` (also ARDUPLANE_SITL) flies one ArduPlane
-and one PX4 vehicle in one fleet.
+'gain' objective.
 """
 
 from __future__ import annotations
@@ -71,17 +74,17 @@ OF_LOSS_S = 1.0 * SPEEDUP
 """COM_OF_LOSS_T as PX4's SITL start script sets it: one host second, in vehicle-s."""
 DL_LOSS_S = 30.0
 """failsafe.long_timeout_s -> COM_DL_LOSS_T (vehicle-s; 6 host-s at 5x)."""
-END_A_S = 600.0
+END_S = 600.0
+"""The mission the survivors fly to the end: every target visited, 0 zone seconds."""
 WALL_LIMIT_S = 900.0
-GCS_KILL_AFTER_S = 400.0
-"""B: the GCS is SIGKILLed after this mission time (time for the survivors to take vehicle
-3's targets over), once a vehicle passes a zone within KILL_NEAR_M (by 700 s whatever the
-distance, which the test then reports)."""
 KILL_NEAR_M = 250.0
+KILL_WAIT_S = 300.0
+"""The GCS is SIGKILLed after END_S, once a survivor passes a zone within KILL_NEAR_M (by
+END_S + KILL_WAIT_S whatever the distance, which the test then reports)."""
 KILL_AT_S = 120.0
-"""B: vehicle 3's instance is SIGKILLed at this mission time."""
+"""Vehicle 3's instance is SIGKILLed at this mission time."""
 WATCH_S = 270.0
-"""Vehicle-s watched after the data-link-loss failsafe started (B): 300 after the kill."""
+"""Vehicle-s watched after the data-link-loss failsafe started: 300 after the GCS's kill."""
 
 
 def _frame(sc: Scenario) -> GeoFrame:
@@ -317,68 +320,50 @@ def px4_binary_path() -> Path:
 
 
 @pytest.fixture(scope="module")
-def px4_mission_a(
+def px4_mission(
     px4_binary_path: Path, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[Px4Mission]:
-    """Mission A with the MAVSDK observer; instances stopped by PID at the end."""
+    """The PX4 mission, watched by the MAVSDK observer: vehicle 3's instance SIGKILLed at
+    KILL_AT_S, the GCS SIGKILLed after END_S, the survivors watched in their failsafe."""
 
     def fly(tmp: Path) -> Px4Mission:
         with contextlib.ExitStack() as stack:
-            a = _launch(stack, px4_binary_path, tmp, "scenario-1", END_A_S)
-            a.observer = MavsdkObserver(a.instances[1].api_port).start()
-            stack.callback(a.observer.stop)
-            assert a.gcs is not None
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                a.gcs.wait(WALL_LIMIT_S)
-            stop(a.gcs, grace_s=20.0)
-            a.raw = {vid: inst.truth.rows() for vid, inst in a.instances.items()}
-            a.observer.stop()
-        return a  # the instances are stopped before the next mission starts
-
-    yield _fly_once_more_if_px4_hung(fly, tmp_path_factory, "px4_a")
-
-
-@pytest.fixture(scope="module")
-def px4_mission_b(
-    px4_binary_path: Path, tmp_path_factory: pytest.TempPathFactory, px4_mission_a: Px4Mission
-) -> Iterator[Px4Mission]:
-    """Mission B, after A (one PX4 mission at a time): the GCS SIGKILLed mid-mission."""
-
-    def fly(tmp: Path) -> Px4Mission:
-        with contextlib.ExitStack() as stack:
-            b = _launch(stack, px4_binary_path, tmp, "scenario-2", 3000.0)
-            assert b.gcs is not None
-            survivors = {vid: inst for vid, inst in b.instances.items() if vid != 3}
+            m = _launch(stack, px4_binary_path, tmp, "scenario-2", 3000.0)
+            m.observer = MavsdkObserver(m.instances[1].api_port).start()
+            stack.callback(m.observer.stop)
+            assert m.gcs is not None
+            survivors = {vid: inst for vid, inst in m.instances.items() if vid != 3}
             deadline = time.monotonic() + WALL_LIMIT_S
             watch_until: float | None = None
             while time.monotonic() < deadline:
-                t = b.elapsed_s()
-                if b.killed_at_s is None and t >= KILL_AT_S:
-                    b.killed_at_s = t
-                    b.instances[3].kill()
+                t = m.elapsed_s()
+                if m.killed_at_s is None and t >= KILL_AT_S:
+                    m.killed_at_s = t
+                    m.instances[3].kill()
                 latest = [inst.truth.rows()[-1:] for inst in survivors.values()]
-                near = _zone_clearance_m(b.scenario, [r for rows in latest for r in rows])
-                if not b.gcs_killed_boot_s and (
-                    (t >= GCS_KILL_AFTER_S and near < KILL_NEAR_M) or t >= GCS_KILL_AFTER_S + 300.0
+                near = _zone_clearance_m(m.scenario, [r for rows in latest for r in rows])
+                if not m.gcs_killed_boot_s and (
+                    (t >= END_S and near < KILL_NEAR_M) or t >= END_S + KILL_WAIT_S
                 ):
-                    b.gcs.send_signal(signal.SIGKILL)
-                    b.gcs.wait(10)
-                    b.gcs_killed_boot_s = {
+                    m.gcs.send_signal(signal.SIGKILL)
+                    m.gcs.wait(10)
+                    m.gcs_killed_boot_s = {
                         vid: inst.truth.rows()[-1]["t"] for vid, inst in survivors.items()
                     }
-                    watch_until = max(b.gcs_killed_boot_s.values()) + DL_LOSS_S + WATCH_S
-                if b.gcs.poll() is not None and not b.gcs_killed_boot_s:
+                    watch_until = max(m.gcs_killed_boot_s.values()) + DL_LOSS_S + WATCH_S
+                if m.gcs.poll() is not None and not m.gcs_killed_boot_s:
                     break  # the GCS ended on its own: the tests say why
                 if watch_until is not None and all(
                     inst.truth.rows()[-1]["t"] >= watch_until for inst in survivors.values()
                 ):
                     break
                 time.sleep(0.2)
-            stop(b.gcs, grace_s=5.0)
-            b.raw = {vid: inst.truth.rows() for vid, inst in b.instances.items()}
-        return b
+            stop(m.gcs, grace_s=5.0)
+            m.raw = {vid: inst.truth.rows() for vid, inst in m.instances.items()}
+            m.observer.stop()
+        return m  # the instances are stopped before the next mission starts
 
-    yield _fly_once_more_if_px4_hung(fly, tmp_path_factory, "px4_b")
+    yield _fly_once_more_if_px4_hung(fly, tmp_path_factory, "px4")
 
 
 def _zone_clearance_m(sc: Scenario, rows: list[dict[str, Any]]) -> float:
@@ -391,21 +376,27 @@ def _zone_clearance_m(sc: Scenario, rows: list[dict[str, Any]]) -> float:
     return best
 
 
-# ---- A: two vehicles from the ground -------------------------------------------------
+# ---- from the ground to the end of the mission --------------------------------------
 
 
-def test_two_px4_vehicles_take_off_and_fly_the_whole_mission(
-    px4_mission_a: Px4Mission,
-) -> None:
-    a = px4_mission_a
-    assert a.rc == 0, a.out
-    [m] = read_missions(a.db)
-    assert m.status == "finished" and m.elapsed_s >= END_A_S - 10.0, a.out
-    for vid, rows in a.raw.items():
+def _gone(m: Px4Mission) -> float:
+    """Mission time of the GCS's SIGKILL (vehicle 1's clock at it)."""
+    assert m.gcs_killed_boot_s, m.out
+    return m.mission_time(1, m.gcs_killed_boot_s[1])
+
+
+def test_px4_vehicles_take_off_and_fly_the_whole_mission(px4_mission: Px4Mission) -> None:
+    m = px4_mission
+    gone = _gone(m)  # the GCS flew past END_S, and was killed only then
+    [rec] = read_missions(m.db)
+    assert rec.elapsed_s >= END_S and gone >= END_S - 2.0, (rec.elapsed_s, gone, m.out)
+    for rows in m.raw.values():
         assert rows[0]["uavs"][0]["alt_m"] < 5.0  # booted on the ground
         assert "TAKEOFF" in {r["uavs"][0]["mode"] for r in rows}
-        flying = [r for r in rows if 0.0 <= a.mission_time(vid, r["t"]) <= m.elapsed_s - 10.0]
-        assert flying and a.mission_time(vid, flying[-1]["t"]) >= END_A_S - 12.0
+    for vid in m.gcs_killed_boot_s:  # the two survivors, to the GCS's kill
+        rows = m.raw[vid]
+        flying = [r for r in rows if 0.0 <= m.mission_time(vid, r["t"]) <= gone]
+        assert flying and m.mission_time(vid, flying[-1]["t"]) >= END_S - 2.0
         assert all(r["uavs"][0]["alt_m"] > 60.0 for r in flying), vid
         # Steered in OFFBOARD (the px4-plane default). A GCS stalled for COM_OF_LOSS_T (one
         # host second) sends PX4 to Hold, and the GCS takes it back: rare, not the rule.
@@ -414,28 +405,31 @@ def test_two_px4_vehicles_take_off_and_fly_the_whole_mission(
         assert modes.count("OFFBOARD") >= 0.95 * len(modes), (vid, modes.count("HOLD"))
 
 
-def test_px4_mission_has_zero_zone_seconds(px4_mission_a: Px4Mission) -> None:
-    a = px4_mission_a
-    truth = a.truth()
-    assert truth.t_end_s >= END_A_S - 10.0
-    assert truth.summary["fr_violation_s"] == 0.0
-    assert _zone_clearance_m(a.scenario, [r for rows in a.raw.values() for r in rows]) > 0.0
+def test_px4_mission_has_zero_zone_seconds(px4_mission: Px4Mission) -> None:
+    m = px4_mission
+    truth = m.truth(t_to_s=_gone(m))
+    assert truth.t_end_s >= END_S - 2.0
+    assert truth.summary["fr_violation_s"] == 0.0, zone_entries(m.scenario, truth.rows)
+    # and on every row of every instance, the failsafe's included
+    assert _zone_clearance_m(m.scenario, [r for rows in m.raw.values() for r in rows]) > 0.0
 
 
-def test_every_target_is_visited_on_px4(px4_mission_a: Px4Mission) -> None:
-    a = px4_mission_a
-    truth = a.truth()
-    assert {v.target_id for v in truth.visits} == {t.id for t in a.scenario.targets}, truth.summary
-    assert {v.uav_id for v in truth.visits} == {1, 2}
+def test_every_target_is_visited_on_px4(px4_mission: Px4Mission) -> None:
+    """Every target within the 600 s, with vehicle 3 lost at 120 s: the survivors cover
+    its targets too."""
+    m = px4_mission
+    truth = m.truth(t_to_s=END_S)
+    assert {v.target_id for v in truth.visits} == {t.id for t in m.scenario.targets}, truth.summary
+    assert {1, 2} <= {v.uav_id for v in truth.visits}, truth.summary
 
 
 def test_mavsdk_observer_sees_the_vehicle_armed_in_offboard_where_the_gcs_says(
-    px4_mission_a: Px4Mission,
+    px4_mission: Px4Mission,
 ) -> None:
     """PX4's own SDK, on another link, agrees with the GCS's telemetry (its .tlog)."""
     from pymavlink import mavutil
 
-    a = px4_mission_a
+    a = px4_mission
     obs = a.observer
     assert obs is not None and obs.error is None, obs and obs.error
     from mavsdk.asyncio import Autopilot
@@ -486,13 +480,13 @@ def test_mavsdk_observer_sees_the_vehicle_armed_in_offboard_where_the_gcs_says(
     assert near > 20
 
 
-# ---- B: an instance killed, then the GCS ---------------------------------------------------
+# ---- an instance killed, then the GCS ----------------------------------------------------
 
 
 def test_killed_px4_instance_is_lost_and_its_targets_reassigned(
-    px4_mission_b: Px4Mission,
+    px4_mission: Px4Mission,
 ) -> None:
-    b = px4_mission_b
+    b = px4_mission
     assert b.killed_at_s is not None and b.gcs_killed_boot_s, b.out
     t_last = b.mission_time(3, b.raw[3][-1]["t"])
     mid = read_missions(b.db)[-1].id
@@ -515,8 +509,8 @@ def test_killed_px4_instance_is_lost_and_its_targets_reassigned(
     assert b.truth(t_to_s=gone).summary["fr_violation_s"] == 0.0
 
 
-def test_gcs_kill_leaves_px4_vehicles_holding_clear_of_zones(px4_mission_b: Px4Mission) -> None:
-    b = px4_mission_b
+def test_gcs_kill_leaves_px4_vehicles_holding_clear_of_zones(px4_mission: Px4Mission) -> None:
+    b = px4_mission
     assert b.gcs_killed_boot_s, b.out
     at_kill = [next(r for r in b.raw[vid] if r["t"] >= t) for vid, t in b.gcs_killed_boot_s.items()]
     # the case that matters: a vehicle next to a zone when its GCS dies
