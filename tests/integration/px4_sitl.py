@@ -31,8 +31,12 @@ saying so. The API:
 - Each instance runs in its own working directory (parameters, dataman, logs), with
   `PX4_SIM_SPEED_FACTOR` and the home (`SIH_LOC_LAT0/LON0`) in its environment, and
   the parameters of `SITL_PARAMS` (`PX4_PARAM_<NAME>`): the ones docs/px4.md gives
-  for flying at 20-25 m/s. PX4 runs in lockstep with its simulator at the speed
-  factor, so its clock needs no pausing.
+  for flying at 20-25 m/s, and `QUIET_PARAMS`. PX4 runs in lockstep with its simulator
+  at the speed factor, so its clock needs no pausing.
+- What the tests do not read is left out, for CPU (a 2-core host runs three instances and
+  the GCS): the ulog (`QUIET_PARAMS`), and the camera and gimbal links (`_etc`). At a speed
+  factor of 5 an instance on the ground took 0.092 core-s per vehicle-s with them and
+  0.069 without (three instances, measured over 20 host-s).
 
 Written by hand: PX4's own test tooling (mavsdk_tests) needs the source tree and
 Gazebo; the MAVLink codec is pymavlink's.
@@ -79,6 +83,9 @@ SITL_PARAMS: dict[str, float] = {
     "NAV_LOITER_RAD": 100.0,
 }
 """Set at boot through the environment: what flying at 20-25 m/s needs (docs/px4.md)."""
+QUIET_PARAMS: dict[str, float] = {"SDLOG_BACKEND": 0.0}
+"""Set at boot too: no ulog (the logger took a quarter of an instance's CPU; the tests
+judge the truth rows and the GCS's .tlogs)."""
 
 
 def px4_binary() -> Path | None:
@@ -321,7 +328,8 @@ class Px4Fleet:
         return px4
 
     def _etc(self) -> Path:
-        """A copy of the ROMFS whose GCS link leaves out the SITL's extra 50 Hz streams.
+        """A copy of the ROMFS whose GCS link leaves out the SITL's extra 50 Hz streams,
+        without the camera and gimbal links.
 
         px4-rc.mavlink adds POSITION_TARGET_LOCAL_NED, GLOBAL_POSITION_INT, ATTITUDE and
         more at 50 Hz to the GCS link: at a speed factor of 8 that is thousands of frames
@@ -342,6 +350,10 @@ class Px4Fleet:
                     continue
                 if line.lstrip().startswith("mavlink stream") and "sihsim" in line:
                     line = re.sub(r"-r \d+", "-r 10", line)
+                if line.startswith("mavlink start") and (
+                    "payload_port" in line or "gimbal_port" in line
+                ):
+                    continue
                 lines.append(line)
             rc.write_text("\n".join(lines) + "\n")
         return out
@@ -367,7 +379,7 @@ class Px4Fleet:
                 "PX4_SIM_SPEED_FACTOR": f"{self.speedup:g}",
                 "PX4_PARAM_SIH_LOC_LAT0": f"{lat:.7f}",
                 "PX4_PARAM_SIH_LOC_LON0": f"{lon:.7f}",
-                **{f"PX4_PARAM_{k}": f"{v:g}" for k, v in SITL_PARAMS.items()},
+                **{f"PX4_PARAM_{k}": f"{v:g}" for k, v in (SITL_PARAMS | QUIET_PARAMS).items()},
             }
             truth = TruthRecorder(19410 + i, uid, self.frame, wd / "truth.jsonl").start()
             log = (wd / "px4.out").open("wb")

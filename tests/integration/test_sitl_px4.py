@@ -66,14 +66,14 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 SCENARIOS = ROOT / "configs" / "scenarios"
-SPEEDUP = 5.0
-"""PX4_SIM_SPEED_FACTOR (lockstep: PX4's clock runs 5x the host's where the host keeps up;
-each instance then takes about a fifth of a core)."""
+SPEEDUP = 6.0
+"""PX4_SIM_SPEED_FACTOR (lockstep: PX4's clock ran at 5.57x the host's, three instances
+side by side on the ground, each taking 0.38 of a core)."""
 HEARTBEAT_TIMEOUT_S = 5.0
 OF_LOSS_S = 1.0 * SPEEDUP
 """COM_OF_LOSS_T as PX4's SITL start script sets it: one host second, in vehicle-s."""
 DL_LOSS_S = 30.0
-"""failsafe.long_timeout_s -> COM_DL_LOSS_T (vehicle-s; 6 host-s at 5x)."""
+"""failsafe.long_timeout_s -> COM_DL_LOSS_T (vehicle-s; 5 host-s at 6x)."""
 END_S = 600.0
 """The mission the survivors fly to the end: every target visited, 0 zone seconds."""
 WALL_LIMIT_S = 900.0
