@@ -13,8 +13,8 @@ work-around, NAV_TAKEOFF, arm, Hold, calibration turn) and is then steered in OF
   (COM_OBL_RC_ACT Hold, COM_OF_LOSS_T later) and then its data-link-loss Hold keep each
   circling where it was, on a path the planner keeps 100 m or more from every zone (a
   Hold circle that crossed one tripped the geofence, whose Return flew home across zones).
-  One mission checks all of that: flown as two (a whole mission, then a kill), it took
-  350 s of CI time where the issue allows about 300 for every PX4 test.
+  One mission checks all of that: flown as two (a whole mission, then the kills), it took
+  350 s of CI time, and the PX4 tests are kept to about 5 minutes.
 
 - The mixed mission: one ArduPlane and one PX4 vehicle in one fleet (also
   ARDUPLANE_SITL), to a clean end.
