@@ -1,4 +1,4 @@
-"""Mock versus real ArduPlane SITL: the same fleet and mission on both, side by side.
+"""Mock versus real ArduPlane SITL (and real PX4 SITL): the same mission on each, side by side.
 
 For each scenario (objective pinned to 'gain', duration --duration) the same fleet
 file drives `uavplan-gcs` twice: against `uavplan-mock --scenario --on-ground` and
@@ -16,20 +16,28 @@ the calibrated radii.
         [--runs 1] [--mock-start ground|airborne] [--out out/sitl-fidelity]
     ... scripts/sitl_fidelity.py --turns [--runs 3]
 
+`--sides px4` (PX4_SITL, the px4 binary) flies the mission on PX4 SITL instances too,
+booted on the ground at the scenario's positions, with the PX4 test fleets' entries
+(tests/integration/px4_sitl.py: 22 m/s, 45° bank limit, 110 m) at `--px4-speedup` (6,
+what PX4 SITL holds here beside the GCS). The table compares every side with the first
+one flown (mock, sitl, px4 in that order):
+
+    ARDUPLANE_SITL=... PX4_SITL=../shared/px4/bin/px4 PYTHONPATH=tests/integration \\
+        .venv/bin/python scripts/sitl_fidelity.py 1 --duration 600 --sides sitl,px4
+
 `--turns` instead times GUIDED 90° course changes (MAV_CMD_GUIDED_CHANGE_HEADING at
 23.5 m/s, bank limits 20/30/45/65°, vehicle clock) on one SITL instance and on the
 mock, as tests/integration/test_sitl_turning.py and test_mock_turning.py do.
 
 Uses the test harness (tests/integration/arduplane_sitl.py, hence PYTHONPATH).
 Prints one JSON object per run and a table; exit 1 if a process fails, 2 without
-ARDUPLANE_SITL.
+ARDUPLANE_SITL (sides mock and sitl, and --turns) or PX4_SITL (side px4).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import re
 import statistics
 import subprocess
@@ -43,6 +51,7 @@ from arduplane_sitl import Home, SitlFleet, clock_offsets, merge_truth, sitl_bin
 from conftest import MavClient, wait_listening
 from ground_truth import judge
 from guided_turns import hold_course, take_off_into_guided, turn_times
+from px4_sitl import PX4_ENV, Px4Fleet, px4_binary, px4_fleet_entry
 
 from link.geo import GeoFrame, Origin
 from link.missionlog import DB_NAME, read_events, read_missions
@@ -68,17 +77,22 @@ def derived(src: Path, dst: Path, duration_s: float) -> Path:
     return dst
 
 
-def write_fleet(path: Path, scenario: Path, connections: dict[int, str]) -> Path:
-    vehicles = [
+def ardupilot_entries(connections: dict[int, str]) -> list[dict[str, Any]]:
+    return [
         {"id": vid, "connection": conn, "autopilot": "ardupilot-plane", "speed_mps": 25,
          "max_bank_deg": 30, "altitude_m": 120}
         for vid, conn in connections.items()
     ]  # fmt: skip
+
+
+def write_fleet(path: Path, scenario: Path, vehicles: list[dict[str, Any]]) -> Path:
     fleet = {
         "mission": str(scenario),
-        "gcs": {"system_id": 255, "heartbeat_timeout_s": HEARTBEAT_TIMEOUT_S},
+        # command_timeout_s 3 host-s: a loaded 2-core host delays answers past 1 s
+        "gcs": {"system_id": 255, "heartbeat_timeout_s": HEARTBEAT_TIMEOUT_S,
+                "command_timeout_s": 3.0},
         "vehicles": vehicles,
-    }
+    }  # fmt: skip
     path.write_text(yaml.safe_dump(fleet), encoding="utf-8")
     return path
 
@@ -154,7 +168,7 @@ def mock_run(sc_path: Path, sc: Scenario, speedup: float, out: Path, start: str)
     try:
         wait_listening([base + 10 * i for i in range(len(sc.uavs))], timeout_s=60.0)
         conns = {u.id: f"tcp:127.0.0.1:{base + 10 * i}" for i, u in enumerate(sc.uavs)}
-        fleet = write_fleet(out / "fleet.yaml", sc_path, conns)
+        fleet = write_fleet(out / "fleet.yaml", sc_path, ardupilot_entries(conns))
         limit_s = 6 * sc.duration_s / speedup + 600
         # Airborne, the GCS keeps the mock's clock as the mission clock, so start-up eats
         # into the mission; from the ground its clock starts in GUIDED, as with SITL.
@@ -182,7 +196,7 @@ def sitl_run(
     with SitlFleet(binary, out / "sitl", frame, speedup=speedup) as fleet:
         insts = fleet.start([Home.local(frame, u.x_m, u.y_m, u.heading_deg) for u in sc.uavs])
         conns = {u.id: i.connection for u, i in zip(sc.uavs, insts, strict=True)}
-        fleet_path = write_fleet(out / "fleet.yaml", sc_path, conns)
+        fleet_path = write_fleet(out / "fleet.yaml", sc_path, ardupilot_entries(conns))
         limit_s = 6 * sc.duration_s / speedup + 600
         console = run_gcs(
             fleet_path, out / "gcs", out / "gcs.log", limit_s, len(sc.uavs), sc.duration_s
@@ -192,6 +206,22 @@ def sitl_run(
     return result(sc, out / "gcs", rows, console, sc.duration_s)
 
 
+def px4_run(binary: Path, sc_path: Path, sc: Scenario, speedup: float, out: Path) -> dict[str, Any]:
+    out.mkdir(parents=True, exist_ok=True)
+    assert sc.origin is not None
+    with Px4Fleet(binary, out / "px4", GeoFrame(sc.origin), speedup=speedup) as fleet:
+        insts = fleet.start([(u.x_m, u.y_m) for u in sc.uavs], [u.id for u in sc.uavs])
+        fleet_path = write_fleet(out / "fleet.yaml", sc_path, [px4_fleet_entry(i) for i in insts])
+        limit_s = 6 * sc.duration_s / speedup + 600
+        console = run_gcs(
+            fleet_path, out / "gcs", out / "gcs.log", limit_s, len(sc.uavs), sc.duration_s
+        )
+        raw = {i.uav_id: i.truth.rows() for i in insts}
+    rows = merge_truth(raw, clock_offsets(out / "gcs" / DB_NAME))
+    return result(sc, out / "gcs", rows, console, sc.duration_s)
+
+
+SIDES = ("mock", "sitl", "px4")
 BANKS_DEG = [20.0, 30.0, 45.0, 65.0]
 TURN_SPEED_MPS = 23.5
 
@@ -255,7 +285,12 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "sitl-fidelity")
     ap.add_argument("--turns", action="store_true", help="time 90° turns instead of missions")
     ap.add_argument(
-        "--sides", default="mock,sitl", help="which to fly: mock, sitl or both (mock,sitl)"
+        "--sides",
+        default="mock,sitl",
+        help="which to fly, comma-separated: mock, sitl (ArduPlane SITL), px4 (PX4 SITL)",
+    )
+    ap.add_argument(
+        "--px4-speedup", type=float, default=6.0, help="PX4_SIM_SPEED_FACTOR of side px4 (6)"
     )
     ap.add_argument(
         "--mock-start",
@@ -265,11 +300,23 @@ def main() -> int:
     )
     args = ap.parse_args()
     args.out = args.out.resolve()  # the fleet files name their mission from their own folder
+    asked = args.sides.split(",")
+    unknown = [side for side in asked if side not in SIDES]
+    if unknown or not asked:
+        print(f"sitl_fidelity: --sides {args.sides}: not one of {', '.join(SIDES)}",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    sides = [side for side in SIDES if side in asked]
     binary = sitl_binary()
-    if binary is None or not binary.is_file():
+    if (args.turns or {"mock", "sitl"} & set(sides)) and (binary is None or not binary.is_file()):
         print("sitl_fidelity: set ARDUPLANE_SITL to the arduplane SITL binary", file=sys.stderr)
         return 2
+    px4 = px4_binary()
+    if "px4" in sides and not args.turns and (px4 is None or not px4.is_file()):
+        print(f"sitl_fidelity: set {PX4_ENV} to the PX4 SITL binary bin/px4", file=sys.stderr)
+        return 2
     if args.turns:
+        assert binary is not None
         return turns(binary, args.runs, args.out)
     table = []
     for n in args.scenarios:
@@ -281,15 +328,18 @@ def main() -> int:
         out.mkdir(parents=True, exist_ok=True)
         sc_path = derived(src, out / f"scenario-{n}.yaml", args.duration)
         sc = load_scenario(sc_path)
-        sides = [side for side in ("mock", "sitl") if side in args.sides.split(",")]
         runs: dict[str, list[dict[str, Any]]] = {side: [] for side in sides}
         for k in range(args.runs):
             for side in sides:
                 t = time.monotonic()
                 if side == "mock":
                     r = mock_run(sc_path, sc, args.speedup, out / f"mock-{k}", args.mock_start)
-                else:
+                elif side == "sitl":
+                    assert binary is not None
                     r = sitl_run(binary, sc_path, sc, args.speedup, out / f"sitl-{k}")
+                else:
+                    assert px4 is not None
+                    r = px4_run(px4, sc_path, sc, args.px4_speedup, out / f"px4-{k}")
                 r.update(scenario=sc.name, side=side, run=k, wall_s=round(time.monotonic() - t))
                 if side == "mock":
                     r.update(mock_start=args.mock_start)
@@ -301,15 +351,16 @@ def main() -> int:
             for key in ("truth_mean_information", "truth_mean_information_steady")
         }
         table.append((sc.name, med))
+    first, others = sides[0], sides[1:]
     print(f"median truth of {args.runs} run(s); steady = after {STEADY_FROM_S:.0f} s")
-    print(f"{'scenario':<12} {'mock':>8} {'sitl':>8} {'sitl/mock':>10}"
-          f" {'mock st.':>9} {'sitl st.':>9} {'sitl/mock':>10}")  # fmt: skip
-    for name, med in table:
-        cells = []
-        for key in ("truth_mean_information", "truth_mean_information_steady"):
-            m, s = med.get(("mock", key), math.nan), med.get(("sitl", key), math.nan)
-            cells.append(f"{m:>8.3f} {s:>8.3f} {s / m - 1.0:>+10.1%}")
-        print(f"{name:<12} {cells[0]} {cells[1]}")
+    columns = {"truth_mean_information": "whole", "truth_mean_information_steady": "steady"}
+    for key, label in columns.items():
+        head = f"{'scenario':<12} {label:>7}" + "".join(f" {s:>8}" for s in sides)
+        print(head + "".join(f" {s + '/' + first:>10}" for s in others))
+        for name, med in table:
+            cells = [med[(side, key)] for side in sides]
+            line = f"{name:<12} {'':>7}" + "".join(f" {c:>8.3f}" for c in cells)
+            print(line + "".join(f" {c / cells[0] - 1.0:>+10.1%}" for c in cells[1:]))
     return 0
 
 

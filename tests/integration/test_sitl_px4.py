@@ -415,12 +415,14 @@ def test_px4_mission_has_zero_zone_seconds(px4_mission: Px4Mission) -> None:
 
 
 def test_every_target_is_visited_on_px4(px4_mission: Px4Mission) -> None:
-    """Every target within the 600 s, with vehicle 3 lost at 120 s: the survivors cover
-    its targets too."""
+    """Every target within the 600 s by the two vehicles that fly all of it: vehicle 3,
+    lost at 120 s, is not counted, so its targets must be theirs too (they visited all
+    four by 422 s and 443 s in two runs of 18 Dec 2026)."""
     m = px4_mission
     truth = m.truth(t_to_s=END_S)
-    assert {v.target_id for v in truth.visits} == {t.id for t in m.scenario.targets}, truth.summary
-    assert {1, 2} <= {v.uav_id for v in truth.visits}, truth.summary
+    theirs = [v for v in truth.visits if v.uav_id in (1, 2)]
+    assert {v.target_id for v in theirs} == {t.id for t in m.scenario.targets}, truth.visits
+    assert {v.uav_id for v in theirs} == {1, 2}, truth.visits
 
 
 def test_mavsdk_observer_sees_the_vehicle_armed_in_offboard_where_the_gcs_says(
