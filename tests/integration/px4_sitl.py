@@ -294,7 +294,7 @@ def px4_fleet_entry(inst: Px4Instance, **overrides: Any) -> dict[str, Any]:
 class Px4Fleet:
     """Starts PX4 SITL instances in `root`, stops them all (by PID) on exit."""
 
-    def __init__(self, binary: Path, root: Path, frame: GeoFrame, speedup: float = 8.0) -> None:
+    def __init__(self, binary: Path, root: Path, frame: GeoFrame, speedup: float = 6.0) -> None:
         self.binary = binary
         self.root = root
         self.frame = frame
