@@ -31,7 +31,7 @@ mock, as tests/integration/test_sitl_turning.py and test_mock_turning.py do.
 
 Uses the test harness (tests/integration/arduplane_sitl.py, hence PYTHONPATH).
 Prints one JSON object per run and a table; exit 1 if a process fails, 2 without
-ARDUPLANE_SITL (sides mock and sitl, and --turns) or PX4_SITL (side px4).
+ARDUPLANE_SITL (side sitl, and --turns) or PX4_SITL (side px4).
 """
 
 from __future__ import annotations
@@ -307,8 +307,12 @@ def main() -> int:
               file=sys.stderr)  # fmt: skip
         return 2
     sides = [side for side in SIDES if side in asked]
+    if not args.turns and args.duration <= STEADY_FROM_S:
+        print(f"sitl_fidelity: --duration {args.duration:g}: must be over {STEADY_FROM_S:g} s "
+              "(the steady mean information is taken after it)", file=sys.stderr)  # fmt: skip
+        return 2
     binary = sitl_binary()
-    if (args.turns or {"mock", "sitl"} & set(sides)) and (binary is None or not binary.is_file()):
+    if (args.turns or "sitl" in sides) and (binary is None or not binary.is_file()):
         print("sitl_fidelity: set ARDUPLANE_SITL to the arduplane SITL binary", file=sys.stderr)
         return 2
     px4 = px4_binary()
