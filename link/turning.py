@@ -18,6 +18,11 @@ Two sources, both pure functions here:
   tuned to the measured SITL turn times) through the manoeuvre offline;
 - `turn_radius_from_track`: measure it from telemetry of a real calibration turn
   (what the ArduPlane strategy does at start-up when `calibrate_turn` is set).
+
+The calibration turn is flown before the planner steers, so it is kept clear of the
+zones here: `calibration_side` picks the right turn, else the left one, whose
+footprint (`turn_is_clear`) keeps CALIBRATION_CLEARANCE_M from every zone, and none
+where neither does.
 """
 
 from __future__ import annotations
@@ -30,6 +35,12 @@ import numpy as np
 
 from planner.kinematics import ArduPlaneLike, Batch
 from planner.units import compass_deg_to_theta
+
+CALIBRATION_SLACK = 1.5
+"""The calibration turn's footprint: advance and transfer of up to this many predicted
+radii (ArduPlane SITL measured 282-290 m where 235 m was predicted: 1.2-1.25)."""
+CALIBRATION_CLEARANCE_M = 100.0
+"""Distance the footprint keeps from every zone (the planner's default min_margin_m)."""
 
 
 @dataclass(frozen=True)
@@ -123,3 +134,50 @@ def predicted_turn_radius_m(
             f"model never reached the commanded course ({speed_mps} m/s, {bank_deg} deg)"
         )
     return measured.effective_radius_m
+
+
+def turn_is_clear(
+    x_m: float,
+    y_m: float,
+    course_deg: float,
+    side: int,
+    reach_m: float,
+    zones_xyr: Sequence[tuple[float, float, float]],
+    clearance_m: float,
+) -> bool:
+    """Whether a 90 degree turn to `side` (+1 right, -1 left) from (x, y) on `course_deg`
+    keeps `clearance_m` from every zone (x, y, radius).
+
+    The turn's footprint is the square it can reach: up to `reach_m` along the course
+    (its advance) and up to `reach_m` to that side (its transfer), which holds the arc of
+    any radius up to `reach_m` and the roll-in before it.
+    """
+    c = math.radians(course_deg)
+    ux, uy = math.sin(c), math.cos(c)  # along the course (compass: x east, y north)
+    rx, ry = math.cos(c), -math.sin(c)  # to its right
+    for zx, zy, zr in zones_xyr:
+        dx, dy = zx - x_m, zy - y_m
+        a = dx * ux + dy * uy
+        t = side * (dx * rx + dy * ry)
+        na, nt = min(max(a, 0.0), reach_m), min(max(t, 0.0), reach_m)
+        if math.hypot(a - na, t - nt) < zr + clearance_m:
+            return False
+    return True
+
+
+def calibration_side(
+    x_m: float,
+    y_m: float,
+    course_deg: float,
+    radius_m: float,
+    zones_xyr: Sequence[tuple[float, float, float]],
+    clearance_m: float = CALIBRATION_CLEARANCE_M,
+) -> int | None:
+    """+1 (right) or -1 (left): the side of a calibration turn whose footprint, at
+    CALIBRATION_SLACK times `radius_m`, keeps `clearance_m` from every zone; right first.
+    None when neither does."""
+    reach = CALIBRATION_SLACK * radius_m
+    for side in (1, -1):
+        if turn_is_clear(x_m, y_m, course_deg, side, reach, zones_xyr, clearance_m):
+            return side
+    return None

@@ -421,11 +421,14 @@ class ArduPlaneStrategy(AutopilotStrategy):
         self._record("takeoff-climb", f"TKOFF_ALT {takeoff_alt:g} m")
 
     async def _calibrate(self) -> None:
-        """Fly a 90 degree right turn and measure its effective radius from telemetry."""
+        """Fly a 90 degree turn (right, or left where only that keeps clear of the zones)
+        and measure its effective radius from telemetry."""
         v = self.vehicle
         s0 = v.state
         start_course = s0.course_deg
-        target = (start_course + self.calibration_turn_deg) % 360.0
+        target = self._calibration_course(s0, self.calibration_turn_deg)
+        if target is None:
+            return
         track = [TrackPoint(v.vehicle_time_s(), s0.x_m, s0.y_m, start_course)]
         try:
             await self.command_course(target)

@@ -52,7 +52,7 @@ from link.config import GuidanceMode, VehicleConfig
 from link.errors import LinkError, StartupError
 from link.safety import SafetyPlan, SettingChange
 from link.tasks import TaskScope
-from link.turning import TurnMeasurement
+from link.turning import CALIBRATION_CLEARANCE_M, TurnMeasurement, calibration_side
 from link.vehicle import Vehicle, VehicleState
 from planner.geometry.loiter import LoiterCircle
 
@@ -210,6 +210,30 @@ class AutopilotStrategy(ABC):
             self._record(step, f"refused: {exc}")
         else:
             self._record(step, f"circling ({point[0]:.0f}, {point[1]:.0f})")
+
+    def _calibration_course(self, s0: VehicleState, turn_deg: float) -> float | None:
+        """The course to command for a `turn_deg` calibration turn from `s0`: to the right,
+        else to the left, whichever keeps clear of the zones (`link.turning.
+        calibration_side`, at the radius planned before the turn). None, recorded in the
+        transcript, where neither does: the planner then keeps the predicted radius."""
+        plan = self.safety_plan
+        zones = () if plan is None else plan.zones_xyr
+        clearance = CALIBRATION_CLEARANCE_M
+        if plan is not None:
+            clearance = max(clearance, plan.fence.margin_m)
+        side = calibration_side(
+            s0.x_m, s0.y_m, s0.course_deg, self.planner_turn_radius_m, zones, clearance
+        )
+        if side is None:
+            self._record(
+                "calibration-skipped",
+                f"a {turn_deg:g} deg turn either way would come within {clearance:g} m of a zone",
+            )
+            return None
+        if side < 0:
+            log.info("vehicle %d: calibration turn to the left, clear of the zones",
+                     self.vehicle.system_id)  # fmt: skip
+        return (s0.course_deg + side * turn_deg) % 360.0
 
     def configure_safety(self, plan: SafetyPlan) -> None:
         """Give the autopilot these zones and failsafe when `start()` runs."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 from typing import Any
 
@@ -11,8 +12,9 @@ import pytest
 from link.autopilots import ArduPlaneStrategy, Guidance, make_strategy
 from link.codec import CodecStats, Decoder, Encoder, dialect
 from link.commands import MavCmd, MavResult
-from link.config import VehicleConfig
+from link.config import FailsafeConfig, FenceConfig, VehicleConfig
 from link.geo import GeoFrame, Origin
+from link.safety import SafetyPlan
 from link.vehicle import Vehicle
 from planner.units import G_MPS2
 
@@ -184,3 +186,42 @@ async def test_newer_guidance_is_sent_at_once_while_an_older_one_waits_for_its_a
     finally:
         loop.cancel()
         await asyncio.gather(loop, return_exceptions=True)
+
+
+def _zones(*xyr: tuple[float, float, float]) -> SafetyPlan:
+    return SafetyPlan(FenceConfig(), FailsafeConfig(), (), 255, tuple(xyr))
+
+
+async def test_calibration_turn_goes_left_where_the_right_one_would_near_a_zone() -> None:
+    conn, ap = setup({})
+    assert ap.vehicle.state.course_deg == pytest.approx(0.0)  # north, at (1000, 2000)
+    ap.configure_safety(_zones((1250.0, 2200.0, 80.0)))  # ahead and to the right
+    turn = asyncio.ensure_future(ap._calibrate())
+    await asyncio.sleep(0.1)
+    turn.cancel()
+    with contextlib.suppress(asyncio.CancelledError):
+        await turn
+    (cmd,) = commands(conn)
+    assert cmd.command == MavCmd.GUIDED_CHANGE_HEADING and cmd.param2 == pytest.approx(270.0)
+
+
+async def test_calibration_turn_to_the_right_where_it_keeps_clear() -> None:
+    conn, ap = setup({})
+    ap.configure_safety(_zones((-250.0 + 1000.0, 2200.0, 80.0)))  # to the left only
+    turn = asyncio.ensure_future(ap._calibrate())
+    await asyncio.sleep(0.1)
+    turn.cancel()
+    with contextlib.suppress(asyncio.CancelledError):
+        await turn
+    (cmd,) = commands(conn)
+    assert cmd.param2 == pytest.approx(90.0)
+
+
+async def test_no_calibration_turn_between_zones_on_both_sides() -> None:
+    conn, ap = setup({})
+    ap.configure_safety(_zones((1250.0, 2200.0, 80.0), (750.0, 2200.0, 80.0)))
+    await asyncio.wait_for(ap._calibrate(), 1.0)
+    assert commands(conn) == [] and ap.measured_turn is None
+    assert [s.step for s in ap._steps] == ["calibration-skipped"]
+    # the planner keeps the radius predicted for the airframe
+    assert ap.planner_turn_radius_m == pytest.approx(ap.config.planner_turn_radius_m(None))

@@ -7,8 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from link.turning import TrackPoint, predicted_turn_radius_m, turn_radius_from_track
-from planner.kinematics import Batch, IdealDubins
+from link.turning import (
+    CALIBRATION_SLACK,
+    TrackPoint,
+    calibration_side,
+    predicted_turn_radius_m,
+    turn_is_clear,
+    turn_radius_from_track,
+)
+from planner.kinematics import ArduPlaneLike, Batch, IdealDubins
 from planner.units import compass_deg_to_theta, min_turn_radius_m
 
 
@@ -49,3 +56,66 @@ def test_a_turn_that_never_completes_measures_nothing() -> None:
 def test_the_arduplane_model_flies_wider_than_ideal_dubins(bank: float) -> None:
     ideal = float(min_turn_radius_m(23.5, bank))
     assert predicted_turn_radius_m(23.5, bank) > 1.2 * ideal
+
+
+# ---- the calibration turn, kept clear of the zones ----------------------------------------
+
+
+def _local(x: float, y: float, course_deg: float) -> tuple[float, float]:
+    """(along the course, to its right) of a point, from the origin."""
+    c = math.radians(course_deg)
+    return x * math.sin(c) + y * math.cos(c), x * math.cos(c) - y * math.sin(c)
+
+
+@pytest.mark.parametrize("side", [1, -1])
+@pytest.mark.parametrize("course", [0.0, 135.0, 290.0])
+def test_the_flown_calibration_turn_stays_inside_its_footprint(side: int, course: float) -> None:
+    """The footprint's premise: the turn ArduPlaneLike flies (SITL's fit), up to the moment
+    its course is reached, lies in the square of CALIBRATION_SLACK predicted radii."""
+    speed, bank = 25.0, 30.0
+    reach = CALIBRATION_SLACK * predicted_turn_radius_m(speed, bank)
+    model = ArduPlaneLike(max_bank_rad=math.radians(bank))
+    b = Batch(
+        np.zeros(1),
+        np.zeros(1),
+        np.array([float(compass_deg_to_theta(course))]),
+        np.array([speed]),
+        np.zeros(1),
+    )
+    target = (course + side * 90.0) % 360.0
+    cmd = np.array([float(compass_deg_to_theta(target))])
+    for _ in range(600):
+        b = model.step_arrays(b, cmd, np.array([speed]), 0.1)
+        a, t = _local(float(b.x_m[0]), float(b.y_m[0]), course)
+        assert -1.0 <= a <= reach and -1.0 <= side * t <= reach, (a, t, reach)
+        now = (90.0 - math.degrees(float(b.theta_rad[0]))) % 360.0
+        if abs((now - target + 180.0) % 360.0 - 180.0) <= 5.0:
+            break
+    else:
+        pytest.fail("never reached the course")
+
+
+def test_a_zone_to_the_right_blocks_only_the_right_turn() -> None:
+    # heading north from the origin; a zone 200 m east and 150 m ahead (r 50)
+    zones = [(200.0, 150.0, 50.0)]
+    assert not turn_is_clear(0.0, 0.0, 0.0, 1, 300.0, zones, 100.0)
+    assert turn_is_clear(0.0, 0.0, 0.0, -1, 300.0, zones, 100.0)
+    assert calibration_side(0.0, 0.0, 0.0, 200.0, zones, 100.0) == -1
+    # the same zone seen heading south lies to the left
+    assert calibration_side(0.0, 300.0, 180.0, 200.0, zones, 100.0) == 1
+
+
+def test_the_clearance_is_measured_from_the_footprints_edge() -> None:
+    # a zone ahead beyond the square: clear only when its edge keeps the clearance
+    reach = 300.0
+    assert turn_is_clear(0.0, 0.0, 90.0, 1, reach, [(reach + 160.0, 0.0, 50.0)], 100.0)
+    assert not turn_is_clear(0.0, 0.0, 90.0, 1, reach, [(reach + 140.0, 0.0, 50.0)], 100.0)
+    # behind the start (the square starts at the vehicle)
+    assert turn_is_clear(0.0, 0.0, 90.0, 1, reach, [(-160.0, 0.0, 50.0)], 100.0)
+    assert not turn_is_clear(0.0, 0.0, 90.0, 1, reach, [(-140.0, 0.0, 50.0)], 100.0)
+
+
+def test_no_calibration_side_between_zones_on_both_sides() -> None:
+    zones = [(250.0, 200.0, 80.0), (-250.0, 200.0, 80.0)]
+    assert calibration_side(0.0, 0.0, 0.0, 235.0, zones) is None
+    assert calibration_side(0.0, 0.0, 0.0, 235.0, []) == 1
