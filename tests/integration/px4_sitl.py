@@ -34,9 +34,10 @@ saying so. The API:
   for flying at 20-25 m/s, and `QUIET_PARAMS`. PX4 runs in lockstep with its simulator
   at the speed factor, so its clock needs no pausing.
 - What the tests do not read is left out, for CPU (a 2-core host runs three instances and
-  the GCS): the ulog (`QUIET_PARAMS`), and the camera and gimbal links (`_etc`). At a speed
-  factor of 5 an instance on the ground took 0.092 core-s per vehicle-s with them and
-  0.069 without (three instances, measured over 20 host-s).
+  the GCS): the ulog (`QUIET_PARAMS`), and the camera and gimbal links (`_etc`). On the
+  ground, over 20 host-s: one instance at 5x took 0.099 core-s per vehicle-s with both and
+  0.084 without the ulog; three at once took 0.092 each at 5x without the two links, and
+  0.069 at 6x without the ulog too.
 
 Written by hand: PX4's own test tooling (mavsdk_tests) needs the source tree and
 Gazebo; the MAVLink codec is pymavlink's.
