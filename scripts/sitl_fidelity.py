@@ -22,7 +22,7 @@ booted on the ground at the scenario's positions, with the PX4 test fleets' entr
 what PX4 SITL holds here beside the GCS). The table compares every side with the first
 one flown (mock, sitl, px4 in that order):
 
-    ARDUPLANE_SITL=... PX4_SITL=../shared/px4/bin/px4 PYTHONPATH=tests/integration \\
+    ARDUPLANE_SITL=... PX4_SITL=/path/to/px4/bin/px4 PYTHONPATH=tests/integration \\
         .venv/bin/python scripts/sitl_fidelity.py 1 --duration 600 --sides sitl,px4
 
 `--turns` instead times GUIDED 90° course changes (MAV_CMD_GUIDED_CHANGE_HEADING at

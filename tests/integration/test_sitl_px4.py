@@ -503,7 +503,7 @@ def test_killed_px4_instance_is_lost_and_its_targets_reassigned(
     # recorder's wall time of that sample is itself a host-load estimate (a CI run dated
     # the loss 0.53 s after it: 136.375 against 135.844, noticed at 136.4 s).
     assert due - 1.0 <= events[-1].t_s <= due + 1.0, (events[-1].t_s, due)
-    gone = b.mission_time(1, b.gcs_killed_boot_s[1])
+    gone = _gone(b)
     before = assigned_targets(b.db, 3, t_last - 200.0, t_last)
     after = assigned_targets(b.db, 2, due, gone) | assigned_targets(b.db, 1, due, gone)
     assert before and before <= after, (before, after)
@@ -517,7 +517,7 @@ def test_gcs_kill_leaves_px4_vehicles_holding_clear_of_zones(px4_mission: Px4Mis
     at_kill = [next(r for r in b.raw[vid] if r["t"] >= t) for vid, t in b.gcs_killed_boot_s.items()]
     # the case that matters: a vehicle next to a zone when its GCS dies
     assert _zone_clearance_m(b.scenario, at_kill) < KILL_NEAR_M + 50.0, at_kill
-    gone = b.mission_time(1, b.gcs_killed_boot_s[1])
+    gone = _gone(b)
     assert b.truth(t_to_s=gone).summary["fr_violation_s"] == 0.0
     sc = b.scenario
     for vid, t_kill in b.gcs_killed_boot_s.items():

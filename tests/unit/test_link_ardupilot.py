@@ -192,28 +192,30 @@ def _zones(*xyr: tuple[float, float, float]) -> SafetyPlan:
     return SafetyPlan(FenceConfig(), FailsafeConfig(), (), 255, tuple(xyr))
 
 
-async def test_calibration_turn_goes_left_where_the_right_one_would_near_a_zone() -> None:
-    conn, ap = setup({})
-    assert ap.vehicle.state.course_deg == pytest.approx(0.0)  # north, at (1000, 2000)
-    ap.configure_safety(_zones((1250.0, 2200.0, 80.0)))  # ahead and to the right
+async def _calibration_command(conn: ScriptedAutopilot, ap: ArduPlaneStrategy) -> Any:
+    """The one command a calibration turn starts with (the turn itself, never flown here,
+    is cancelled)."""
     turn = asyncio.ensure_future(ap._calibrate())
     await asyncio.sleep(0.1)
     turn.cancel()
     with contextlib.suppress(asyncio.CancelledError):
         await turn
     (cmd,) = commands(conn)
+    return cmd
+
+
+async def test_calibration_turn_goes_left_where_the_right_one_would_near_a_zone() -> None:
+    conn, ap = setup({})
+    assert ap.vehicle.state.course_deg == pytest.approx(0.0)  # north, at (1000, 2000)
+    ap.configure_safety(_zones((1250.0, 2200.0, 80.0)))  # ahead and to the right
+    cmd = await _calibration_command(conn, ap)
     assert cmd.command == MavCmd.GUIDED_CHANGE_HEADING and cmd.param2 == pytest.approx(270.0)
 
 
 async def test_calibration_turn_to_the_right_where_it_keeps_clear() -> None:
     conn, ap = setup({})
     ap.configure_safety(_zones((-250.0 + 1000.0, 2200.0, 80.0)))  # to the left only
-    turn = asyncio.ensure_future(ap._calibrate())
-    await asyncio.sleep(0.1)
-    turn.cancel()
-    with contextlib.suppress(asyncio.CancelledError):
-        await turn
-    (cmd,) = commands(conn)
+    cmd = await _calibration_command(conn, ap)
     assert cmd.param2 == pytest.approx(90.0)
 
 

@@ -15,11 +15,11 @@ from link.turning import (
     turn_is_clear,
     turn_radius_from_track,
 )
-from planner.kinematics import ArduPlaneLike, Batch, IdealDubins
+from planner.kinematics import ArduPlaneLike, Batch, IdealDubins, VehicleModel
 from planner.units import compass_deg_to_theta, min_turn_radius_m
 
 
-def fly(model: IdealDubins, speed: float, start_deg: float, target_deg: float) -> list[TrackPoint]:
+def fly(model: VehicleModel, speed: float, start_deg: float, target_deg: float) -> list[TrackPoint]:
     b = Batch(
         np.zeros(1),
         np.zeros(1),
@@ -74,25 +74,17 @@ def test_the_flown_calibration_turn_stays_inside_its_footprint(side: int, course
     its course is reached, lies in the square of CALIBRATION_SLACK predicted radii."""
     speed, bank = 25.0, 30.0
     reach = CALIBRATION_SLACK * predicted_turn_radius_m(speed, bank)
-    model = ArduPlaneLike(max_bank_rad=math.radians(bank))
-    b = Batch(
-        np.zeros(1),
-        np.zeros(1),
-        np.array([float(compass_deg_to_theta(course))]),
-        np.array([speed]),
-        np.zeros(1),
-    )
     target = (course + side * 90.0) % 360.0
-    cmd = np.array([float(compass_deg_to_theta(target))])
-    for _ in range(600):
-        b = model.step_arrays(b, cmd, np.array([speed]), 0.1)
-        a, t = _local(float(b.x_m[0]), float(b.y_m[0]), course)
+    track = fly(ArduPlaneLike(max_bank_rad=math.radians(bank)), speed, course, target)
+    reached = [
+        i
+        for i, p in enumerate(track)
+        if abs((p.course_deg - target + 180.0) % 360.0 - 180.0) <= 5.0
+    ]
+    assert reached, "never reached the course"
+    for p in track[: reached[0] + 1]:
+        a, t = _local(p.x_m, p.y_m, course)
         assert -1.0 <= a <= reach and -1.0 <= side * t <= reach, (a, t, reach)
-        now = (90.0 - math.degrees(float(b.theta_rad[0]))) % 360.0
-        if abs((now - target + 180.0) % 360.0 - 180.0) <= 5.0:
-            break
-    else:
-        pytest.fail("never reached the course")
 
 
 def test_a_zone_to_the_right_blocks_only_the_right_turn() -> None:
